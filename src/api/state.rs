@@ -1,0 +1,14 @@
+//! The one state shared by every handler.
+
+use std::sync::Arc;
+use std::time::Instant;
+
+use crate::config::ServeConfig;
+use crate::store::Store;
+
+#[derive(Clone)]
+pub struct AppState {
+    pub store: Store,
+    pub config: Arc<ServeConfig>,
+    pub started: Instant,
+}

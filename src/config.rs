@@ -1,0 +1,66 @@
+//! Configuration of `seakeep serve`: one clap struct, every field also settable from the environment
+//! (`SEAKEEP_*`), each default explained where it is declared.
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServeConfig {
+    /// Address to listen on. Loopback by default: the server has no TLS, so exposing it is a deliberate act.
+    #[arg(long, env = "SEAKEEP_BIND", default_value = "127.0.0.1:8080")]
+    pub bind: SocketAddr,
+
+    /// Directory for the SQLite store, uploaded datasets and checkpoints. Relative to the working
+    /// directory, so `make serve` keeps everything under ./var.
+    #[arg(long, env = "SEAKEEP_DATA_DIR", default_value = "./var")]
+    pub data_dir: PathBuf,
+
+    /// Training / generation worker threads. One by default: a neural-operator training run already uses
+    /// every libtorch thread it is given, and two runs fighting for two cores are slower than one after another.
+    #[arg(long, env = "SEAKEEP_WORKERS", default_value_t = 1)]
+    pub workers: usize,
+
+    /// libtorch intra-op threads per worker (and for predictions). Defaults to the number of cores.
+    #[arg(long, env = "SEAKEEP_THREADS")]
+    pub threads: Option<usize>,
+
+    /// Bearer token required on every mutating and predict route when set. Health, version and metrics
+    /// stay public so orchestrators can probe without credentials.
+    #[arg(long, env = "SEAKEEP_API_TOKEN", hide_env_values = true)]
+    pub api_token: Option<String>,
+
+    /// Largest JSON request body in bytes. 16 MiB holds a batch of 1,000 records of 1,000 points as JSON
+    /// text with room to spare; dataset uploads have their own, larger limit.
+    #[arg(long, env = "SEAKEEP_MAX_JSON_BYTES", default_value_t = 16 * 1024 * 1024)]
+    pub max_json_bytes: usize,
+
+    /// Seconds given to in-flight requests after SIGINT/SIGTERM before the server exits anyway.
+    #[arg(long, env = "SEAKEEP_SHUTDOWN_GRACE_S", default_value_t = 10)]
+    pub shutdown_grace_s: u64,
+}
+
+impl ServeConfig {
+    /// A configuration for tests and embedding: loopback on a free port, the given data directory.
+    pub fn for_data_dir(data_dir: impl Into<PathBuf>) -> ServeConfig {
+        ServeConfig {
+            bind: SocketAddr::from(([127, 0, 0, 1], 0)),
+            data_dir: data_dir.into(),
+            workers: 1,
+            threads: Some(1),
+            api_token: None,
+            max_json_bytes: 16 * 1024 * 1024,
+            shutdown_grace_s: 10,
+        }
+    }
+
+    /// libtorch threads to use: the configured number, or the machine's cores.
+    pub fn torch_threads(&self) -> usize {
+        self.threads
+            .unwrap_or_else(|| {
+                std::thread::available_parallelism()
+                    .map(|n| n.get())
+                    .unwrap_or(1)
+            })
+            .max(1)
+    }
+}

@@ -1,0 +1,53 @@
+//! The `seakeep` command line: `serve`, and the same library calls without HTTP.
+
+use clap::{Parser, Subcommand};
+
+use seakeep::api::{shutdown_signal, Application};
+use seakeep::config::ServeConfig;
+
+#[derive(Debug, Parser)]
+#[command(
+    name = "seakeep",
+    version,
+    about = "Neural-operator response prediction for moored floating platforms"
+)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Run the HTTP server (REST API, job workers, predictions).
+    Serve(ServeConfig),
+}
+
+fn main() -> std::process::ExitCode {
+    seakeep::telemetry::init();
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Serve(config) => serve(config),
+    };
+    match result {
+        Ok(()) => std::process::ExitCode::SUCCESS,
+        Err(err) => {
+            eprintln!("seakeep: {err:#}");
+            std::process::ExitCode::FAILURE
+        }
+    }
+}
+
+fn serve(config: ServeConfig) -> anyhow::Result<()> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .thread_name("seakeep-http")
+        .build()?;
+    runtime.block_on(async move {
+        let listener = tokio::net::TcpListener::bind(config.bind)
+            .await
+            .map_err(|e| anyhow::anyhow!("cannot listen on {}: {e}", config.bind))?;
+        let app = Application::build(config, listener).await?;
+        tracing::info!(addr = %app.local_addr()?, "seakeep listening");
+        app.run_until(shutdown_signal()).await
+    })
+}

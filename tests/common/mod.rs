@@ -1,0 +1,63 @@
+//! Test harness: each test gets its own server on port 0 over its own temporary data directory.
+#![allow(dead_code)]
+
+use std::net::SocketAddr;
+
+use seakeep::api::Application;
+use seakeep::config::ServeConfig;
+
+pub struct TestApp {
+    pub addr: SocketAddr,
+    pub client: reqwest::Client,
+    pub dir: tempfile::TempDir,
+}
+
+impl TestApp {
+    pub fn url(&self, path: &str) -> String {
+        format!("http://{}{}", self.addr, path)
+    }
+}
+
+pub async fn spawn_app() -> TestApp {
+    spawn_app_with(|_| {}).await
+}
+
+pub async fn spawn_app_with(edit: impl FnOnce(&mut ServeConfig)) -> TestApp {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let mut config = ServeConfig::for_data_dir(dir.path());
+    edit(&mut config);
+    let listener = tokio::net::TcpListener::bind(config.bind)
+        .await
+        .expect("bind");
+    let app = Application::build(config, listener)
+        .await
+        .expect("build app");
+    let addr = app.local_addr().expect("addr");
+    tokio::spawn(app.run_until(std::future::pending()));
+    TestApp {
+        addr,
+        client: reqwest::Client::new(),
+        dir,
+    }
+}
+
+/// Asserts the body is the API's error shape with `code`, and returns its message.
+pub async fn expect_error(response: reqwest::Response, status: u16, code: &str) -> String {
+    assert_eq!(response.status().as_u16(), status, "status");
+    assert!(
+        response
+            .headers()
+            .get("content-type")
+            .and_then(|v| v.to_str().ok())
+            .is_some_and(|v| v.starts_with("application/json")),
+        "error body must be JSON"
+    );
+    let body: serde_json::Value = response.json().await.expect("json error body");
+    assert_eq!(body["error"]["code"], code, "error code in {body}");
+    let message = body["error"]["message"]
+        .as_str()
+        .expect("message")
+        .to_string();
+    assert!(!message.is_empty());
+    message
+}
