@@ -29,6 +29,7 @@ fn main() {
     println!("cargo:rustc-env=SEAKEEP_LIBTORCH_VERSION={version}");
     // The git revision a run was trained with is recorded in its metadata.
     println!("cargo:rerun-if-changed=.git/HEAD");
+    println!("cargo:rerun-if-changed=.git/logs/HEAD");
     let rev = std::process::Command::new("git")
         .args(["rev-parse", "--short=12", "HEAD"])
         .output()

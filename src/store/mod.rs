@@ -10,6 +10,21 @@ use sqlx::SqlitePool;
 
 use crate::build_info;
 
+pub mod datasets;
+pub mod jobs;
+pub mod models;
+pub mod runs;
+
+/// Wall-clock time in unix milliseconds (lease arithmetic).
+pub fn now_ms() -> i64 {
+    chrono::Utc::now().timestamp_millis()
+}
+
+/// Wall-clock time as RFC 3339 UTC with milliseconds (stored timestamps).
+pub fn now_rfc3339() -> String {
+    chrono::Utc::now().to_rfc3339_opts(chrono::SecondsFormat::Millis, true)
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum StoreError {
     #[error("cannot create data directory {path}: {source}")]
@@ -81,7 +96,7 @@ impl Store {
         let id = sqlx::query(
             "INSERT INTO server_starts (started_at, version, git_rev, libtorch, pid) VALUES (?, ?, ?, ?, ?)",
         )
-        .bind(chrono::Utc::now().to_rfc3339())
+        .bind(now_rfc3339())
         .bind(build_info::VERSION)
         .bind(build_info::GIT_REVISION)
         .bind(build_info::LIBTORCH_VERSION)

@@ -1,0 +1,450 @@
+//! The durable job queue. A job is claimed by a worker with a lease (`lease_owner`, `lease_expires_ms`)
+//! that the worker renews; every update a worker makes is guarded by `lease_owner = ?`, so a worker whose
+//! lease was taken over cannot overwrite its successor. The reaper requeues expired leases (a dead
+//! server) or fails them after `max_attempts`. Claiming is one UPDATE … RETURNING: SQLite has one writer.
+
+use serde::Serialize;
+use serde_json::Value;
+use sqlx::FromRow;
+
+use super::{now_ms, now_rfc3339, Store, StoreError};
+
+pub const QUEUED: &str = "queued";
+pub const RUNNING: &str = "running";
+pub const SUCCEEDED: &str = "succeeded";
+pub const FAILED: &str = "failed";
+pub const CANCELLED: &str = "cancelled";
+
+pub fn is_terminal(state: &str) -> bool {
+    matches!(state, SUCCEEDED | FAILED | CANCELLED)
+}
+
+#[derive(Debug, Clone, FromRow)]
+pub struct JobRow {
+    pub id: String,
+    pub kind: String,
+    pub state: String,
+    pub request: String,
+    pub idempotency_key: Option<String>,
+    pub attempts: i64,
+    pub max_attempts: i64,
+    pub lease_owner: Option<String>,
+    pub lease_expires_ms: Option<i64>,
+    pub cancel_requested: bool,
+    pub progress: f64,
+    pub message: Option<String>,
+    pub error: Option<String>,
+    pub result: Option<String>,
+    pub dataset_id: Option<String>,
+    pub created_at: String,
+    pub started_at: Option<String>,
+    pub finished_at: Option<String>,
+    pub updated_at: String,
+}
+
+/// What a submission did: made a new job, or found the one with the same idempotency key.
+#[derive(Debug)]
+pub enum Enqueued {
+    Created(JobRow),
+    Existing(JobRow),
+    /// The key was used before for a different request.
+    KeyReused(JobRow),
+}
+
+/// What a cancel request did.
+#[derive(Debug)]
+pub enum CancelOutcome {
+    /// A queued job, cancelled at once.
+    Cancelled(JobRow),
+    /// A running job, asked to stop at its next batch boundary.
+    Requested(JobRow),
+    /// Already finished: nothing to cancel.
+    AlreadyFinished(JobRow),
+    NotFound,
+}
+
+/// The worker's view after renewing its lease.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Lease {
+    Held {
+        cancel_requested: bool,
+    },
+    /// Taken over (the reaper requeued the job) or the job is gone: stop without writing.
+    Lost,
+}
+
+#[derive(Debug, Clone, Copy, Default, Serialize, PartialEq, Eq)]
+pub struct Reaped {
+    pub requeued: u64,
+    pub failed: u64,
+}
+
+#[derive(Debug, Clone, FromRow, Serialize)]
+pub struct JobEvent {
+    pub seq: i64,
+    pub job_id: String,
+    pub kind: String,
+    pub data: String,
+    pub created_at: String,
+}
+
+const JOB_COLUMNS: &str = "id, kind, state, request, idempotency_key, attempts, max_attempts, lease_owner, \
+    lease_expires_ms, cancel_requested, progress, message, error, result, dataset_id, created_at, started_at, \
+    finished_at, updated_at";
+
+impl Store {
+    /// Adds a job in state `queued`. With an idempotency key, a repeated submission returns the first job.
+    pub async fn enqueue_job(
+        &self,
+        kind: &str,
+        request: &Value,
+        idempotency_key: Option<&str>,
+        max_attempts: i64,
+        dataset_id: Option<&str>,
+    ) -> Result<Enqueued, StoreError> {
+        let request_text = request.to_string();
+        let mut tx = self.pool().begin().await?;
+        if let Some(key) = idempotency_key {
+            let existing: Option<JobRow> = sqlx::query_as(&format!(
+                "SELECT {JOB_COLUMNS} FROM jobs WHERE idempotency_key = ?"
+            ))
+            .bind(key)
+            .fetch_optional(&mut *tx)
+            .await?;
+            if let Some(job) = existing {
+                let same = serde_json::from_str::<Value>(&job.request).ok().as_ref()
+                    == Some(request)
+                    && job.kind == kind;
+                return Ok(if same {
+                    Enqueued::Existing(job)
+                } else {
+                    Enqueued::KeyReused(job)
+                });
+            }
+        }
+        let id = uuid::Uuid::now_v7().to_string();
+        let now = now_rfc3339();
+        let job: JobRow = sqlx::query_as(&format!(
+            "INSERT INTO jobs (id, kind, state, request, idempotency_key, max_attempts, dataset_id, created_at, updated_at) \
+             VALUES (?, ?, 'queued', ?, ?, ?, ?, ?, ?) RETURNING {JOB_COLUMNS}"
+        ))
+        .bind(&id)
+        .bind(kind)
+        .bind(&request_text)
+        .bind(idempotency_key)
+        .bind(max_attempts)
+        .bind(dataset_id)
+        .bind(&now)
+        .bind(&now)
+        .fetch_one(&mut *tx)
+        .await?;
+        append_event(&mut tx, &id, "state", &serde_json::json!({"state": QUEUED})).await?;
+        tx.commit().await?;
+        Ok(Enqueued::Created(job))
+    }
+
+    pub async fn job(&self, id: &str) -> Result<Option<JobRow>, StoreError> {
+        Ok(
+            sqlx::query_as(&format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = ?"))
+                .bind(id)
+                .fetch_optional(self.pool())
+                .await?,
+        )
+    }
+
+    /// Jobs newest first, optionally in one state, at most `limit`, older than the cursor id `before`.
+    pub async fn jobs(
+        &self,
+        state: Option<&str>,
+        limit: i64,
+        before: Option<&str>,
+    ) -> Result<Vec<JobRow>, StoreError> {
+        Ok(sqlx::query_as(&format!(
+            "SELECT {JOB_COLUMNS} FROM jobs WHERE (?1 IS NULL OR state = ?1) AND (?2 IS NULL OR id < ?2) \
+             ORDER BY id DESC LIMIT ?3"
+        ))
+        .bind(state)
+        .bind(before)
+        .bind(limit)
+        .fetch_all(self.pool())
+        .await?)
+    }
+
+    /// Jobs per state, for the queue-depth gauges.
+    pub async fn job_counts(&self) -> Result<Vec<(String, i64)>, StoreError> {
+        Ok(
+            sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state")
+                .fetch_all(self.pool())
+                .await?,
+        )
+    }
+
+    /// Claims the oldest queued job for `owner` with a lease of `lease_ms`.
+    pub async fn claim_job(
+        &self,
+        owner: &str,
+        lease_ms: i64,
+    ) -> Result<Option<JobRow>, StoreError> {
+        let now = now_rfc3339();
+        let mut tx = self.pool().begin().await?;
+        let job: Option<JobRow> = sqlx::query_as(&format!(
+            "UPDATE jobs SET state = 'running', lease_owner = ?1, lease_expires_ms = ?2, attempts = attempts + 1, \
+             started_at = COALESCE(started_at, ?3), updated_at = ?3 \
+             WHERE id = (SELECT id FROM jobs WHERE state = 'queued' ORDER BY created_at, id LIMIT 1) \
+             RETURNING {JOB_COLUMNS}"
+        ))
+        .bind(owner)
+        .bind(now_ms() + lease_ms)
+        .bind(&now)
+        .fetch_optional(&mut *tx)
+        .await?;
+        if let Some(job) = &job {
+            append_event(
+                &mut tx,
+                &job.id,
+                "state",
+                &serde_json::json!({"state": RUNNING, "attempt": job.attempts}),
+            )
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(job)
+    }
+
+    /// Extends the lease; tells the worker whether a cancel was asked for, or that it lost the job.
+    pub async fn renew_lease(
+        &self,
+        id: &str,
+        owner: &str,
+        lease_ms: i64,
+    ) -> Result<Lease, StoreError> {
+        let row: Option<(bool,)> = sqlx::query_as(
+            "UPDATE jobs SET lease_expires_ms = ? WHERE id = ? AND lease_owner = ? AND state = 'running' \
+             RETURNING cancel_requested",
+        )
+        .bind(now_ms() + lease_ms)
+        .bind(id)
+        .bind(owner)
+        .fetch_optional(self.pool())
+        .await?;
+        Ok(match row {
+            Some((cancel_requested,)) => Lease::Held { cancel_requested },
+            None => Lease::Lost,
+        })
+    }
+
+    /// Records progress (0..1) and a message; appends a progress event. Returns false if the lease is lost.
+    pub async fn report_progress(
+        &self,
+        id: &str,
+        owner: &str,
+        progress: f64,
+        message: &str,
+        event: Option<&Value>,
+    ) -> Result<bool, StoreError> {
+        let mut tx = self.pool().begin().await?;
+        let updated = sqlx::query(
+            "UPDATE jobs SET progress = ?, message = ?, updated_at = ? WHERE id = ? AND lease_owner = ? AND state = 'running'",
+        )
+        .bind(progress.clamp(0.0, 1.0))
+        .bind(message)
+        .bind(now_rfc3339())
+        .bind(id)
+        .bind(owner)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if updated == 0 {
+            return Ok(false);
+        }
+        let data = match event {
+            Some(v) => v.clone(),
+            None => serde_json::json!({"progress": progress, "message": message}),
+        };
+        append_event(&mut tx, id, "progress", &data).await?;
+        tx.commit().await?;
+        Ok(true)
+    }
+
+    /// Moves a running job to a terminal state (guarded by the lease). Returns false if the lease is lost.
+    pub async fn finish_job(
+        &self,
+        id: &str,
+        owner: &str,
+        state: &str,
+        result: Option<&Value>,
+        error: Option<&str>,
+    ) -> Result<bool, StoreError> {
+        debug_assert!(is_terminal(state));
+        let now = now_rfc3339();
+        let mut tx = self.pool().begin().await?;
+        let updated = sqlx::query(
+            "UPDATE jobs SET state = ?, result = ?, error = ?, finished_at = ?, updated_at = ?, lease_owner = NULL, \
+             lease_expires_ms = NULL, progress = CASE WHEN ? = 'succeeded' THEN 1.0 ELSE progress END \
+             WHERE id = ? AND lease_owner = ? AND state = 'running'",
+        )
+        .bind(state)
+        .bind(result.map(|r| r.to_string()))
+        .bind(error)
+        .bind(&now)
+        .bind(&now)
+        .bind(state)
+        .bind(id)
+        .bind(owner)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if updated == 0 {
+            return Ok(false);
+        }
+        let mut data = serde_json::json!({"state": state});
+        if let Some(e) = error {
+            data["error"] = Value::from(e);
+        }
+        append_event(&mut tx, id, "state", &data).await?;
+        tx.commit().await?;
+        Ok(true)
+    }
+
+    /// Cancels a queued job at once, or asks a running one to stop.
+    pub async fn cancel_job(&self, id: &str) -> Result<CancelOutcome, StoreError> {
+        let mut tx = self.pool().begin().await?;
+        let Some(job): Option<JobRow> =
+            sqlx::query_as(&format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = ?"))
+                .bind(id)
+                .fetch_optional(&mut *tx)
+                .await?
+        else {
+            return Ok(CancelOutcome::NotFound);
+        };
+        let now = now_rfc3339();
+        let cancelled_now = match job.state.as_str() {
+            QUEUED => {
+                sqlx::query("UPDATE jobs SET state = 'cancelled', finished_at = ?, updated_at = ? WHERE id = ?")
+                    .bind(&now)
+                    .bind(&now)
+                    .bind(id)
+                    .execute(&mut *tx)
+                    .await?;
+                append_event(
+                    &mut tx,
+                    id,
+                    "state",
+                    &serde_json::json!({"state": CANCELLED}),
+                )
+                .await?;
+                true
+            }
+            RUNNING => {
+                sqlx::query("UPDATE jobs SET cancel_requested = 1, updated_at = ? WHERE id = ?")
+                    .bind(&now)
+                    .bind(id)
+                    .execute(&mut *tx)
+                    .await?;
+                append_event(&mut tx, id, "cancel_requested", &serde_json::json!({})).await?;
+                false
+            }
+            _ => return Ok(CancelOutcome::AlreadyFinished(job)),
+        };
+        let fresh: JobRow = sqlx::query_as(&format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = ?"))
+            .bind(id)
+            .fetch_one(&mut *tx)
+            .await?;
+        tx.commit().await?;
+        Ok(if cancelled_now {
+            CancelOutcome::Cancelled(fresh)
+        } else {
+            CancelOutcome::Requested(fresh)
+        })
+    }
+
+    /// Requeues running jobs whose lease has expired (their worker died), or fails those out of attempts.
+    /// A job asked to cancel is cancelled rather than requeued.
+    pub async fn reap_expired_leases(&self) -> Result<Reaped, StoreError> {
+        self.reap_leases_expiring_before(now_ms()).await
+    }
+
+    /// As `reap_expired_leases`, for every lease expiring before `cutoff_ms`. At start-up, holding the
+    /// data directory's lock, the server passes `i64::MAX`: any job still marked running belonged to a
+    /// process that is gone.
+    pub async fn reap_leases_expiring_before(&self, cutoff_ms: i64) -> Result<Reaped, StoreError> {
+        let now = now_rfc3339();
+        let mut tx = self.pool().begin().await?;
+        let expired: Vec<(String, i64, i64, bool)> = sqlx::query_as(
+            "SELECT id, attempts, max_attempts, cancel_requested FROM jobs WHERE state = 'running' AND lease_expires_ms < ?",
+        )
+        .bind(cutoff_ms)
+        .fetch_all(&mut *tx)
+        .await?;
+        let mut reaped = Reaped::default();
+        for (id, attempts, max_attempts, cancel_requested) in expired {
+            let (state, error) = if cancel_requested {
+                (CANCELLED, None)
+            } else if attempts >= max_attempts {
+                reaped.failed += 1;
+                (
+                    FAILED,
+                    Some(format!(
+                        "the worker running this job stopped responding {attempts} times (server crash or kill); giving up"
+                    )),
+                )
+            } else {
+                reaped.requeued += 1;
+                (QUEUED, None)
+            };
+            let terminal = is_terminal(state);
+            sqlx::query(
+                "UPDATE jobs SET state = ?, error = ?, lease_owner = NULL, lease_expires_ms = NULL, updated_at = ?, \
+                 finished_at = CASE WHEN ? THEN ? ELSE NULL END WHERE id = ?",
+            )
+            .bind(state)
+            .bind(error.as_deref())
+            .bind(&now)
+            .bind(terminal)
+            .bind(&now)
+            .bind(&id)
+            .execute(&mut *tx)
+            .await?;
+            let mut data = serde_json::json!({"state": state, "reason": "lease expired"});
+            if let Some(e) = &error {
+                data["error"] = Value::from(e.as_str());
+            }
+            append_event(&mut tx, &id, "state", &data).await?;
+        }
+        tx.commit().await?;
+        Ok(reaped)
+    }
+
+    /// Events of a job after `after_seq`, oldest first.
+    pub async fn job_events(
+        &self,
+        job_id: &str,
+        after_seq: i64,
+        limit: i64,
+    ) -> Result<Vec<JobEvent>, StoreError> {
+        Ok(sqlx::query_as(
+            "SELECT seq, job_id, kind, data, created_at FROM job_events WHERE job_id = ? AND seq > ? ORDER BY seq LIMIT ?",
+        )
+        .bind(job_id)
+        .bind(after_seq)
+        .bind(limit)
+        .fetch_all(self.pool())
+        .await?)
+    }
+}
+
+pub(crate) async fn append_event(
+    tx: &mut sqlx::SqliteConnection,
+    job_id: &str,
+    kind: &str,
+    data: &Value,
+) -> Result<(), StoreError> {
+    sqlx::query("INSERT INTO job_events (job_id, kind, data, created_at) VALUES (?, ?, ?, ?)")
+        .bind(job_id)
+        .bind(kind)
+        .bind(data.to_string())
+        .bind(now_rfc3339())
+        .execute(tx)
+        .await?;
+    Ok(())
+}

@@ -1,0 +1,118 @@
+//! Registered models: one per successful training trial, pointing at its checkpoint directory.
+
+use sqlx::FromRow;
+
+use super::{now_rfc3339, Store, StoreError};
+
+#[derive(Debug, Clone, FromRow)]
+pub struct ModelRow {
+    pub id: String,
+    pub name: String,
+    pub run_id: Option<String>,
+    pub kind: String,
+    pub response: String,
+    pub dataset_id: Option<String>,
+    pub varying_ic: bool,
+    pub nt: i64,
+    pub dt: f64,
+    pub metrics: String,
+    pub checkpoint_path: String,
+    pub created_at: String,
+}
+
+pub struct NewModel<'a> {
+    pub id: &'a str,
+    pub name: &'a str,
+    pub run_id: Option<&'a str>,
+    pub kind: &'a str,
+    pub response: &'a str,
+    pub dataset_id: Option<&'a str>,
+    pub varying_ic: bool,
+    pub nt: i64,
+    pub dt: f64,
+    pub metrics: &'a serde_json::Value,
+    pub checkpoint_path: &'a str,
+}
+
+const MODEL_COLUMNS: &str =
+    "id, name, run_id, kind, response, dataset_id, varying_ic, nt, dt, metrics, checkpoint_path, created_at";
+
+impl Store {
+    pub async fn insert_model(&self, m: &NewModel<'_>) -> Result<ModelRow, StoreError> {
+        Ok(sqlx::query_as(&format!(
+            "INSERT INTO models (id, name, run_id, kind, response, dataset_id, varying_ic, nt, dt, metrics, checkpoint_path, created_at) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT (id) DO UPDATE SET name = excluded.name RETURNING {MODEL_COLUMNS}"
+        ))
+        .bind(m.id)
+        .bind(m.name)
+        .bind(m.run_id)
+        .bind(m.kind)
+        .bind(m.response)
+        .bind(m.dataset_id)
+        .bind(m.varying_ic)
+        .bind(m.nt)
+        .bind(m.dt)
+        .bind(m.metrics.to_string())
+        .bind(m.checkpoint_path)
+        .bind(now_rfc3339())
+        .fetch_one(self.pool())
+        .await?)
+    }
+
+    pub async fn model(&self, id: &str) -> Result<Option<ModelRow>, StoreError> {
+        Ok(
+            sqlx::query_as(&format!("SELECT {MODEL_COLUMNS} FROM models WHERE id = ?"))
+                .bind(id)
+                .fetch_optional(self.pool())
+                .await?,
+        )
+    }
+
+    /// A model by id or, failing that, by name (the newest of that name): OIP clients address models by name.
+    pub async fn model_by_id_or_name(&self, key: &str) -> Result<Option<ModelRow>, StoreError> {
+        Ok(sqlx::query_as(&format!(
+            "SELECT {MODEL_COLUMNS} FROM models WHERE id = ?1 OR name = ?1 ORDER BY (id = ?1) DESC, id DESC LIMIT 1"
+        ))
+        .bind(key)
+        .fetch_optional(self.pool())
+        .await?)
+    }
+
+    pub async fn models(
+        &self,
+        response: Option<&str>,
+        kind: Option<&str>,
+        limit: i64,
+        before: Option<&str>,
+    ) -> Result<Vec<ModelRow>, StoreError> {
+        Ok(sqlx::query_as(&format!(
+            "SELECT {MODEL_COLUMNS} FROM models WHERE (?1 IS NULL OR response = ?1) AND (?2 IS NULL OR kind = ?2) \
+             AND (?3 IS NULL OR id < ?3) ORDER BY id DESC LIMIT ?4"
+        ))
+        .bind(response)
+        .bind(kind)
+        .bind(before)
+        .bind(limit)
+        .fetch_all(self.pool())
+        .await?)
+    }
+
+    pub async fn models_of_run(&self, run_id: &str) -> Result<Vec<ModelRow>, StoreError> {
+        Ok(sqlx::query_as(&format!(
+            "SELECT {MODEL_COLUMNS} FROM models WHERE run_id = ?"
+        ))
+        .bind(run_id)
+        .fetch_all(self.pool())
+        .await?)
+    }
+
+    /// Deletes the row; returns it so the caller can remove its checkpoint directory.
+    pub async fn delete_model(&self, id: &str) -> Result<Option<ModelRow>, StoreError> {
+        Ok(sqlx::query_as(&format!(
+            "DELETE FROM models WHERE id = ? RETURNING {MODEL_COLUMNS}"
+        ))
+        .bind(id)
+        .fetch_optional(self.pool())
+        .await?)
+    }
+}

@@ -1,0 +1,159 @@
+//! Runs (one training trial of a job) and their metric history. A metric is one value per
+//! (run, name, step); writing a step again replaces it, so a run resumed after a crash never holds a
+//! step twice and never loses one.
+
+use serde::Serialize;
+use serde_json::Value;
+use sqlx::FromRow;
+
+use super::{now_ms, now_rfc3339, Store, StoreError};
+use crate::build_info;
+
+#[derive(Debug, Clone, FromRow)]
+pub struct RunRow {
+    pub id: String,
+    pub job_id: String,
+    pub trial: i64,
+    pub kind: String,
+    pub response: String,
+    pub dataset_id: String,
+    pub params: String,
+    pub state: String,
+    pub code_version: String,
+    pub test_metrics: Option<String>,
+    pub train_seconds: Option<f64>,
+    pub started_at: String,
+    pub finished_at: Option<String>,
+}
+
+#[derive(Debug, Clone, FromRow, Serialize, PartialEq)]
+pub struct MetricPoint {
+    pub name: String,
+    pub step: i64,
+    pub value: f64,
+    /// Unix milliseconds when the value was logged.
+    pub wall_ms: i64,
+}
+
+const RUN_COLUMNS: &str =
+    "id, job_id, trial, kind, response, dataset_id, params, state, code_version, \
+    test_metrics, train_seconds, started_at, finished_at";
+
+pub struct NewRun<'a> {
+    pub job_id: &'a str,
+    pub trial: i64,
+    pub kind: &'a str,
+    pub response: &'a str,
+    pub dataset_id: &'a str,
+    pub params: &'a Value,
+}
+
+impl Store {
+    /// The run of `(job, trial)`, created on first call; a resumed job gets its existing run back.
+    pub async fn open_run(&self, new: &NewRun<'_>) -> Result<RunRow, StoreError> {
+        let code_version = format!("{} ({})", build_info::VERSION, build_info::GIT_REVISION);
+        sqlx::query(
+            "INSERT INTO runs (id, job_id, trial, kind, response, dataset_id, params, state, code_version, started_at) \
+             VALUES (?, ?, ?, ?, ?, ?, ?, 'running', ?, ?) ON CONFLICT (job_id, trial) DO UPDATE SET state = 'running'",
+        )
+        .bind(uuid::Uuid::now_v7().to_string())
+        .bind(new.job_id)
+        .bind(new.trial)
+        .bind(new.kind)
+        .bind(new.response)
+        .bind(new.dataset_id)
+        .bind(new.params.to_string())
+        .bind(code_version)
+        .bind(now_rfc3339())
+        .execute(self.pool())
+        .await?;
+        Ok(sqlx::query_as(&format!(
+            "SELECT {RUN_COLUMNS} FROM runs WHERE job_id = ? AND trial = ?"
+        ))
+        .bind(new.job_id)
+        .bind(new.trial)
+        .fetch_one(self.pool())
+        .await?)
+    }
+
+    pub async fn run(&self, id: &str) -> Result<Option<RunRow>, StoreError> {
+        Ok(
+            sqlx::query_as(&format!("SELECT {RUN_COLUMNS} FROM runs WHERE id = ?"))
+                .bind(id)
+                .fetch_optional(self.pool())
+                .await?,
+        )
+    }
+
+    pub async fn runs_of_job(&self, job_id: &str) -> Result<Vec<RunRow>, StoreError> {
+        Ok(sqlx::query_as(&format!(
+            "SELECT {RUN_COLUMNS} FROM runs WHERE job_id = ? ORDER BY trial"
+        ))
+        .bind(job_id)
+        .fetch_all(self.pool())
+        .await?)
+    }
+
+    /// Writes metric values (name, step, value) in one transaction.
+    pub async fn log_metrics(
+        &self,
+        run_id: &str,
+        points: &[(&str, i64, f64)],
+    ) -> Result<(), StoreError> {
+        let wall = now_ms();
+        let mut tx = self.pool().begin().await?;
+        for (name, step, value) in points {
+            sqlx::query(
+                "INSERT INTO metrics (run_id, name, step, value, wall_ms) VALUES (?, ?, ?, ?, ?) \
+                 ON CONFLICT (run_id, name, step) DO UPDATE SET value = excluded.value, wall_ms = excluded.wall_ms",
+            )
+            .bind(run_id)
+            .bind(name)
+            .bind(step)
+            .bind(value)
+            .bind(wall)
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+
+    /// Metric history of a run, by name and step, optionally one name and only steps after `since_step`.
+    pub async fn metric_history(
+        &self,
+        run_id: &str,
+        name: Option<&str>,
+        since_step: Option<i64>,
+        limit: i64,
+    ) -> Result<Vec<MetricPoint>, StoreError> {
+        Ok(sqlx::query_as(
+            "SELECT name, step, value, wall_ms FROM metrics WHERE run_id = ?1 AND (?2 IS NULL OR name = ?2) \
+             AND (?3 IS NULL OR step > ?3) ORDER BY step, name LIMIT ?4",
+        )
+        .bind(run_id)
+        .bind(name)
+        .bind(since_step)
+        .bind(limit)
+        .fetch_all(self.pool())
+        .await?)
+    }
+
+    pub async fn finish_run(
+        &self,
+        id: &str,
+        state: &str,
+        test_metrics: Option<&Value>,
+        train_seconds: Option<f64>,
+    ) -> Result<(), StoreError> {
+        sqlx::query("UPDATE runs SET state = ?, test_metrics = ?, train_seconds = ?, finished_at = ? WHERE id = ?")
+            .bind(state)
+            .bind(test_metrics.map(|m| m.to_string()))
+            .bind(train_seconds)
+            .bind(now_rfc3339())
+            .bind(id)
+            .execute(self.pool())
+            .await?;
+        Ok(())
+    }
+}

@@ -1,0 +1,211 @@
+//! The durable queue in SQLite: claim order, leases, fencing, cancellation, crash reaping, idempotency,
+//! and metric steps that are never duplicated.
+use seakeep::store::jobs::{CancelOutcome, Enqueued, Lease};
+use seakeep::store::runs::NewRun;
+use seakeep::store::Store;
+use serde_json::json;
+
+async fn store() -> (Store, tempfile::TempDir) {
+    let dir = tempfile::tempdir().unwrap();
+    (Store::open(dir.path()).await.unwrap(), dir)
+}
+
+fn created(e: Enqueued) -> seakeep::store::jobs::JobRow {
+    match e {
+        Enqueued::Created(j) => j,
+        other => panic!("expected a new job, got {other:?}"),
+    }
+}
+
+#[tokio::test]
+async fn jobs_are_claimed_oldest_first_and_once() {
+    let (s, _d) = store().await;
+    let a = created(
+        s.enqueue_job("train", &json!({"n": 1}), None, 3, None)
+            .await
+            .unwrap(),
+    );
+    let b = created(
+        s.enqueue_job("train", &json!({"n": 2}), None, 3, None)
+            .await
+            .unwrap(),
+    );
+    let first = s.claim_job("w1", 30_000).await.unwrap().unwrap();
+    assert_eq!(first.id, a.id);
+    assert_eq!(first.state, "running");
+    assert_eq!(first.attempts, 1);
+    let second = s.claim_job("w2", 30_000).await.unwrap().unwrap();
+    assert_eq!(second.id, b.id);
+    assert!(s.claim_job("w3", 30_000).await.unwrap().is_none());
+}
+
+#[tokio::test]
+async fn a_worker_that_lost_its_lease_cannot_write() {
+    let (s, _d) = store().await;
+    let job = created(
+        s.enqueue_job("train", &json!({}), None, 3, None)
+            .await
+            .unwrap(),
+    );
+    s.claim_job("dead-worker", -1).await.unwrap().unwrap(); // lease already expired
+    let reaped = s.reap_expired_leases().await.unwrap();
+    assert_eq!(reaped.requeued, 1);
+    let again = s.claim_job("new-worker", 30_000).await.unwrap().unwrap();
+    assert_eq!(again.id, job.id);
+    assert_eq!(again.attempts, 2);
+    assert_eq!(
+        s.renew_lease(&job.id, "dead-worker", 30_000).await.unwrap(),
+        Lease::Lost
+    );
+    assert!(!s
+        .finish_job(&job.id, "dead-worker", "succeeded", None, None)
+        .await
+        .unwrap());
+    assert!(!s
+        .report_progress(&job.id, "dead-worker", 0.5, "x", None)
+        .await
+        .unwrap());
+    assert!(s
+        .finish_job(
+            &job.id,
+            "new-worker",
+            "succeeded",
+            Some(&json!({"ok": 1})),
+            None
+        )
+        .await
+        .unwrap());
+    let done = s.job(&job.id).await.unwrap().unwrap();
+    assert_eq!(done.state, "succeeded");
+    assert_eq!(done.progress, 1.0);
+}
+
+#[tokio::test]
+async fn out_of_attempts_jobs_fail_with_a_reason() {
+    let (s, _d) = store().await;
+    let job = created(
+        s.enqueue_job("train", &json!({}), None, 2, None)
+            .await
+            .unwrap(),
+    );
+    for expected_requeued in [1, 0] {
+        s.claim_job("w", -1).await.unwrap().unwrap();
+        let reaped = s.reap_expired_leases().await.unwrap();
+        assert_eq!(reaped.requeued, expected_requeued);
+    }
+    let failed = s.job(&job.id).await.unwrap().unwrap();
+    assert_eq!(failed.state, "failed");
+    assert!(failed.error.unwrap().contains("stopped responding 2 times"));
+}
+
+#[tokio::test]
+async fn cancelling_queued_running_and_finished_jobs() {
+    let (s, _d) = store().await;
+    let queued = created(
+        s.enqueue_job("train", &json!({"a": 1}), None, 3, None)
+            .await
+            .unwrap(),
+    );
+    let running = created(
+        s.enqueue_job("train", &json!({"a": 2}), None, 3, None)
+            .await
+            .unwrap(),
+    );
+    // Claim order is oldest first: cancel the first before claiming so the second is claimed.
+    assert!(
+        matches!(s.cancel_job(&queued.id).await.unwrap(), CancelOutcome::Cancelled(j) if j.state == "cancelled")
+    );
+    let claimed = s.claim_job("w", 30_000).await.unwrap().unwrap();
+    assert_eq!(claimed.id, running.id);
+    assert!(
+        matches!(s.cancel_job(&running.id).await.unwrap(), CancelOutcome::Requested(j) if j.cancel_requested)
+    );
+    assert_eq!(
+        s.renew_lease(&running.id, "w", 30_000).await.unwrap(),
+        Lease::Held {
+            cancel_requested: true
+        }
+    );
+    assert!(s
+        .finish_job(&running.id, "w", "cancelled", None, None)
+        .await
+        .unwrap());
+    assert!(matches!(
+        s.cancel_job(&running.id).await.unwrap(),
+        CancelOutcome::AlreadyFinished(_)
+    ));
+    assert!(matches!(
+        s.cancel_job("no-such-job").await.unwrap(),
+        CancelOutcome::NotFound
+    ));
+    let kinds: Vec<String> = s
+        .job_events(&running.id, 0, 100)
+        .await
+        .unwrap()
+        .into_iter()
+        .map(|e| format!("{}:{}", e.kind, e.data))
+        .collect();
+    assert_eq!(kinds.len(), 4, "{kinds:?}");
+    assert!(kinds[3].contains("cancelled"), "{kinds:?}");
+}
+
+#[tokio::test]
+async fn idempotency_key_returns_the_first_job() {
+    let (s, _d) = store().await;
+    let first = created(
+        s.enqueue_job("train", &json!({"x": 1}), Some("k1"), 3, None)
+            .await
+            .unwrap(),
+    );
+    match s
+        .enqueue_job("train", &json!({"x": 1}), Some("k1"), 3, None)
+        .await
+        .unwrap()
+    {
+        Enqueued::Existing(j) => assert_eq!(j.id, first.id),
+        other => panic!("{other:?}"),
+    }
+    assert!(matches!(
+        s.enqueue_job("train", &json!({"x": 2}), Some("k1"), 3, None)
+            .await
+            .unwrap(),
+        Enqueued::KeyReused(_)
+    ));
+    assert_eq!(s.jobs(None, 10, None).await.unwrap().len(), 1);
+}
+
+#[tokio::test]
+async fn metric_steps_are_replaced_not_duplicated() {
+    let (s, _d) = store().await;
+    let job = created(
+        s.enqueue_job("train", &json!({}), None, 3, None)
+            .await
+            .unwrap(),
+    );
+    let new = NewRun {
+        job_id: &job.id,
+        trial: 0,
+        kind: "fno",
+        response: "heave",
+        dataset_id: "d",
+        params: &json!({}),
+    };
+    let run = s.open_run(&new).await.unwrap();
+    s.log_metrics(&run.id, &[("train_loss", 1, 0.5), ("train_loss", 2, 0.4)])
+        .await
+        .unwrap();
+    // A resumed attempt gets the same run and writes step 2 again.
+    let resumed = s.open_run(&new).await.unwrap();
+    assert_eq!(resumed.id, run.id);
+    s.log_metrics(&run.id, &[("train_loss", 2, 0.35), ("train_loss", 3, 0.3)])
+        .await
+        .unwrap();
+    let history = s
+        .metric_history(&run.id, Some("train_loss"), None, 100)
+        .await
+        .unwrap();
+    let steps: Vec<(i64, f64)> = history.iter().map(|p| (p.step, p.value)).collect();
+    assert_eq!(steps, vec![(1, 0.5), (2, 0.35), (3, 0.3)]);
+    let since = s.metric_history(&run.id, None, Some(2), 100).await.unwrap();
+    assert_eq!(since.len(), 1);
+}
