@@ -2,9 +2,14 @@
 //! `router() -> Router<AppState>`; they are merged here with the middleware every route shares
 //! (request ids, tracing, body limit, JSON error bodies). Handlers parse, call one core function, map.
 
+pub mod datasets;
 pub mod error;
 pub mod extract;
 pub mod health;
+pub mod jobs;
+pub mod models;
+pub mod pagination;
+pub mod runs;
 pub mod state;
 
 use std::future::Future;
@@ -23,6 +28,7 @@ use tower_http::request_id::{MakeRequestUuid, PropagateRequestIdLayer, SetReques
 use tower_http::trace::TraceLayer;
 
 use crate::config::ServeConfig;
+use crate::jobs::Workers;
 use crate::store::Store;
 use error::{error_body, ApiError};
 pub use state::AppState;
@@ -34,6 +40,10 @@ pub fn router(state: AppState) -> Router {
     let body_limit = state.config.max_json_bytes;
     Router::new()
         .merge(health::router())
+        .merge(datasets::router())
+        .merge(jobs::router())
+        .merge(runs::router())
+        .merge(models::router())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(body_limit))
@@ -91,27 +101,77 @@ async fn json_error_bodies(request: Request, next: Next) -> Response {
     rewritten
 }
 
-/// A built server: store opened and migrated, listener bound, not yet serving.
+/// A built server: data directory locked, store opened and migrated, orphaned jobs requeued, workers
+/// started, listener bound, not yet serving.
 pub struct Application {
     listener: TcpListener,
     state: AppState,
+    workers: Workers,
+    _lock: std::fs::File,
+}
+
+/// One server per data directory: SQLite's single writer and the start-up requeue of orphaned jobs
+/// both rely on it. The lock dies with the process, so a killed server never leaves it stale.
+fn lock_data_dir(dir: &std::path::Path) -> anyhow::Result<std::fs::File> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let path = dir.join("seakeep.lock");
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => anyhow::bail!(
+            "another seakeep server is using the data directory {} (lock {} is held)",
+            dir.display(),
+            path.display()
+        ),
+        Err(std::fs::TryLockError::Error(e)) => {
+            Err(e).with_context(|| format!("locking {}", path.display()))
+        }
+    }
 }
 
 impl Application {
     /// Opens the store under `config.data_dir`, records this start, and prepares to serve on `listener`
     /// (tests pass a listener bound to port 0).
     pub async fn build(config: ServeConfig, listener: TcpListener) -> anyhow::Result<Application> {
+        let lock = lock_data_dir(&config.data_dir)?;
         let store = Store::open(&config.data_dir)
             .await
             .with_context(|| format!("opening the store in {}", config.data_dir.display()))?;
         store.record_start().await?;
-        tch::set_num_threads(config.torch_threads() as i32);
+        let reaped = store.reap_leases_expiring_before(i64::MAX).await?;
+        if reaped != Default::default() {
+            tracing::warn!(
+                requeued = reaped.requeued,
+                failed = reaped.failed,
+                "jobs of a previous server run recovered"
+            );
+        }
+        let threads = config.torch_threads();
+        tch::set_num_threads(threads as i32);
+        let workers = Workers::start(
+            config.workers,
+            threads,
+            store.clone(),
+            tokio::runtime::Handle::current(),
+            Arc::new(crate::jobs::execute),
+        );
         let state = AppState {
             store,
             config: Arc::new(config),
             started: Instant::now(),
+            workers: workers.waker(),
         };
-        Ok(Application { listener, state })
+        Ok(Application {
+            listener,
+            state,
+            workers,
+            _lock: lock,
+        })
     }
 
     pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
@@ -147,7 +207,11 @@ impl Application {
                 Ok(())
             }
         };
+        // Worker threads block on the store through the runtime: join them off the runtime's threads.
+        let workers = self.workers;
+        let _ = tokio::task::spawn_blocking(move || workers.shutdown()).await;
         store.close().await;
+        drop(self._lock);
         served
     }
 }

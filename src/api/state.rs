@@ -4,6 +4,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::config::ServeConfig;
+use crate::jobs::WorkerWaker;
 use crate::store::Store;
 
 #[derive(Clone)]
@@ -11,4 +12,6 @@ pub struct AppState {
     pub store: Store,
     pub config: Arc<ServeConfig>,
     pub started: Instant,
+    /// Wakes idle workers after a job is enqueued.
+    pub workers: WorkerWaker,
 }

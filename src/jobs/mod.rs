@@ -1,2 +1,14 @@
-//! Jobs: the durable queue in the store, the worker pool that runs generation and training off the async
-//! runtime, leases, cancellation and progress. Orchestrates `sea`, `dataset`, `operators` and `store`.
+//! Jobs: the worker pool that runs dataset generation and training off the async runtime, with leases
+//! renewed by a heartbeat, cancellation between batches and progress written as it happens. Orchestrates
+//! `sea`, `dataset`, `operators` and `store`; the queue itself is `store::jobs`.
+
+pub mod worker;
+
+pub use worker::{JobContext, JobOutcome, StopReason, WorkerWaker, Workers};
+
+/// Runs a claimed job according to its kind.
+pub fn execute(ctx: &JobContext) -> JobOutcome {
+    match ctx.job.kind.as_str() {
+        other => JobOutcome::Failed(format!("this server cannot run jobs of kind '{other}'")),
+    }
+}

@@ -306,6 +306,32 @@ impl Store {
         Ok(true)
     }
 
+    /// Gives a running job back to the queue (graceful shutdown): the attempt is not counted.
+    pub async fn release_job(&self, id: &str, owner: &str) -> Result<bool, StoreError> {
+        let mut tx = self.pool().begin().await?;
+        let updated = sqlx::query(
+            "UPDATE jobs SET state = 'queued', lease_owner = NULL, lease_expires_ms = NULL, \
+             attempts = MAX(attempts - 1, 0), updated_at = ? WHERE id = ? AND lease_owner = ? AND state = 'running'",
+        )
+        .bind(now_rfc3339())
+        .bind(id)
+        .bind(owner)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        if updated == 1 {
+            append_event(
+                &mut tx,
+                id,
+                "state",
+                &serde_json::json!({"state": QUEUED, "reason": "server shutdown"}),
+            )
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(updated == 1)
+    }
+
     /// Cancels a queued job at once, or asks a running one to stop.
     pub async fn cancel_job(&self, id: &str) -> Result<CancelOutcome, StoreError> {
         let mut tx = self.pool().begin().await?;

@@ -1,0 +1,209 @@
+//! Jobs over HTTP: list, get, cancel, and the server-sent event stream of a job's changes.
+
+use std::convert::Infallible;
+use std::time::Duration;
+
+use axum::extract::{Path, Query, State};
+use axum::http::HeaderMap;
+use axum::response::sse::{Event, KeepAlive, Sse};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use futures_util::stream::{self, Stream};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+
+use super::error::ApiError;
+use super::pagination::{Page, PageQuery};
+use super::state::AppState;
+use crate::store::jobs::{is_terminal, CancelOutcome, JobRow};
+
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/v1/jobs", get(list_jobs))
+        .route("/v1/jobs/{id}", get(get_job))
+        .route("/v1/jobs/{id}/cancel", post(cancel_job))
+        .route("/v1/jobs/{id}/events", get(job_events))
+}
+
+#[derive(Debug, Serialize)]
+pub struct JobView {
+    pub id: String,
+    pub kind: String,
+    pub state: String,
+    pub progress: f64,
+    pub message: Option<String>,
+    pub error: Option<String>,
+    pub attempts: i64,
+    pub max_attempts: i64,
+    pub cancel_requested: bool,
+    pub dataset_id: Option<String>,
+    pub request: Value,
+    pub result: Option<Value>,
+    pub created_at: String,
+    pub started_at: Option<String>,
+    pub finished_at: Option<String>,
+    pub updated_at: String,
+}
+
+fn parse_json(text: &str) -> Value {
+    serde_json::from_str(text).unwrap_or(Value::Null)
+}
+
+impl From<JobRow> for JobView {
+    fn from(j: JobRow) -> Self {
+        JobView {
+            request: parse_json(&j.request),
+            result: j.result.as_deref().map(parse_json),
+            id: j.id,
+            kind: j.kind,
+            state: j.state,
+            progress: j.progress,
+            message: j.message,
+            error: j.error,
+            attempts: j.attempts,
+            max_attempts: j.max_attempts,
+            cancel_requested: j.cancel_requested,
+            dataset_id: j.dataset_id,
+            created_at: j.created_at,
+            started_at: j.started_at,
+            finished_at: j.finished_at,
+            updated_at: j.updated_at,
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+struct JobListQuery {
+    state: Option<String>,
+    #[serde(flatten)]
+    page: PageQuery,
+}
+
+const STATES: [&str; 5] = ["queued", "running", "succeeded", "failed", "cancelled"];
+
+async fn list_jobs(
+    State(state): State<AppState>,
+    Query(q): Query<JobListQuery>,
+) -> Result<Json<Page<JobView>>, ApiError> {
+    if let Some(s) = &q.state {
+        if !STATES.contains(&s.as_str()) {
+            return Err(ApiError::BadRequest(format!(
+                "state must be one of {STATES:?}, got '{s}'"
+            )));
+        }
+    }
+    let limit = q.page.limit()?;
+    let rows = state
+        .store
+        .jobs(q.state.as_deref(), limit, q.page.before.as_deref())
+        .await?;
+    let items = rows.into_iter().map(JobView::from).collect();
+    Ok(Json(Page::new(items, limit, |j: &JobView| j.id.clone())))
+}
+
+pub(super) async fn find_job(state: &AppState, id: &str) -> Result<JobRow, ApiError> {
+    state
+        .store
+        .job(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no job with id '{id}'")))
+}
+
+async fn get_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let job = find_job(&state, &id).await?;
+    let runs: Vec<Value> = state
+        .store
+        .runs_of_job(&id)
+        .await?
+        .into_iter()
+        .map(super::runs::run_view)
+        .collect();
+    let mut view =
+        serde_json::to_value(JobView::from(job)).map_err(|e| ApiError::Internal(e.into()))?;
+    view["runs"] = Value::from(runs);
+    Ok(Json(view))
+}
+
+async fn cancel_job(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<JobView>, ApiError> {
+    match state.store.cancel_job(&id).await? {
+        CancelOutcome::Cancelled(job) | CancelOutcome::Requested(job) => Ok(Json(job.into())),
+        CancelOutcome::AlreadyFinished(job) => Err(ApiError::Conflict(format!(
+            "job {id} has already finished (state '{}'); only queued or running jobs can be cancelled",
+            job.state
+        ))),
+        CancelOutcome::NotFound => Err(ApiError::NotFound(format!("no job with id '{id}'"))),
+    }
+}
+
+const EVENT_POLL: Duration = Duration::from_millis(250);
+
+/// Replays the job's events from the start (or after `Last-Event-ID`) and follows new ones until the
+/// job reaches a terminal state.
+async fn job_events(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    headers: HeaderMap,
+) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
+    find_job(&state, &id).await?;
+    let after = headers
+        .get("last-event-id")
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| v.parse::<i64>().ok())
+        .unwrap_or(0);
+    struct Cursor {
+        state: AppState,
+        id: String,
+        after: i64,
+        buffered: std::collections::VecDeque<Event>,
+        done: bool,
+    }
+    let cursor = Cursor {
+        state,
+        id,
+        after,
+        buffered: Default::default(),
+        done: false,
+    };
+    let events = stream::unfold(cursor, |mut c| async move {
+        loop {
+            if let Some(e) = c.buffered.pop_front() {
+                return Some((Ok(e), c));
+            }
+            if c.done {
+                return None;
+            }
+            match c.state.store.job_events(&c.id, c.after, 200).await {
+                Ok(rows) if !rows.is_empty() => {
+                    for row in rows {
+                        c.after = row.seq;
+                        let terminal = row.kind == "state"
+                            && parse_json(&row.data)["state"]
+                                .as_str()
+                                .is_some_and(is_terminal);
+                        c.buffered.push_back(
+                            Event::default()
+                                .id(row.seq.to_string())
+                                .event(row.kind)
+                                .data(row.data),
+                        );
+                        if terminal {
+                            c.done = true;
+                        }
+                    }
+                }
+                Ok(_) => tokio::time::sleep(EVENT_POLL).await,
+                Err(e) => {
+                    tracing::warn!(job = %c.id, "event stream read failed: {e}");
+                    return None;
+                }
+            }
+        }
+    });
+    Ok(Sse::new(events).keep_alive(KeepAlive::default()))
+}

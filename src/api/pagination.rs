@@ -1,0 +1,45 @@
+//! Cursor pagination shared by the list endpoints: `?limit=` (1..=500, default 50) and `?before=<id>`;
+//! ids are UUID v7, so "before" is "older than". The response carries `next_cursor` until the end.
+
+use serde::{Deserialize, Serialize};
+
+use super::error::ApiError;
+
+pub const DEFAULT_LIMIT: i64 = 50;
+pub const MAX_LIMIT: i64 = 500;
+
+#[derive(Debug, Deserialize)]
+pub struct PageQuery {
+    pub limit: Option<i64>,
+    pub before: Option<String>,
+}
+
+impl PageQuery {
+    pub fn limit(&self) -> Result<i64, ApiError> {
+        match self.limit {
+            None => Ok(DEFAULT_LIMIT),
+            Some(l) if (1..=MAX_LIMIT).contains(&l) => Ok(l),
+            Some(l) => Err(ApiError::BadRequest(format!(
+                "limit must be between 1 and {MAX_LIMIT}, got {l}"
+            ))),
+        }
+    }
+}
+
+#[derive(Debug, Serialize)]
+pub struct Page<T> {
+    pub items: Vec<T>,
+    pub next_cursor: Option<String>,
+}
+
+impl<T> Page<T> {
+    /// `items` were fetched with `limit`; a full page may have more behind it.
+    pub fn new(items: Vec<T>, limit: i64, id_of: impl Fn(&T) -> String) -> Page<T> {
+        let next_cursor = if items.len() as i64 == limit {
+            items.last().map(id_of)
+        } else {
+            None
+        };
+        Page { items, next_cursor }
+    }
+}

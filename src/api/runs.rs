@@ -1,0 +1,95 @@
+//! Runs and their metric history: `GET /v1/runs/{id}` and `GET /v1/runs/{id}/metrics?name=&since_step=`,
+//! cheap enough for a dashboard to poll with `since_step` set to the last step it has.
+
+use axum::extract::{Path, Query, State};
+use axum::routing::get;
+use axum::{Json, Router};
+use serde::Deserialize;
+use serde_json::{json, Value};
+
+use super::error::ApiError;
+use super::state::AppState;
+use crate::store::runs::RunRow;
+
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/v1/runs/{id}", get(get_run))
+        .route("/v1/runs/{id}/metrics", get(run_metrics))
+}
+
+pub fn run_view(r: RunRow) -> Value {
+    json!({
+        "id": r.id,
+        "job_id": r.job_id,
+        "trial": r.trial,
+        "kind": r.kind,
+        "response": r.response,
+        "dataset_id": r.dataset_id,
+        "state": r.state,
+        "params": serde_json::from_str::<Value>(&r.params).unwrap_or(Value::Null),
+        "code_version": r.code_version,
+        "test_metrics": r.test_metrics.as_deref().and_then(|m| serde_json::from_str::<Value>(m).ok()),
+        "train_seconds": r.train_seconds,
+        "started_at": r.started_at,
+        "finished_at": r.finished_at,
+    })
+}
+
+async fn find_run(state: &AppState, id: &str) -> Result<RunRow, ApiError> {
+    state
+        .store
+        .run(id)
+        .await?
+        .ok_or_else(|| ApiError::NotFound(format!("no run with id '{id}'")))
+}
+
+async fn get_run(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+) -> Result<Json<Value>, ApiError> {
+    let run = find_run(&state, &id).await?;
+    let models: Vec<String> = state
+        .store
+        .models_of_run(&id)
+        .await?
+        .into_iter()
+        .map(|m| m.id)
+        .collect();
+    let mut view = run_view(run);
+    view["model_ids"] = json!(models);
+    Ok(Json(view))
+}
+
+#[derive(Debug, Deserialize)]
+struct MetricsQuery {
+    name: Option<String>,
+    since_step: Option<i64>,
+    limit: Option<i64>,
+}
+
+const MAX_POINTS: i64 = 100_000;
+
+async fn run_metrics(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<MetricsQuery>,
+) -> Result<Json<Value>, ApiError> {
+    find_run(&state, &id).await?;
+    let limit = match q.limit {
+        None => MAX_POINTS,
+        Some(l) if (1..=MAX_POINTS).contains(&l) => l,
+        Some(l) => {
+            return Err(ApiError::BadRequest(format!(
+                "limit must be between 1 and {MAX_POINTS}, got {l}"
+            )))
+        }
+    };
+    let points = state
+        .store
+        .metric_history(&id, q.name.as_deref(), q.since_step, limit)
+        .await?;
+    let last_step = points.iter().map(|p| p.step).max();
+    Ok(Json(
+        json!({"run_id": id, "metrics": points, "last_step": last_step}),
+    ))
+}
