@@ -34,6 +34,11 @@ pub struct ServeConfig {
     #[arg(long, env = "SEAKEEP_MAX_JSON_BYTES", default_value_t = 16 * 1024 * 1024)]
     pub max_json_bytes: usize,
 
+    /// Largest dataset upload in bytes. 2 GiB holds the paper's biggest case (21,600 records of 1,000
+    /// points, five float32 arrays, about 0.45 GB) several times over.
+    #[arg(long, env = "SEAKEEP_MAX_UPLOAD_BYTES", default_value_t = 2 * 1024 * 1024 * 1024)]
+    pub max_upload_bytes: u64,
+
     /// Seconds given to in-flight requests after SIGINT/SIGTERM before the server exits anyway.
     #[arg(long, env = "SEAKEEP_SHUTDOWN_GRACE_S", default_value_t = 10)]
     pub shutdown_grace_s: u64,
@@ -49,6 +54,7 @@ impl ServeConfig {
             threads: Some(1),
             api_token: None,
             max_json_bytes: 16 * 1024 * 1024,
+            max_upload_bytes: 2 * 1024 * 1024 * 1024,
             shutdown_grace_s: 10,
         }
     }

@@ -2,20 +2,25 @@
 
 use axum::body::Body;
 use axum::extract::{Path, Query, State};
-use axum::http::header;
+use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::IntoResponse;
 use axum::routing::get;
 use axum::{Json, Router};
+use futures_util::StreamExt;
+use serde::Deserialize;
 use serde_json::{json, Value};
+use tokio::io::AsyncWriteExt;
 
 use super::error::ApiError;
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
+use crate::dataset::{Format, Response};
+use crate::jobs::ingest;
 use crate::store::datasets::DatasetRow;
 
 pub fn router() -> Router<AppState> {
     Router::new()
-        .route("/v1/datasets", get(list_datasets))
+        .route("/v1/datasets", get(list_datasets).post(upload_dataset))
         .route("/v1/datasets/{id}", get(get_dataset).delete(delete_dataset))
         .route("/v1/datasets/{id}/download", get(download_dataset))
 }
@@ -115,4 +120,115 @@ async fn delete_dataset(
         }
     }
     Ok(Json(json!({"deleted": id})))
+}
+
+#[derive(Debug, Deserialize)]
+struct UploadQuery {
+    name: Option<String>,
+    /// npz, csv, json or mat; detected from the bytes when absent.
+    format: Option<String>,
+    /// For the paper's .mat layout, which response its `u_*` arrays hold.
+    response: Option<String>,
+}
+
+pub const MAX_NAME_CHARS: usize = 200;
+
+/// A user-given name: printable, bounded. Names are labels only, never paths.
+pub fn check_name(name: &str) -> Result<String, ApiError> {
+    let name = name.trim();
+    if name.is_empty() || name.chars().count() > MAX_NAME_CHARS {
+        return Err(ApiError::BadRequest(format!(
+            "name must be 1 to {MAX_NAME_CHARS} characters"
+        )));
+    }
+    if name.chars().any(char::is_control) {
+        return Err(ApiError::BadRequest(
+            "name must not contain control characters".into(),
+        ));
+    }
+    Ok(name.to_string())
+}
+
+/// `POST /v1/datasets`: the file is the raw request body (`curl --data-binary @file.npz`), streamed to
+/// a temporary file, decoded, validated, stored as NPZ and recorded. Nothing is left behind on error.
+async fn upload_dataset(
+    State(state): State<AppState>,
+    Query(q): Query<UploadQuery>,
+    headers: HeaderMap,
+    body: Body,
+) -> Result<(StatusCode, Json<Value>), ApiError> {
+    if let Some(ct) = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+    {
+        if ct.starts_with("multipart/") || ct.starts_with("application/x-www-form-urlencoded") {
+            return Err(ApiError::UnsupportedMediaType(
+                "send the dataset file as the raw request body (curl --data-binary @file.npz), not as a form".into(),
+            ));
+        }
+    }
+    let format = match q.format.as_deref() {
+        None => None,
+        Some(f) => Some(Format::from_extension(f).ok_or_else(|| {
+            ApiError::BadRequest(format!(
+                "format must be one of npz, csv, json, mat; got '{f}'"
+            ))
+        })?),
+    };
+    let mat_response = match q.response.as_deref() {
+        None => None,
+        Some(r) => Some(Response::parse(r).ok_or_else(|| {
+            ApiError::BadRequest(format!(
+                "response must be one of surge, heave, pitch, tension; got '{r}'"
+            ))
+        })?),
+    };
+    let id = uuid::Uuid::now_v7().to_string();
+    let name = check_name(q.name.as_deref().unwrap_or(&format!("upload-{}", &id[..8])))?;
+    let data_dir = state.store.data_dir().to_path_buf();
+    let max = state.config.max_upload_bytes;
+    let tmp = ingest::tmp_upload_path(&data_dir);
+    let result = async {
+        stream_to_file(body, &tmp, max).await?;
+        let (tmp2, dir2, id2) = (tmp.clone(), data_dir.clone(), id.clone());
+        let (format, written) = tokio::task::spawn_blocking(move || {
+            let (ds, format) = ingest::decode_upload(&tmp2, format, mat_response, max)?;
+            let written = ingest::write_canonical(&dir2, &id2, &ds, format)?;
+            Ok::<_, ingest::IngestError>((format, written))
+        })
+        .await
+        .map_err(|e| ApiError::Internal(e.into()))??;
+        Ok::<_, ApiError>(ingest::record_upload(&state.store, &id, &name, format, written).await?)
+    }
+    .await;
+    let _ = tokio::fs::remove_file(&tmp).await;
+    let row = result?;
+    Ok((StatusCode::CREATED, Json(dataset_view(&row))))
+}
+
+async fn stream_to_file(body: Body, path: &std::path::Path, max: u64) -> Result<u64, ApiError> {
+    let io = |e: std::io::Error| {
+        ApiError::Internal(anyhow::anyhow!("writing upload {}: {e}", path.display()))
+    };
+    let mut file = tokio::fs::File::create(path).await.map_err(io)?;
+    let mut stream = body.into_data_stream();
+    let mut total = 0u64;
+    while let Some(chunk) = stream.next().await {
+        let chunk = chunk
+            .map_err(|e| ApiError::BadRequest(format!("reading the request body failed: {e}")))?;
+        total += chunk.len() as u64;
+        if total > max {
+            return Err(ApiError::PayloadTooLarge(format!(
+                "dataset upload is larger than the limit of {max} bytes (--max-upload-bytes)"
+            )));
+        }
+        file.write_all(&chunk).await.map_err(io)?;
+    }
+    if total == 0 {
+        return Err(ApiError::BadRequest(
+            "the request body is empty: send the dataset file as the body".into(),
+        ));
+    }
+    file.flush().await.map_err(io)?;
+    Ok(total)
 }

@@ -111,3 +111,26 @@ impl From<crate::store::StoreError> for ApiError {
         ApiError::Internal(err.into())
     }
 }
+
+impl From<crate::dataset::DatasetError> for ApiError {
+    fn from(err: crate::dataset::DatasetError) -> Self {
+        use crate::dataset::DatasetError as D;
+        match err {
+            D::Io { .. } => ApiError::Internal(err.into()),
+            D::TooLarge { .. } => ApiError::PayloadTooLarge(err.to_string()),
+            D::UnknownFormat(_) => ApiError::UnsupportedMediaType(err.to_string()),
+            other => ApiError::Unprocessable(other.to_string()),
+        }
+    }
+}
+
+impl From<crate::jobs::ingest::IngestError> for ApiError {
+    fn from(err: crate::jobs::ingest::IngestError) -> Self {
+        use crate::jobs::ingest::IngestError as I;
+        match err {
+            I::Dataset(d) => d.into(),
+            I::Store(s) => s.into(),
+            I::Io(m) => ApiError::Internal(anyhow::anyhow!(m)),
+        }
+    }
+}

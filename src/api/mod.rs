@@ -2,6 +2,7 @@
 //! `router() -> Router<AppState>`; they are merged here with the middleware every route shares
 //! (request ids, tracing, body limit, JSON error bodies). Handlers parse, call one core function, map.
 
+pub mod auth;
 pub mod datasets;
 pub mod error;
 pub mod extract;
@@ -11,6 +12,7 @@ pub mod models;
 pub mod pagination;
 pub mod runs;
 pub mod state;
+pub mod telemetry;
 
 use std::future::Future;
 use std::net::SocketAddr;
@@ -44,9 +46,15 @@ pub fn router(state: AppState) -> Router {
         .merge(jobs::router())
         .merge(runs::router())
         .merge(models::router())
+        .merge(telemetry::router())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
         .layer(DefaultBodyLimit::max(body_limit))
+        .layer(middleware::from_fn_with_state(
+            state.clone(),
+            auth::require_token,
+        ))
+        .route_layer(middleware::from_fn(telemetry::track))
         .layer(middleware::from_fn(json_error_bodies))
         .layer(PropagateRequestIdLayer::new(REQUEST_ID))
         .layer(TraceLayer::new_for_http())
@@ -138,11 +146,13 @@ impl Application {
     /// Opens the store under `config.data_dir`, records this start, and prepares to serve on `listener`
     /// (tests pass a listener bound to port 0).
     pub async fn build(config: ServeConfig, listener: TcpListener) -> anyhow::Result<Application> {
+        telemetry::handle();
         let lock = lock_data_dir(&config.data_dir)?;
         let store = Store::open(&config.data_dir)
             .await
             .with_context(|| format!("opening the store in {}", config.data_dir.display()))?;
         store.record_start().await?;
+        crate::jobs::ingest::clean_tmp(&config.data_dir);
         let reaped = store.reap_leases_expiring_before(i64::MAX).await?;
         if reaped != Default::default() {
             tracing::warn!(

@@ -2,6 +2,7 @@
 //! renewed by a heartbeat, cancellation between batches and progress written as it happens. Orchestrates
 //! `sea`, `dataset`, `operators` and `store`; the queue itself is `store::jobs`.
 
+pub mod ingest;
 pub mod worker;
 
 pub use worker::{JobContext, JobOutcome, StopReason, WorkerWaker, Workers};
