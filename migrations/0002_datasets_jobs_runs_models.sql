@@ -23,6 +23,7 @@ CREATE TABLE jobs (
     state             TEXT    NOT NULL CHECK (state IN ('queued', 'running', 'succeeded', 'failed', 'cancelled')),
     request           TEXT    NOT NULL,     -- JSON, validated at submission
     idempotency_key   TEXT    UNIQUE,
+    request_digest    TEXT,                 -- sha256 of the client's body, compared on a repeated key
     attempts          INTEGER NOT NULL DEFAULT 0,
     max_attempts      INTEGER NOT NULL DEFAULT 3,
     lease_owner       TEXT,

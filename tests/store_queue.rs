@@ -21,12 +21,12 @@ fn created(e: Enqueued) -> seakeep::store::jobs::JobRow {
 async fn jobs_are_claimed_oldest_first_and_once() {
     let (s, _d) = store().await;
     let a = created(
-        s.enqueue_job("train", &json!({"n": 1}), None, 3, None)
+        s.enqueue_job("train", &json!({"n": 1}), None, 3, None, None)
             .await
             .unwrap(),
     );
     let b = created(
-        s.enqueue_job("train", &json!({"n": 2}), None, 3, None)
+        s.enqueue_job("train", &json!({"n": 2}), None, 3, None, None)
             .await
             .unwrap(),
     );
@@ -43,7 +43,7 @@ async fn jobs_are_claimed_oldest_first_and_once() {
 async fn a_worker_that_lost_its_lease_cannot_write() {
     let (s, _d) = store().await;
     let job = created(
-        s.enqueue_job("train", &json!({}), None, 3, None)
+        s.enqueue_job("train", &json!({}), None, 3, None, None)
             .await
             .unwrap(),
     );
@@ -84,7 +84,7 @@ async fn a_worker_that_lost_its_lease_cannot_write() {
 async fn out_of_attempts_jobs_fail_with_a_reason() {
     let (s, _d) = store().await;
     let job = created(
-        s.enqueue_job("train", &json!({}), None, 2, None)
+        s.enqueue_job("train", &json!({}), None, 2, None, None)
             .await
             .unwrap(),
     );
@@ -102,12 +102,12 @@ async fn out_of_attempts_jobs_fail_with_a_reason() {
 async fn cancelling_queued_running_and_finished_jobs() {
     let (s, _d) = store().await;
     let queued = created(
-        s.enqueue_job("train", &json!({"a": 1}), None, 3, None)
+        s.enqueue_job("train", &json!({"a": 1}), None, 3, None, None)
             .await
             .unwrap(),
     );
     let running = created(
-        s.enqueue_job("train", &json!({"a": 2}), None, 3, None)
+        s.enqueue_job("train", &json!({"a": 2}), None, 3, None, None)
             .await
             .unwrap(),
     );
@@ -153,12 +153,26 @@ async fn cancelling_queued_running_and_finished_jobs() {
 async fn idempotency_key_returns_the_first_job() {
     let (s, _d) = store().await;
     let first = created(
-        s.enqueue_job("train", &json!({"x": 1}), Some("k1"), 3, None)
-            .await
-            .unwrap(),
+        s.enqueue_job(
+            "train",
+            &json!({"x": 1}),
+            Some(("k1", "digest-a")),
+            3,
+            None,
+            None,
+        )
+        .await
+        .unwrap(),
     );
     match s
-        .enqueue_job("train", &json!({"x": 1}), Some("k1"), 3, None)
+        .enqueue_job(
+            "train",
+            &json!({"x": 1}),
+            Some(("k1", "digest-a")),
+            3,
+            None,
+            None,
+        )
         .await
         .unwrap()
     {
@@ -166,9 +180,16 @@ async fn idempotency_key_returns_the_first_job() {
         other => panic!("{other:?}"),
     }
     assert!(matches!(
-        s.enqueue_job("train", &json!({"x": 2}), Some("k1"), 3, None)
-            .await
-            .unwrap(),
+        s.enqueue_job(
+            "train",
+            &json!({"x": 2}),
+            Some(("k1", "digest-b")),
+            3,
+            None,
+            None
+        )
+        .await
+        .unwrap(),
         Enqueued::KeyReused(_)
     ));
     assert_eq!(s.jobs(None, 10, None).await.unwrap().len(), 1);
@@ -178,7 +199,7 @@ async fn idempotency_key_returns_the_first_job() {
 async fn metric_steps_are_replaced_not_duplicated() {
     let (s, _d) = store().await;
     let job = created(
-        s.enqueue_job("train", &json!({}), None, 3, None)
+        s.enqueue_job("train", &json!({}), None, 3, None, None)
             .await
             .unwrap(),
     );

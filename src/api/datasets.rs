@@ -4,7 +4,7 @@ use axum::body::Body;
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::IntoResponse;
-use axum::routing::get;
+use axum::routing::{get, post};
 use axum::{Json, Router};
 use futures_util::StreamExt;
 use serde::Deserialize;
@@ -12,15 +12,21 @@ use serde_json::{json, Value};
 use tokio::io::AsyncWriteExt;
 
 use super::error::ApiError;
+use super::extract::ApiJson;
+use super::jobs::submit;
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
 use crate::dataset::{Format, Response};
+use crate::jobs::generate::GenerateJob;
 use crate::jobs::ingest;
+use crate::sea::SimulateRequest;
 use crate::store::datasets::DatasetRow;
+use crate::store::jobs::GeneratedDataset;
 
 pub fn router() -> Router<AppState> {
     Router::new()
         .route("/v1/datasets", get(list_datasets).post(upload_dataset))
+        .route("/v1/datasets/generate", post(generate_dataset))
         .route("/v1/datasets/{id}", get(get_dataset).delete(delete_dataset))
         .route("/v1/datasets/{id}/download", get(download_dataset))
 }
@@ -231,4 +237,60 @@ async fn stream_to_file(body: Body, path: &std::path::Path, max: u64) -> Result<
     }
     file.flush().await.map_err(io)?;
     Ok(total)
+}
+
+/// `POST /v1/datasets/generate`: the simulator's request (`sea_states` or `case`, `initial`, `seed`,
+/// `spectrum`, `split`) plus an optional `name`. Validated now; simulated by a worker. 202 with the job
+/// and the id of the dataset it will produce.
+async fn generate_dataset(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    ApiJson(mut body): ApiJson<Value>,
+) -> Result<(StatusCode, Json<Value>), ApiError> {
+    let client_body = body.clone();
+    let Some(object) = body.as_object_mut() else {
+        return Err(ApiError::Unprocessable(
+            "the body must be a JSON object".into(),
+        ));
+    };
+    let name = match object.remove("name") {
+        None => None,
+        Some(Value::String(s)) => Some(check_name(&s)?),
+        Some(other) => {
+            return Err(ApiError::Unprocessable(format!(
+                "name must be a string, got {other}"
+            )))
+        }
+    };
+    let simulation: SimulateRequest = serde_json::from_value(body)
+        .map_err(|e| ApiError::Unprocessable(format!("invalid simulation request: {e}")))?;
+    let records = crate::sea::planned_records(&simulation)
+        .map_err(|e| ApiError::Unprocessable(e.to_string()))?;
+    let dataset_id = uuid::Uuid::now_v7().to_string();
+    let name = name.unwrap_or_else(|| format!("generated-{}", &dataset_id[..8]));
+    let job = GenerateJob {
+        dataset_id: dataset_id.clone(),
+        name: name.clone(),
+        simulation,
+    };
+    let request = serde_json::to_value(&job).map_err(|e| ApiError::Internal(e.into()))?;
+    let generated = GeneratedDataset {
+        dataset_id: &dataset_id,
+        name: &name,
+    };
+    let (status, job) = submit(
+        &state,
+        "generate",
+        &request,
+        &client_body,
+        &headers,
+        Some(&dataset_id),
+        Some(&generated),
+    )
+    .await?;
+    let dataset_id = job.dataset_id.clone();
+    Ok((
+        status,
+        Json(json!({"job": job, "dataset_id": dataset_id, "records": records})),
+    ))
 }

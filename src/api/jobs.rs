@@ -4,7 +4,7 @@ use std::convert::Infallible;
 use std::time::Duration;
 
 use axum::extract::{Path, Query, State};
-use axum::http::HeaderMap;
+use axum::http::{HeaderMap, StatusCode};
 use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::routing::{get, post};
 use axum::{Json, Router};
@@ -15,7 +15,7 @@ use serde_json::Value;
 use super::error::ApiError;
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
-use crate::store::jobs::{is_terminal, CancelOutcome, JobRow};
+use crate::store::jobs::{is_terminal, CancelOutcome, Enqueued, GeneratedDataset, JobRow};
 
 pub fn router() -> Router<AppState> {
     Router::new()
@@ -206,4 +206,60 @@ async fn job_events(
         }
     });
     Ok(Sse::new(events).keep_alive(KeepAlive::default()))
+}
+
+/// Attempts a job gets before a crash loop marks it failed.
+pub const MAX_ATTEMPTS: i64 = 3;
+const MAX_KEY_CHARS: usize = 200;
+
+/// Enqueues a validated job, honouring an `Idempotency-Key` header: a repeat of the same request with
+/// the same key returns the first job (200), the same key with another request is a 409.
+pub async fn submit(
+    state: &AppState,
+    kind: &str,
+    request: &Value,
+    client_body: &Value,
+    headers: &HeaderMap,
+    dataset_id: Option<&str>,
+    generates: Option<&GeneratedDataset<'_>>,
+) -> Result<(StatusCode, JobView), ApiError> {
+    let key = match headers.get("idempotency-key") {
+        None => None,
+        Some(v) => {
+            let k = v.to_str().map_err(|_| {
+                ApiError::BadRequest("Idempotency-Key must be visible ASCII".into())
+            })?;
+            if k.is_empty() || k.len() > MAX_KEY_CHARS {
+                return Err(ApiError::BadRequest(format!(
+                    "Idempotency-Key must be 1 to {MAX_KEY_CHARS} characters"
+                )));
+            }
+            Some(k)
+        }
+    };
+    // serde_json's maps are ordered, so equal bodies serialise to equal text.
+    let digest = crate::dataset::summary::sha256_hex(client_body.to_string().as_bytes());
+    let idempotency = key.map(|k| (k, digest.as_str()));
+    match state
+        .store
+        .enqueue_job(
+            kind,
+            request,
+            idempotency,
+            MAX_ATTEMPTS,
+            dataset_id,
+            generates,
+        )
+        .await?
+    {
+        Enqueued::Created(job) => {
+            state.workers.wake();
+            Ok((StatusCode::ACCEPTED, job.into()))
+        }
+        Enqueued::Existing(job) => Ok((StatusCode::OK, job.into())),
+        Enqueued::KeyReused(job) => Err(ApiError::Conflict(format!(
+            "Idempotency-Key was already used for job {} with a different request",
+            job.id
+        ))),
+    }
 }

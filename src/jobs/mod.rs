@@ -2,6 +2,7 @@
 //! renewed by a heartbeat, cancellation between batches and progress written as it happens. Orchestrates
 //! `sea`, `dataset`, `operators` and `store`; the queue itself is `store::jobs`.
 
+pub mod generate;
 pub mod ingest;
 pub mod worker;
 
@@ -10,6 +11,7 @@ pub use worker::{JobContext, JobOutcome, StopReason, WorkerWaker, Workers};
 /// Runs a claimed job according to its kind.
 pub fn execute(ctx: &JobContext) -> JobOutcome {
     match ctx.job.kind.as_str() {
+        "generate" => generate::run(ctx),
         other => JobOutcome::Failed(format!("this server cannot run jobs of kind '{other}'")),
     }
 }

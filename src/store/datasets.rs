@@ -57,27 +57,6 @@ impl Store {
         .await?)
     }
 
-    /// A dataset the simulator will produce under job `job_id`.
-    pub async fn insert_generating_dataset(
-        &self,
-        id: &str,
-        name: &str,
-        recipe: &Value,
-        job_id: &str,
-    ) -> Result<DatasetRow, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "INSERT INTO datasets (id, name, source, status, recipe, job_id, created_at) \
-             VALUES (?, ?, 'generated', 'generating', ?, ?, ?) RETURNING {DATASET_COLUMNS}"
-        ))
-        .bind(id)
-        .bind(name)
-        .bind(recipe.to_string())
-        .bind(job_id)
-        .bind(now_rfc3339())
-        .fetch_one(self.pool())
-        .await?)
-    }
-
     pub async fn mark_dataset_ready(
         &self,
         id: &str,

@@ -42,6 +42,12 @@ pub struct JobRow {
     pub updated_at: String,
 }
 
+/// The dataset a generation job will produce, recorded with the job in one transaction.
+pub struct GeneratedDataset<'a> {
+    pub dataset_id: &'a str,
+    pub name: &'a str,
+}
+
 /// What a submission did: made a new job, or found the one with the same idempotency key.
 #[derive(Debug)]
 pub enum Enqueued {
@@ -93,28 +99,32 @@ const JOB_COLUMNS: &str = "id, kind, state, request, idempotency_key, attempts, 
     finished_at, updated_at";
 
 impl Store {
-    /// Adds a job in state `queued`. With an idempotency key, a repeated submission returns the first job.
+    /// Adds a job in state `queued`. With an idempotency key and the digest of the client's request, a
+    /// repeated submission returns the first job; the same key with another digest is reported.
     pub async fn enqueue_job(
         &self,
         kind: &str,
         request: &Value,
-        idempotency_key: Option<&str>,
+        idempotency: Option<(&str, &str)>,
         max_attempts: i64,
         dataset_id: Option<&str>,
+        generates: Option<&GeneratedDataset<'_>>,
     ) -> Result<Enqueued, StoreError> {
         let request_text = request.to_string();
         let mut tx = self.pool().begin().await?;
-        if let Some(key) = idempotency_key {
-            let existing: Option<JobRow> = sqlx::query_as(&format!(
-                "SELECT {JOB_COLUMNS} FROM jobs WHERE idempotency_key = ?"
-            ))
-            .bind(key)
-            .fetch_optional(&mut *tx)
-            .await?;
-            if let Some(job) = existing {
-                let same = serde_json::from_str::<Value>(&job.request).ok().as_ref()
-                    == Some(request)
-                    && job.kind == kind;
+        if let Some((key, digest)) = idempotency {
+            let existing: Option<(String, Option<String>)> =
+                sqlx::query_as("SELECT id, request_digest FROM jobs WHERE idempotency_key = ?")
+                    .bind(key)
+                    .fetch_optional(&mut *tx)
+                    .await?;
+            if let Some((id, stored_digest)) = existing {
+                let job: JobRow =
+                    sqlx::query_as(&format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = ?"))
+                        .bind(&id)
+                        .fetch_one(&mut *tx)
+                        .await?;
+                let same = stored_digest.as_deref() == Some(digest) && job.kind == kind;
                 return Ok(if same {
                     Enqueued::Existing(job)
                 } else {
@@ -125,13 +135,14 @@ impl Store {
         let id = uuid::Uuid::now_v7().to_string();
         let now = now_rfc3339();
         let job: JobRow = sqlx::query_as(&format!(
-            "INSERT INTO jobs (id, kind, state, request, idempotency_key, max_attempts, dataset_id, created_at, updated_at) \
-             VALUES (?, ?, 'queued', ?, ?, ?, ?, ?, ?) RETURNING {JOB_COLUMNS}"
+            "INSERT INTO jobs (id, kind, state, request, idempotency_key, request_digest, max_attempts, dataset_id, \
+             created_at, updated_at) VALUES (?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?) RETURNING {JOB_COLUMNS}"
         ))
         .bind(&id)
         .bind(kind)
         .bind(&request_text)
-        .bind(idempotency_key)
+        .bind(idempotency.map(|(k, _)| k))
+        .bind(idempotency.map(|(_, d)| d))
         .bind(max_attempts)
         .bind(dataset_id)
         .bind(&now)
@@ -139,6 +150,19 @@ impl Store {
         .fetch_one(&mut *tx)
         .await?;
         append_event(&mut tx, &id, "state", &serde_json::json!({"state": QUEUED})).await?;
+        if let Some(g) = generates {
+            sqlx::query(
+                "INSERT INTO datasets (id, name, source, status, recipe, job_id, created_at) \
+                 VALUES (?, ?, 'generated', 'generating', ?, ?, ?)",
+            )
+            .bind(g.dataset_id)
+            .bind(g.name)
+            .bind(request_text.as_str())
+            .bind(&id)
+            .bind(&now)
+            .execute(&mut *tx)
+            .await?;
+        }
         tx.commit().await?;
         Ok(Enqueued::Created(job))
     }

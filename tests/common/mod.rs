@@ -61,3 +61,57 @@ pub async fn expect_error(response: reqwest::Response, status: u16, code: &str) 
     assert!(!message.is_empty());
     message
 }
+
+/// Polls a job until it reaches a terminal state (or `timeout_s` passes) and returns it.
+pub async fn wait_for_job(app: &TestApp, id: &str, timeout_s: u64) -> serde_json::Value {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(timeout_s);
+    loop {
+        let job: serde_json::Value = app
+            .client
+            .get(app.url(&format!("/v1/jobs/{id}")))
+            .send()
+            .await
+            .expect("get job")
+            .json()
+            .await
+            .expect("job json");
+        let state = job["state"].as_str().unwrap_or_default().to_string();
+        if ["succeeded", "failed", "cancelled"].contains(&state.as_str()) {
+            return job;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "job {id} still {state} after {timeout_s} s: {job}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
+    }
+}
+
+/// Polls a job until `pred` holds for it.
+pub async fn wait_until(
+    app: &TestApp,
+    id: &str,
+    timeout_s: u64,
+    pred: impl Fn(&serde_json::Value) -> bool,
+) -> serde_json::Value {
+    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(timeout_s);
+    loop {
+        let job: serde_json::Value = app
+            .client
+            .get(app.url(&format!("/v1/jobs/{id}")))
+            .send()
+            .await
+            .expect("get job")
+            .json()
+            .await
+            .expect("job json");
+        if pred(&job) {
+            return job;
+        }
+        assert!(
+            std::time::Instant::now() < deadline,
+            "job {id} not as expected after {timeout_s} s: {job}"
+        );
+        tokio::time::sleep(std::time::Duration::from_millis(50)).await;
+    }
+}

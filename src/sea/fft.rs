@@ -1,0 +1,150 @@
+//! A minimal complex type and an iterative radix-2 FFT, enough to synthesise wave, excitation and
+//! drift signals on a uniform time grid (the only transform the simulator needs; no extra dependency).
+//! Sign: `inverse_unscaled` computes z_j = sum_k Z_k e^{+2 pi i j k / N}, matching e^{+i omega t}.
+use std::ops::{Add, Mul, Sub};
+
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Complex {
+    pub re: f64,
+    pub im: f64,
+}
+
+impl Complex {
+    pub const ZERO: Complex = Complex { re: 0.0, im: 0.0 };
+    pub fn new(re: f64, im: f64) -> Complex {
+        Complex { re, im }
+    }
+    pub fn from_polar(r: f64, phase: f64) -> Complex {
+        Complex::new(r * phase.cos(), r * phase.sin())
+    }
+    pub fn conj(self) -> Complex {
+        Complex::new(self.re, -self.im)
+    }
+    pub fn norm_sqr(self) -> f64 {
+        self.re * self.re + self.im * self.im
+    }
+    pub fn abs(self) -> f64 {
+        self.norm_sqr().sqrt()
+    }
+    pub fn arg(self) -> f64 {
+        self.im.atan2(self.re)
+    }
+    pub fn scale(self, s: f64) -> Complex {
+        Complex::new(self.re * s, self.im * s)
+    }
+    /// Multiplication by i.
+    pub fn times_i(self) -> Complex {
+        Complex::new(-self.im, self.re)
+    }
+}
+
+impl Add for Complex {
+    type Output = Complex;
+    fn add(self, o: Complex) -> Complex {
+        Complex::new(self.re + o.re, self.im + o.im)
+    }
+}
+impl Sub for Complex {
+    type Output = Complex;
+    fn sub(self, o: Complex) -> Complex {
+        Complex::new(self.re - o.re, self.im - o.im)
+    }
+}
+impl Mul for Complex {
+    type Output = Complex;
+    fn mul(self, o: Complex) -> Complex {
+        Complex::new(
+            self.re * o.re - self.im * o.im,
+            self.re * o.im + self.im * o.re,
+        )
+    }
+}
+
+/// Twiddles and bit-reversal of one power-of-two length, built once and shared between threads.
+#[derive(Debug, Clone)]
+pub struct FftPlan {
+    n: usize,
+    twiddles: Vec<Complex>,
+    bitrev: Vec<u32>,
+}
+
+impl FftPlan {
+    /// `n` must be a power of two (checked by the callers that pick the grid).
+    pub fn new(n: usize) -> FftPlan {
+        assert!(
+            n.is_power_of_two() && n >= 2,
+            "FFT length must be a power of two"
+        );
+        let bits = n.trailing_zeros();
+        let twiddles = (0..n / 2)
+            .map(|k| Complex::from_polar(1.0, 2.0 * std::f64::consts::PI * k as f64 / n as f64))
+            .collect();
+        let bitrev = (0..n as u32)
+            .map(|i| i.reverse_bits() >> (32 - bits))
+            .collect();
+        FftPlan {
+            n,
+            twiddles,
+            bitrev,
+        }
+    }
+
+    pub fn len(&self) -> usize {
+        self.n
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.n == 0
+    }
+
+    /// In place: data_j <- sum_k data_k exp(+2 pi i j k / n), no 1/n factor.
+    pub fn inverse_unscaled(&self, data: &mut [Complex]) {
+        let n = self.n;
+        assert_eq!(data.len(), n, "FFT buffer length does not match the plan");
+        for i in 0..n {
+            let j = self.bitrev[i] as usize;
+            if j > i {
+                data.swap(i, j);
+            }
+        }
+        let mut len = 2;
+        while len <= n {
+            let half = len / 2;
+            let stride = n / len;
+            for start in (0..n).step_by(len) {
+                for k in 0..half {
+                    let w = self.twiddles[k * stride];
+                    let a = data[start + k];
+                    let b = data[start + k + half] * w;
+                    data[start + k] = a + b;
+                    data[start + k + half] = a - b;
+                }
+            }
+            len *= 2;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn matches_direct_sum() {
+        let n = 16;
+        let plan = FftPlan::new(n);
+        let input: Vec<Complex> = (0..n)
+            .map(|k| Complex::new((k as f64 * 0.7).sin(), (k as f64 * 1.3).cos()))
+            .collect();
+        let mut data = input.clone();
+        plan.inverse_unscaled(&mut data);
+        for (j, got) in data.iter().enumerate() {
+            let mut want = Complex::ZERO;
+            for (k, x) in input.iter().enumerate() {
+                let ph = 2.0 * std::f64::consts::PI * (j * k) as f64 / n as f64;
+                want = want + *x * Complex::from_polar(1.0, ph);
+            }
+            assert!((want - *got).abs() < 1e-12);
+        }
+    }
+}

@@ -1,0 +1,352 @@
+//! One labelled record: sea state + seed in, eta(t), surge, heave, pitch and line #1 tension out,
+//! sampled every 0.2 s. Zero initial conditions: from rest at t = 0 for 200 s. Varying initial
+//! conditions (the paper's way): simulate 600 s from rest, keep 400-600 s with time re-zeroed, and
+//! report the state at 400 s as the 6 initial conditions. `Simulator` holds everything computed once
+//! per platform (kernel, mooring table, transfer functions on the wave grid, FFT plans).
+use super::drift::newman_drift_force;
+use super::excitation::ExcitationTable;
+use super::fft::{Complex, FftPlan};
+use super::mooring::{MooringConfig, MooringSystem};
+use super::motion::{CumminsModel, DragElement, ForceHistory, InitialState};
+use super::platform::HydroDatabase;
+use super::spectrum::{SeaState, SpectrumOptions};
+use super::waves::{
+    synthesize_real_pair, WaveComponents, WaveGrid, OMEGA_MAX_RAD_S, OMEGA_MIN_RAD_S,
+};
+use super::SeaError;
+use rand::SeedableRng;
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum InitialConditions {
+    #[default]
+    Zero,
+    Varying,
+}
+
+/// Numerical and physical settings of the simulator; the defaults are the documented model.
+#[derive(Debug, Clone, PartialEq, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
+pub struct SimConfig {
+    /// Integration step (s), at most 0.05.
+    pub dt_s: f64,
+    /// Output interval (s), a multiple of dt (the dataset's 0.2 s).
+    pub output_dt_s: f64,
+    /// Output points per record (the dataset's nt = 1000).
+    pub nt: usize,
+    /// FFT length of the wave grid at dt: 32768 x 0.05 s = 1638.4 s, domega = 0.00383 rad/s.
+    pub n_fft: usize,
+    /// Retardation kernel truncation (s) and tap spacing (s, a multiple of dt).
+    pub memory_s: f64,
+    pub kernel_dtau_s: f64,
+    /// Varying-IC records: simulated length and the start of the kept window (s).
+    pub varying_total_s: f64,
+    pub varying_start_s: f64,
+    /// Newman slow drift in surge.
+    pub drift: bool,
+    /// Newman slow drift also in heave and pitch. Off by default: the heave (22 s) and pitch (40 s)
+    /// resonances sit at difference frequencies of 0.16-0.29 rad/s, where Newman's use of the
+    /// diagonal T(w, w) for T(w, w + mu) is not justified (it is for surge, mu ~ 0.04 rad/s), and
+    /// with it the nearly undamped heave resonance was driven to twice its wave-frequency RMS.
+    pub drift_heave_pitch: bool,
+    pub drag: bool,
+    /// None: unmoored (free-floating) platform.
+    pub mooring: Option<MooringConfig>,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            dt_s: 0.05,
+            output_dt_s: 0.2,
+            nt: 1000,
+            n_fft: 32768,
+            memory_s: 60.0,
+            kernel_dtau_s: 0.4,
+            varying_total_s: 600.0,
+            varying_start_s: 400.0,
+            drift: true,
+            drift_heave_pitch: false,
+            drag: true,
+            mooring: Some(MooringConfig::default()),
+        }
+    }
+}
+
+/// One record in SI-free dataset units: eta m, surge m, heave m, pitch deg, tension kN.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Record {
+    pub eta_m: Vec<f64>,
+    pub surge_m: Vec<f64>,
+    pub heave_m: Vec<f64>,
+    pub pitch_deg: Vec<f64>,
+    pub tension_kn: Vec<f64>,
+    /// surge m, heave m, pitch deg, then their rates (m/s, m/s, deg/s), at the record's t = 0.
+    pub ic: [f64; 6],
+    pub sea: SeaState,
+}
+
+#[derive(Debug, Clone)]
+pub struct Simulator {
+    pub db: HydroDatabase,
+    pub config: SimConfig,
+    pub model: CumminsModel,
+    pub mooring: Option<MooringSystem>,
+    pub grid: WaveGrid,
+    coarse_plan: FftPlan,
+    coarse_every: usize,
+    table: ExcitationTable,
+    output_every: usize,
+}
+
+impl Simulator {
+    pub fn new(db: HydroDatabase, config: SimConfig) -> Result<Simulator, SeaError> {
+        let output_every = (config.output_dt_s / config.dt_s).round() as usize;
+        if output_every == 0
+            || (output_every as f64 * config.dt_s - config.output_dt_s).abs() > 1e-9
+        {
+            return Err(SeaError::invalid(
+                "output_dt_s",
+                "must be a positive multiple of dt_s",
+            ));
+        }
+        if !config.n_fft.is_power_of_two() || config.n_fft < 1024 {
+            return Err(SeaError::invalid(
+                "n_fft",
+                format!("must be a power of two >= 1024, got {}", config.n_fft),
+            ));
+        }
+        let grid = WaveGrid {
+            dt_s: config.dt_s,
+            n_fft: config.n_fft,
+        };
+        let needed = config
+            .varying_total_s
+            .max(config.nt as f64 * config.output_dt_s);
+        if grid.period_s() <= needed || grid.domega_rad_s() > 0.005 {
+            return Err(SeaError::invalid(
+                "n_fft",
+                format!(
+                    "the wave grid repeats every {:.0} s (domega {:.4} rad/s); it must exceed the {needed:.0} s simulated and give domega <= 0.005",
+                    grid.period_s(),
+                    grid.domega_rad_s()
+                ),
+            ));
+        }
+        if config.varying_start_s + config.nt as f64 * config.output_dt_s
+            > config.varying_total_s + 1e-9
+        {
+            return Err(SeaError::invalid(
+                "varying_start_s",
+                "the kept window must end within varying_total_s",
+            ));
+        }
+        let drag = if config.drag {
+            DragElement::mss_semisub()
+        } else {
+            Vec::new()
+        };
+        let model = CumminsModel::new(
+            &db,
+            config.dt_s,
+            config.kernel_dtau_s,
+            config.memory_s,
+            drag,
+        )?;
+        let mooring = match &config.mooring {
+            Some(m) => Some(MooringSystem::new(
+                m.clone(),
+                db.units.rho_kg_m3,
+                db.units.g_m_s2,
+            )?),
+            None => None,
+        };
+        let dw = grid.domega_rad_s();
+        let first_bin = (OMEGA_MIN_RAD_S / dw).ceil() as usize;
+        let last_bin = (OMEGA_MAX_RAD_S / dw).floor() as usize;
+        let table = ExcitationTable::new(&db, first_bin, last_bin + 1 - first_bin, dw);
+        // signals are synthesised on the output grid (same period, n_fft / output_every points)
+        let coarse_every = output_every;
+        if !(config.n_fft / coarse_every).is_power_of_two() {
+            return Err(SeaError::invalid(
+                "output_dt_s",
+                "n_fft / (output_dt / dt) must be a power of two",
+            ));
+        }
+        Ok(Simulator {
+            coarse_plan: FftPlan::new(config.n_fft / coarse_every),
+            coarse_every,
+            db,
+            config,
+            model,
+            mooring,
+            grid,
+            table,
+            output_every,
+        })
+    }
+
+    /// The shipped MSS semisub with the default model.
+    pub fn mss_default() -> Result<Simulator, SeaError> {
+        Simulator::new(HydroDatabase::mss_semisub()?, SimConfig::default())
+    }
+
+    /// Wave components of a record: the seed alone fixes the phases.
+    pub fn components(&self, sea: &SeaState, seed: u64) -> WaveComponents {
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+        WaveComponents::random(sea, self.grid.domega_rad_s(), &mut rng)
+    }
+
+    /// Wave elevation on the output grid (every `output_dt_s`) and the total wave force (first
+    /// order + Newman drift) on the integration grid, for `n_steps` steps.
+    ///
+    /// Every signal is synthesised exactly by FFT on the output grid (0.2 s, Nyquist 15.7 rad/s,
+    /// well above the 4 rad/s band), then the forces are carried to the 0.05 s steps by 4-point
+    /// cubic Lagrange interpolation: the excitation is zero above 2.5 rad/s, where the cubic's
+    /// error is below 2e-4 of the amplitude (omega h = 0.5 rad per sample).
+    pub fn wave_forcing(&self, comps: &WaveComponents, n_steps: usize) -> (Vec<f64>, ForceHistory) {
+        let nc = self.coarse_plan.len();
+        let every = self.coarse_every;
+        let mut buf = vec![Complex::ZERO; nc];
+        let a = &comps.amplitude;
+        let t = &self.table;
+        let xa = |d: usize| -> Vec<Complex> {
+            a.iter().zip(&t.force).map(|(ai, x)| x[d] * *ai).collect()
+        };
+        // one full period, so the cubic's node before t = 0 is the periodic value at the end
+        let n_coarse = nc;
+        let mut eta = vec![0.0; n_coarse];
+        let mut coarse: [Vec<f64>; 3] = std::array::from_fn(|_| vec![0.0; n_coarse]);
+        {
+            let (c0, rest) = coarse.split_at_mut(1);
+            let (c1, c2) = rest.split_at_mut(1);
+            synthesize_real_pair(
+                &self.coarse_plan,
+                comps.first_bin,
+                a,
+                &xa(0),
+                &mut buf,
+                &mut eta,
+                &mut c0[0],
+            );
+            synthesize_real_pair(
+                &self.coarse_plan,
+                comps.first_bin,
+                &xa(1),
+                &xa(2),
+                &mut buf,
+                &mut c1[0],
+                &mut c2[0],
+            );
+        }
+        if self.config.drift && !self.db.drift.is_empty() {
+            let mut drift = vec![0.0; n_coarse];
+            let modes = if self.config.drift_heave_pitch { 3 } else { 1 };
+            for (d, cd) in coarse.iter_mut().enumerate().take(modes) {
+                let coeff: Vec<f64> = t.drift.iter().map(|c| c[d]).collect();
+                newman_drift_force(
+                    &self.coarse_plan,
+                    comps.first_bin,
+                    a,
+                    &coeff,
+                    &mut buf,
+                    &mut drift,
+                );
+                for (c, q) in cd.iter_mut().zip(&drift) {
+                    *c += q;
+                }
+            }
+        }
+        let len = n_steps + 1;
+        let f: [Vec<f64>; 3] = std::array::from_fn(|d| {
+            let c = &coarse[d];
+            // the grid is periodic (period n_coarse_fft samples), so index -1 wraps to the end
+            let at = |i: isize| -> f64 { c[i.rem_euclid(nc as isize) as usize] };
+            (0..len)
+                .map(|j| {
+                    let (q, r) = ((j / every) as isize, j % every);
+                    if r == 0 {
+                        return at(q);
+                    }
+                    let s = r as f64 / every as f64;
+                    let (ym, y0, y1, y2) = (at(q - 1), at(q), at(q + 1), at(q + 2));
+                    // Lagrange weights on nodes -1, 0, 1, 2
+                    let wm = -s * (s - 1.0) * (s - 2.0) / 6.0;
+                    let w0 = (s + 1.0) * (s - 1.0) * (s - 2.0) / 2.0;
+                    let w1 = -(s + 1.0) * s * (s - 2.0) / 2.0;
+                    let w2 = (s + 1.0) * s * (s - 1.0) / 6.0;
+                    wm * ym + w0 * y0 + w1 * y1 + w2 * y2
+                })
+                .collect()
+        });
+        (eta, ForceHistory { force: f })
+    }
+
+    /// Simulates one record of sea state (hs, tz) with the given seed.
+    pub fn record(
+        &self,
+        hs_m: f64,
+        tz_s: f64,
+        seed: u64,
+        initial: InitialConditions,
+        spectrum: &SpectrumOptions,
+    ) -> Result<Record, SeaError> {
+        let sea = SeaState::from_hs_tz(hs_m, tz_s, spectrum)?;
+        let comps = self.components(&sea, seed);
+        let every = self.output_every;
+        let start_step = match initial {
+            InitialConditions::Zero => 0,
+            InitialConditions::Varying => {
+                (self.config.varying_start_s / self.config.dt_s).round() as usize
+            }
+        };
+        let n_steps = start_step + (self.config.nt - 1) * every;
+        let (eta, force) = self.wave_forcing(&comps, n_steps);
+        let hist = self
+            .model
+            .simulate(
+                &force,
+                self.mooring.as_ref(),
+                InitialState::default(),
+                n_steps,
+                every,
+            )
+            .map_err(|e| match e {
+                SeaError::NonFinite { t_s, .. } => SeaError::NonFinite {
+                    index: 0,
+                    hs: hs_m,
+                    tz: tz_s,
+                    seed: seed as i64,
+                    t_s,
+                },
+                other => other,
+            })?;
+        let k0 = start_step / every;
+        let nt = self.config.nt;
+        let window =
+            |v: &Vec<f64>, s: f64| v[k0..k0 + nt].iter().map(|q| q * s).collect::<Vec<f64>>();
+        let deg = 180.0 / std::f64::consts::PI;
+        let tension_kn = if hist.tension_n.is_empty() {
+            vec![0.0; nt]
+        } else {
+            window(&hist.tension_n, 1e-3)
+        };
+        let rec = Record {
+            eta_m: eta[k0..k0 + nt].to_vec(),
+            surge_m: window(&hist.x[0], 1.0),
+            heave_m: window(&hist.x[1], 1.0),
+            pitch_deg: window(&hist.x[2], deg),
+            tension_kn,
+            ic: [
+                hist.x[0][k0],
+                hist.x[1][k0],
+                hist.x[2][k0] * deg,
+                hist.v[0][k0],
+                hist.v[1][k0],
+                hist.v[2][k0] * deg,
+            ],
+            sea,
+        };
+        Ok(rec)
+    }
+}

@@ -1,0 +1,234 @@
+//! Readers for WAMIT output files (.1, .3/.4, .hst, .9 and the IALTFRC = 2 .frc), returning the
+//! non-dimensional rows as written; `platform.rs` dimensionalises them. Layouts follow the WAMIT User
+//! Manual ("Output files") and OpenFAST HydroDyn's WAMIT.f90. Errors name the file and the line.
+use super::SeaError;
+
+/// One row of a .1 file: PER I J Abar [Bbar]. PER = -1 is omega = 0, PER = 0 is omega = infinity.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RadiationRow {
+    pub period_s: f64,
+    pub i: usize,
+    pub j: usize,
+    pub a_bar: f64,
+    pub b_bar: f64,
+}
+
+/// One row of a .3 (excitation) or .4 (RAO) file: PER BETA I |X| phase Re Im.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ResponseRow {
+    pub period_s: f64,
+    pub beta_deg: f64,
+    pub i: usize,
+    pub re: f64,
+    pub im: f64,
+}
+
+/// One row of a .8/.9 mean-drift file: PER BETA1 BETA2 I |F| phase Re Im (I < 0 rows skipped).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DriftRow {
+    pub period_s: f64,
+    pub beta1_deg: f64,
+    pub beta2_deg: f64,
+    pub i: usize,
+    pub re: f64,
+}
+
+/// The .frc file with IALTFRC = 2: rho, CG, then mass, external damping and external stiffness
+/// matrices, each preceded by a 0/1 flag (0 = absent, i.e. zero).
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrcData {
+    pub rho_kg_m3: f64,
+    pub cg_m: [f64; 3],
+    pub mass: [[f64; 6]; 6],
+    pub external_damping: [[f64; 6]; 6],
+    pub external_stiffness: [[f64; 6]; 6],
+}
+
+fn number(file: &str, line: usize, tok: &str) -> Result<f64, SeaError> {
+    tok.replace(['D', 'd'], "E")
+        .parse::<f64>()
+        .map_err(|_| SeaError::Parse {
+            file: file.to_string(),
+            line,
+            message: format!("expected a number, found '{tok}'"),
+        })
+}
+
+fn index(file: &str, line: usize, tok: &str) -> Result<i64, SeaError> {
+    let v = number(file, line, tok)?;
+    if v.fract() != 0.0 {
+        return Err(SeaError::Parse {
+            file: file.to_string(),
+            line,
+            message: format!("expected an integer mode index, found '{tok}'"),
+        });
+    }
+    Ok(v as i64)
+}
+
+/// Yields (1-based line number, tokens) of every non-blank line.
+fn rows(text: &str) -> impl Iterator<Item = (usize, Vec<&str>)> {
+    text.lines()
+        .enumerate()
+        .map(|(n, l)| (n + 1, l.split_whitespace().collect::<Vec<_>>()))
+        .filter(|(_, t)| !t.is_empty())
+}
+
+fn need(file: &str, line: usize, toks: &[&str], n: usize, layout: &str) -> Result<(), SeaError> {
+    if toks.len() < n {
+        return Err(SeaError::Parse {
+            file: file.to_string(),
+            line,
+            message: format!("expected {n} columns ({layout}), found {}", toks.len()),
+        });
+    }
+    Ok(())
+}
+
+fn mode(file: &str, line: usize, tok: &str) -> Result<usize, SeaError> {
+    let i = index(file, line, tok)?;
+    if !(1..=6).contains(&i) {
+        return Err(SeaError::Parse {
+            file: file.to_string(),
+            line,
+            message: format!("mode index must be 1..6, found {i}"),
+        });
+    }
+    Ok(i as usize)
+}
+
+pub fn parse_radiation(file: &str, text: &str) -> Result<Vec<RadiationRow>, SeaError> {
+    let mut out = Vec::new();
+    for (ln, t) in rows(text) {
+        need(file, ln, &t, 4, "PER I J Abar [Bbar]")?;
+        let period_s = number(file, ln, t[0])?;
+        let b_bar = if t.len() >= 5 {
+            number(file, ln, t[4])?
+        } else {
+            0.0
+        };
+        out.push(RadiationRow {
+            period_s,
+            i: mode(file, ln, t[1])?,
+            j: mode(file, ln, t[2])?,
+            a_bar: number(file, ln, t[3])?,
+            b_bar,
+        });
+    }
+    if out.is_empty() {
+        return Err(SeaError::MissingData {
+            file: file.to_string(),
+            message: "no added-mass rows found".into(),
+        });
+    }
+    Ok(out)
+}
+
+pub fn parse_response(file: &str, text: &str) -> Result<Vec<ResponseRow>, SeaError> {
+    let mut out = Vec::new();
+    for (ln, t) in rows(text) {
+        need(file, ln, &t, 7, "PER BETA I |X| phase Re Im")?;
+        out.push(ResponseRow {
+            period_s: number(file, ln, t[0])?,
+            beta_deg: number(file, ln, t[1])?,
+            i: mode(file, ln, t[2])?,
+            re: number(file, ln, t[5])?,
+            im: number(file, ln, t[6])?,
+        });
+    }
+    Ok(out)
+}
+
+pub fn parse_hydrostatics(file: &str, text: &str) -> Result<[[f64; 6]; 6], SeaError> {
+    let mut c = [[0.0; 6]; 6];
+    for (ln, t) in rows(text) {
+        need(file, ln, &t, 3, "I J Cbar")?;
+        let i = mode(file, ln, t[0])?;
+        let j = mode(file, ln, t[1])?;
+        c[i - 1][j - 1] = number(file, ln, t[2])?;
+    }
+    Ok(c)
+}
+
+pub fn parse_drift(file: &str, text: &str) -> Result<Vec<DriftRow>, SeaError> {
+    let mut out = Vec::new();
+    for (ln, t) in rows(text) {
+        need(file, ln, &t, 8, "PER BETA1 BETA2 I |F| phase Re Im")?;
+        let i = index(file, ln, t[3])?;
+        if i < 0 {
+            continue; // alternative moment evaluation (pressure integration); I = 1..6 are used
+        }
+        out.push(DriftRow {
+            period_s: number(file, ln, t[0])?,
+            beta1_deg: number(file, ln, t[1])?,
+            beta2_deg: number(file, ln, t[2])?,
+            i: mode(file, ln, t[3])?,
+            re: number(file, ln, t[6])?,
+        });
+    }
+    Ok(out)
+}
+
+pub fn parse_frc(file: &str, text: &str) -> Result<FrcData, SeaError> {
+    let lines: Vec<(usize, Vec<&str>)> = text
+        .lines()
+        .enumerate()
+        .map(|(n, l)| (n + 1, l.split_whitespace().collect()))
+        .collect();
+    let end = |what: &str| SeaError::MissingData {
+        file: file.to_string(),
+        message: format!("file ends before the {what} (expected the IALTFRC = 2 layout)"),
+    };
+    // line 1 title, line 2 IOPTN flags, line 3 RHO, line 4 XCG YCG ZCG, then 3 optional matrices.
+    let mut it = lines.into_iter().skip(2).filter(|(_, t)| !t.is_empty());
+    let (ln, t) = it.next().ok_or_else(|| end("density RHO"))?;
+    let rho_kg_m3 = number(file, ln, t[0])?;
+    let (ln, t) = it.next().ok_or_else(|| end("centre of gravity"))?;
+    need(file, ln, &t, 3, "XCG YCG ZCG")?;
+    let cg_m = [
+        number(file, ln, t[0])?,
+        number(file, ln, t[1])?,
+        number(file, ln, t[2])?,
+    ];
+    let mut read_matrix = |what: &str| -> Result<[[f64; 6]; 6], SeaError> {
+        let mut m = [[0.0; 6]; 6];
+        let (ln, t) = it.next().ok_or_else(|| end(what))?;
+        let flag = index(file, ln, t[0])?;
+        if flag == 1 {
+            for row in m.iter_mut() {
+                let (ln, t) = it.next().ok_or_else(|| end(what))?;
+                need(file, ln, &t, 6, "six matrix entries")?;
+                for (k, v) in row.iter_mut().enumerate() {
+                    *v = number(file, ln, t[k])?;
+                }
+            }
+        } else if flag != 0 {
+            return Err(SeaError::Parse {
+                file: file.to_string(),
+                line: ln,
+                message: format!(
+                    "expected the {what} flag 0 or 1 (IALTFRC = 2 layout), found {flag}"
+                ),
+            });
+        }
+        Ok(m)
+    };
+    let mass = read_matrix("mass matrix")?;
+    let external_damping = read_matrix("external damping matrix")?;
+    let external_stiffness = read_matrix("external stiffness matrix")?;
+    if mass[0][0] <= 0.0 {
+        return Err(SeaError::MissingData {
+            file: file.to_string(),
+            message:
+                "mass matrix M(1,1) must be positive (IALTFRC = 2 with the mass flag set to 1)"
+                    .into(),
+        });
+    }
+    Ok(FrcData {
+        rho_kg_m3,
+        cg_m,
+        mass,
+        external_damping,
+        external_stiffness,
+    })
+}
