@@ -39,6 +39,15 @@ pub struct ServeConfig {
     #[arg(long, env = "SEAKEEP_MAX_UPLOAD_BYTES", default_value_t = 2 * 1024 * 1024 * 1024)]
     pub max_upload_bytes: u64,
 
+    /// Predictions computed at once; more wait up to --predict-queue-wait-ms, then get 429. Two: on a
+    /// 2-core machine more parallel predictions only share the same cores.
+    #[arg(long, env = "SEAKEEP_MAX_CONCURRENT_PREDICTIONS", default_value_t = 2)]
+    pub max_concurrent_predictions: usize,
+
+    /// How long a prediction may wait for a free slot before it is refused with 429 and Retry-After.
+    #[arg(long, env = "SEAKEEP_PREDICT_QUEUE_WAIT_MS", default_value_t = 2000)]
+    pub predict_queue_wait_ms: u64,
+
     /// Seconds given to in-flight requests after SIGINT/SIGTERM before the server exits anyway.
     #[arg(long, env = "SEAKEEP_SHUTDOWN_GRACE_S", default_value_t = 10)]
     pub shutdown_grace_s: u64,
@@ -55,6 +64,8 @@ impl ServeConfig {
             api_token: None,
             max_json_bytes: 16 * 1024 * 1024,
             max_upload_bytes: 2 * 1024 * 1024 * 1024,
+            max_concurrent_predictions: 2,
+            predict_queue_wait_ms: 2000,
             shutdown_grace_s: 10,
         }
     }

@@ -13,13 +13,15 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 
 use super::error::ApiError;
+use super::extract::ApiJson;
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
+use crate::jobs::train::{DatasetShape, TrainRequest};
 use crate::store::jobs::{is_terminal, CancelOutcome, Enqueued, GeneratedDataset, JobRow};
 
 pub fn router() -> Router<AppState> {
     Router::new()
-        .route("/v1/jobs", get(list_jobs))
+        .route("/v1/jobs", get(list_jobs).post(create_job))
         .route("/v1/jobs/{id}", get(get_job))
         .route("/v1/jobs/{id}/cancel", post(cancel_job))
         .route("/v1/jobs/{id}/events", get(job_events))
@@ -262,4 +264,69 @@ pub async fn submit(
             job.id
         ))),
     }
+}
+
+/// `POST /v1/jobs`: a training job. The request is checked against its dataset now (the dataset is ready
+/// and holds the response; the kind, preset or spec fits its records), so a bad job never reaches a worker.
+async fn create_job(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    ApiJson(body): ApiJson<Value>,
+) -> Result<(StatusCode, Json<JobView>), ApiError> {
+    let request: TrainRequest = serde_json::from_value(body.clone())
+        .map_err(|e| ApiError::Unprocessable(format!("invalid training request: {e}")))?;
+    let dataset = state
+        .store
+        .dataset(&request.dataset_id)
+        .await?
+        .ok_or_else(|| {
+            ApiError::Unprocessable(format!(
+                "dataset_id '{}' names no dataset",
+                request.dataset_id
+            ))
+        })?;
+    if dataset.status != "ready" {
+        return Err(ApiError::Conflict(format!(
+            "dataset {} is '{}'; train on it once it is ready",
+            dataset.id, dataset.status
+        )));
+    }
+    let summary: Value = dataset
+        .summary
+        .as_deref()
+        .and_then(|s| serde_json::from_str(s).ok())
+        .unwrap_or(Value::Null);
+    let has_response = summary["responses"]
+        .as_array()
+        .is_some_and(|r| r.iter().any(|v| v == request.response.name()));
+    if !has_response {
+        return Err(ApiError::Unprocessable(format!(
+            "dataset {} has no '{}' records (it has {})",
+            dataset.id,
+            request.response.name(),
+            summary["responses"]
+        )));
+    }
+    let shape = DatasetShape {
+        nt: summary["nt"].as_u64().unwrap_or(0) as usize,
+        varying_ic: summary["nonzero_ic"].as_bool().unwrap_or(false),
+    };
+    request
+        .resolve(shape, None)
+        .map_err(ApiError::Unprocessable)?;
+    if let Some(name) = &request.name {
+        super::datasets::check_name(name)?;
+    }
+    let stored = serde_json::to_value(&request).map_err(|e| ApiError::Internal(e.into()))?;
+    let (status, job) = submit(
+        &state,
+        "train",
+        &stored,
+        &body,
+        &headers,
+        Some(&dataset.id),
+        None,
+    )
+    .await?;
+    Ok((status, Json(job)))
 }

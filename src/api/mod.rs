@@ -10,6 +10,7 @@ pub mod health;
 pub mod jobs;
 pub mod models;
 pub mod pagination;
+pub mod predict;
 pub mod runs;
 pub mod state;
 pub mod telemetry;
@@ -46,6 +47,7 @@ pub fn router(state: AppState) -> Router {
         .merge(jobs::router())
         .merge(runs::router())
         .merge(models::router())
+        .merge(predict::router())
         .merge(telemetry::router())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)
@@ -153,6 +155,7 @@ impl Application {
             .with_context(|| format!("opening the store in {}", config.data_dir.display()))?;
         store.record_start().await?;
         crate::jobs::ingest::clean_tmp(&config.data_dir);
+        crate::jobs::train::clean_partial_checkpoints(&config.data_dir);
         let reaped = store.reap_leases_expiring_before(i64::MAX).await?;
         if reaped != Default::default() {
             tracing::warn!(
@@ -170,11 +173,18 @@ impl Application {
             tokio::runtime::Handle::current(),
             Arc::new(crate::jobs::execute),
         );
+        let inference = Arc::new(crate::jobs::inference::Inference::new(
+            config.data_dir.clone(),
+            threads,
+            config.max_concurrent_predictions,
+            Duration::from_millis(config.predict_queue_wait_ms),
+        ));
         let state = AppState {
             store,
             config: Arc::new(config),
             started: Instant::now(),
             workers: workers.waker(),
+            inference,
         };
         Ok(Application {
             listener,

@@ -88,6 +88,7 @@ async fn delete_model(
         .delete_model(&id)
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no model with id '{id}'")))?;
+    state.inference.evict(&id);
     let dir = state.store.data_dir().join(&model.checkpoint_path);
     if let Err(e) = tokio::fs::remove_dir_all(&dir).await {
         if e.kind() != std::io::ErrorKind::NotFound {

@@ -4,6 +4,7 @@ use std::sync::Arc;
 use std::time::Instant;
 
 use crate::config::ServeConfig;
+use crate::jobs::inference::Inference;
 use crate::jobs::WorkerWaker;
 use crate::store::Store;
 
@@ -14,4 +15,6 @@ pub struct AppState {
     pub started: Instant,
     /// Wakes idle workers after a job is enqueued.
     pub workers: WorkerWaker,
+    /// Loaded models and the bound on concurrent predictions.
+    pub inference: Arc<Inference>,
 }

@@ -3,7 +3,9 @@
 //! `sea`, `dataset`, `operators` and `store`; the queue itself is `store::jobs`.
 
 pub mod generate;
+pub mod inference;
 pub mod ingest;
+pub mod train;
 pub mod worker;
 
 pub use worker::{JobContext, JobOutcome, StopReason, WorkerWaker, Workers};
@@ -12,6 +14,7 @@ pub use worker::{JobContext, JobOutcome, StopReason, WorkerWaker, Workers};
 pub fn execute(ctx: &JobContext) -> JobOutcome {
     match ctx.job.kind.as_str() {
         "generate" => generate::run(ctx),
+        "train" => train::run(ctx),
         other => JobOutcome::Failed(format!("this server cannot run jobs of kind '{other}'")),
     }
 }

@@ -1,2 +1,166 @@
-//! Neural operators in tch: the paper's nine model kinds built from a serde `ModelSpec`, the trainer,
-//! metrics and self-describing checkpoints. Knows nothing of HTTP or SQL.
+//! Neural operators of Cao et al. (2023) in tch: the operator interface every kind implements, the
+//! error type of this layer, and `build`, which turns a `ModelSpec` into a network inside a VarStore.
+//! Models see normalised tensors only; physical units are the normaliser's and the trainer's business.
+pub mod checkpoint;
+pub mod daubechies;
+pub mod deeponet;
+pub mod fno;
+pub mod gru;
+pub mod metrics;
+pub mod normalizer;
+pub mod presets;
+pub mod spec;
+pub mod spectral_conv;
+pub mod split;
+pub mod synthetic;
+pub mod trainer;
+pub mod wavelet;
+pub mod wdeeponet;
+pub mod wno;
+
+pub use checkpoint::{
+    load_checkpoint, predict, predict_with_prefix, save_checkpoint, TrainedModel,
+};
+pub use metrics::{Metrics, SampleMetrics};
+pub use normalizer::Normalizer;
+pub use presets::{preset, Preset};
+pub use spec::*;
+pub use split::dataset_fingerprint;
+pub use trainer::{
+    train, Budget, CancelFlag, EpochProgress, LrSchedule, TrainOptions, TrainOutcome,
+};
+
+use tch::{nn, Tensor};
+
+/// Everything that can go wrong in this layer, with a message a person can act on.
+#[derive(Debug, thiserror::Error)]
+pub enum OperatorError {
+    #[error("invalid model spec: {0}")]
+    InvalidSpec(String),
+    #[error("invalid training options: {0}")]
+    InvalidOptions(String),
+    #[error("shape mismatch for {what}: expected {expected}, got {got}")]
+    Shape {
+        what: String,
+        expected: String,
+        got: String,
+    },
+    #[error("dataset problem: {0}")]
+    Dataset(String),
+    #[error("checkpoint {path}: {message}")]
+    Checkpoint { path: String, message: String },
+    #[error("training was cancelled")]
+    Cancelled,
+    #[error("training diverged: loss became {0} at epoch {1}; lower the learning rate or enable gradient clipping")]
+    Diverged(f64, usize),
+    #[error("libtorch: {0}")]
+    Torch(#[from] tch::TchError),
+    #[error("i/o on {path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("json: {0}")]
+    Json(#[from] serde_json::Error),
+}
+
+pub type Result<T> = std::result::Result<T, OperatorError>;
+
+/// A normalised batch as an operator sees it.
+pub struct Inputs<'a> {
+    /// `[batch, nt]` wave elevation (normalised).
+    pub eta: &'a Tensor,
+    /// `[batch, 6]` initial conditions (normalised); `Some` exactly when the spec has the varying-IC form.
+    pub ic: Option<&'a Tensor>,
+    /// `[batch, prefix_len()]` the first response values (normalised), for autoregressive kinds.
+    pub prefix: Option<&'a Tensor>,
+}
+
+/// The interface the trainer and the checkpoint code use; they know nothing else of a model.
+pub trait NeuralOperator: Send {
+    /// `[batch, nt]` response prediction (normalised units).
+    fn forward(&self, inputs: &Inputs, train: bool) -> Tensor;
+
+    /// Squared error per output point, averaged over the batch: `[points]`. The trainer takes the
+    /// mean (or the self-adaptive weighted mean). Kinds that train on a different target than their
+    /// time-domain output (teacher forcing, wavelet coefficients) override this.
+    fn pointwise_error(&self, inputs: &Inputs, target: &Tensor, train: bool) -> Tensor {
+        let out = self.forward(inputs, train);
+        (out - target).square().mean_dim(0, false, tch::Kind::Float)
+    }
+
+    /// Number of leading response values the model needs at prediction time (0 for most kinds).
+    fn prefix_len(&self) -> usize {
+        0
+    }
+
+    /// Fits data-derived, non-trainable state from the training split (POD modes, band scales).
+    /// `eta`, `target`: `[n_train, nt]` normalised.
+    fn fit_training_data(&mut self, _eta: &Tensor, _target: &Tensor) -> Result<()> {
+        Ok(())
+    }
+}
+
+/// Builds the network a spec describes, with its variables under `root`.
+pub fn build(spec: &ModelSpec, root: &nn::Path) -> Result<Box<dyn NeuralOperator>> {
+    validate(spec)?;
+    Ok(match spec {
+        ModelSpec::Deeponet(s) => Box::new(deeponet::DeepOnet::new(root, s)?),
+        ModelSpec::SaDeeponet(s) => Box::new(deeponet::DeepOnet::new(root, &s.net)?),
+        ModelSpec::PodDeeponet(s) => Box::new(deeponet::PodDeepOnet::new(root, s)?),
+        ModelSpec::DeeponetHistory(s) => Box::new(deeponet::HistoryDeepOnet::new(root, s)?),
+        ModelSpec::WDeeponet(s) => Box::new(wdeeponet::WDeepOnet::new(root, s)?),
+        ModelSpec::Fno(s) => Box::new(fno::Fno::new(root, s)?),
+        ModelSpec::Wno(s) => Box::new(wno::Wno::new(root, s)?),
+        ModelSpec::SaWno(s) => Box::new(wno::Wno::new(root, &s.net)?),
+        ModelSpec::Gru(s) => Box::new(gru::Gru::new(root, s)?),
+    })
+}
+
+fn validate(spec: &ModelSpec) -> Result<()> {
+    let io = spec.io();
+    if io.nt < 2 {
+        return Err(OperatorError::InvalidSpec(format!(
+            "nt must be at least 2 points per record, got {}",
+            io.nt
+        )));
+    }
+    Ok(())
+}
+
+/// Applies an activation.
+pub fn activate(x: &Tensor, act: Activation) -> Tensor {
+    match act {
+        Activation::Sin => x.sin(),
+        Activation::Relu => x.relu(),
+        Activation::Gelu => x.gelu("none"),
+        Activation::Tanh => x.tanh(),
+    }
+}
+
+/// Checks that a tensor has the expected 2-D shape; used on inputs that come from outside.
+pub fn check_shape(what: &str, t: &Tensor, expected: &[i64]) -> Result<()> {
+    let got = t.size();
+    if got != expected {
+        return Err(OperatorError::Shape {
+            what: what.to_string(),
+            expected: format!("{expected:?}"),
+            got: format!("{got:?}"),
+        });
+    }
+    Ok(())
+}
+
+/// `[batch, channels, time]` input of the grid-based kinds (FNO, WNO): the record, a time coordinate in
+/// [0, 1] and, in the varying-IC form, the 6 initial conditions repeated along time.
+pub fn grid_channels(inputs: &Inputs) -> Tensor {
+    let (b, nt) = inputs.eta.size2().expect("eta is [batch, nt]");
+    let grid = Tensor::linspace(0.0, 1.0, nt, (tch::Kind::Float, inputs.eta.device()))
+        .view([1, 1, nt])
+        .expand([b, 1, nt], false);
+    let mut parts = vec![inputs.eta.unsqueeze(1), grid];
+    if let Some(ic) = inputs.ic {
+        parts.push(ic.unsqueeze(2).expand([b, 6, nt], false));
+    }
+    Tensor::cat(&parts, 1)
+}

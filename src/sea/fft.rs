@@ -60,10 +60,13 @@ impl Mul for Complex {
     }
 }
 
-/// Twiddles and bit-reversal of one power-of-two length, built once and shared between threads.
+/// Twiddles (stored stage by stage, contiguous) and bit-reversal of one power-of-two length,
+/// built once and shared between threads.
 #[derive(Debug, Clone)]
 pub struct FftPlan {
     n: usize,
+    /// For the stage of butterfly span `len`, the `len / 2` twiddles e^{2 pi i k / len} start at
+    /// offset `len / 2 - 1` (stages len = 2, 4, ..., n laid end to end).
     twiddles: Vec<Complex>,
     bitrev: Vec<u32>,
 }
@@ -76,9 +79,14 @@ impl FftPlan {
             "FFT length must be a power of two"
         );
         let bits = n.trailing_zeros();
-        let twiddles = (0..n / 2)
-            .map(|k| Complex::from_polar(1.0, 2.0 * std::f64::consts::PI * k as f64 / n as f64))
-            .collect();
+        let mut twiddles = Vec::with_capacity(n);
+        let mut len = 2;
+        while len <= n {
+            twiddles.extend((0..len / 2).map(|k| {
+                Complex::from_polar(1.0, 2.0 * std::f64::consts::PI * k as f64 / len as f64)
+            }));
+            len *= 2;
+        }
         let bitrev = (0..n as u32)
             .map(|i| i.reverse_bits() >> (32 - bits))
             .collect();
@@ -107,17 +115,23 @@ impl FftPlan {
                 data.swap(i, j);
             }
         }
-        let mut len = 2;
+        // span 2: twiddle 1
+        for pair in data.chunks_exact_mut(2) {
+            let (a, b) = (pair[0], pair[1]);
+            pair[0] = a + b;
+            pair[1] = a - b;
+        }
+        let mut len = 4;
         while len <= n {
             let half = len / 2;
-            let stride = n / len;
-            for start in (0..n).step_by(len) {
-                for k in 0..half {
-                    let w = self.twiddles[k * stride];
-                    let a = data[start + k];
-                    let b = data[start + k + half] * w;
-                    data[start + k] = a + b;
-                    data[start + k + half] = a - b;
+            let tw = &self.twiddles[half - 1..len - 1];
+            for block in data.chunks_exact_mut(len) {
+                let (lo, hi) = block.split_at_mut(half);
+                for ((a, b), w) in lo.iter_mut().zip(hi.iter_mut()).zip(tw) {
+                    let t = *b * *w;
+                    let u = *a;
+                    *a = u + t;
+                    *b = u - t;
                 }
             }
             len *= 2;

@@ -184,8 +184,9 @@ fn plan(req: &SimulateRequest) -> Result<(Vec<Planned>, InitialConditions, bool)
 }
 
 /// Simulates the request on the shipped MSS semisub with the default model.
-/// `progress(done, total)` is called after each record (from worker threads); setting `cancel`
-/// stops the run with `SeaError::Cancelled`. Uses the current rayon pool.
+/// `progress(done, total)` is called after each record from worker threads (two threads' calls can
+/// arrive out of order: show the largest `done` seen); setting `cancel` stops the run with
+/// `SeaError::Cancelled` before the next record starts. Uses the current rayon pool.
 pub fn generate(
     req: &SimulateRequest,
     progress: &(dyn Fn(usize, usize) + Sync),

@@ -29,18 +29,22 @@ mod spectrum;
 mod wamit;
 mod waves;
 
-pub use cases::{case_recipe, north_atlantic_scatter, CaseRecipe, CaseSplitSizes, SeaStateCount};
+pub use cases::{
+    case_recipe, north_atlantic_scatter, CaseRecipe, CaseSplitSizes, SeaStateCount, SCATTER_COUNTS,
+    SCATTER_TZ_S,
+};
 pub use catenary::{solve_catenary, LineEnd, LineProperties};
 pub use drift::newman_drift_spectra;
 pub use error::SeaError;
 pub use excitation::{excitation_rad_s, ExcitationTable};
 pub use fft::{Complex, FftPlan};
 pub use generate::{
-    generate, generate_with, planned_records, CaseRequest, SimulateRequest, SplitFractions,
+    generate, generate_with, planned_records, record_seed, CaseRequest, SimulateRequest,
+    SplitFractions, MAX_RECORDS,
 };
-pub use mooring::{MooringConfig, MooringSystem};
+pub use mooring::{MooringConfig, MooringLine, MooringLoad, MooringSystem};
 pub use motion::{CumminsModel, DragElement, ForceHistory, InitialState, MotionHistory};
-pub use platform::{HydroDatabase, WamitUnits, DOF3};
+pub use platform::{HydroDatabase, WamitTexts, WamitUnits, DOF3};
 pub use radiation::RetardationKernel;
 pub use record::{InitialConditions, Record, SimConfig, Simulator};
 pub use spectrum::{dnv_gamma, jonswap_density, tz_over_tp, SeaState, SpectrumOptions, G_M_S2};

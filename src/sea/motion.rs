@@ -2,14 +2,17 @@
 //! (M + A_inf) x'' + int_0^t K(t - tau) x'(tau) dtau + C x + B_ext x' = f_exc + f_drift + f_visc + f_moor(x).
 //! Classical RK4 at a fixed step (<= 0.05 s); the radiation memory is a trapezoid convolution of the
 //! stored velocities at the kernel's taps, updated once per step and held over the RK stages (as
-//! HydroDyn does), and so is the quasi-static mooring load. Viscous loads are quadratic drag on body velocity of a few lumped elements.
+//! HydroDyn does), and so is the quasi-static mooring load. Viscous loads are Morison quadratic drag
+//! of a few lumped members on the velocity relative to the incident-wave kinematics.
 use super::mooring::MooringSystem;
 use super::platform::{HydroDatabase, DOF3};
 use super::radiation::RetardationKernel;
 use super::SeaError;
 
-/// A quadratic-drag element: force -1/2 rho Cd A |u| u with u the body velocity at (x, z) along its
-/// direction (horizontal: u = x1' + z x5'; vertical: u = x3' - x x5').
+/// A quadratic-drag element (Morison drag term): force 1/2 rho Cd A |u_r| u_r with u_r = u_fluid - u_body
+/// along its direction, u_body = x1' + z x5' (horizontal) or x3' - x x5' (vertical), and u_fluid the
+/// undisturbed linear wave velocity at (x, z) (drag only on potential-flow members, as HydroDyn's
+/// PropPot members: inertia and diffraction are in the WAMIT data).
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
 pub struct DragElement {
     pub x_m: f64,
@@ -22,7 +25,7 @@ pub struct DragElement {
 impl DragElement {
     /// MSS semisub geometry (.gdf): 4 columns D = 17.6 m at x = +-31 m from the SWL to the pontoon
     /// deck (z = -11 m), Cd 1.0 (post-critical circular cylinder); 2 pontoons 115 x 18 x 10 m at
-    /// z = -21..-11 m: surge on their frontal area with Cd 1.0, heave/pitch on 10 strips with Cd 2.0
+    /// z = -21..-11 m: surge on their frontal area with Cd 1.0, heave/pitch on 6 strips with Cd 2.0
     /// (DNV-RP-C205 rectangular section, flow normal to the 18 m face). Port and starboard members
     /// are lumped (only x and z matter in head seas).
     pub fn mss_semisub() -> Vec<DragElement> {
@@ -45,7 +48,7 @@ impl DragElement {
             area_m2: 2.0 * 18.0 * 10.0,
             cd: 1.0,
         });
-        let n = 10;
+        let n = 6;
         let strip = 115.0 / n as f64;
         for k in 0..n {
             let x = -57.5 + strip * (k as f64 + 0.5);
@@ -61,10 +64,13 @@ impl DragElement {
     }
 }
 
-/// External force [surge N, heave N, pitch N m] sampled at every integration step (t_j = j dt).
-#[derive(Debug, Clone)]
+/// External force [surge N, heave N, pitch N m] sampled at every integration step (t_j = j dt),
+/// and optionally the undisturbed wave particle velocity (m/s) along each drag element's direction
+/// (`fluid_velocity[e][j]`, same order as `CumminsModel::drag`); empty means still water.
+#[derive(Debug, Clone, Default)]
 pub struct ForceHistory {
     pub force: [Vec<f64>; 3],
+    pub fluid_velocity: Vec<Vec<f64>>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
@@ -197,18 +203,19 @@ impl CumminsModel {
         })
     }
 
-    fn drag_load(&self, v: &[f64; 3]) -> [f64; 3] {
+    fn drag_load(&self, v: &[f64; 3], fluid: &[f64]) -> [f64; 3] {
         let mut f = [0.0; 3];
-        for e in &self.drag {
+        for (k, e) in self.drag.iter().enumerate() {
             let q = 0.5 * self.rho_kg_m3 * e.cd * e.area_m2;
+            let uf = fluid.get(k).copied().unwrap_or(0.0);
             if e.vertical {
-                let u = v[1] - e.x_m * v[2];
-                let fz = -q * u.abs() * u;
+                let u = uf - (v[1] - e.x_m * v[2]);
+                let fz = q * u.abs() * u;
                 f[1] += fz;
                 f[2] -= e.x_m * fz;
             } else {
-                let u = v[0] + e.z_m * v[2];
-                let fx = -q * u.abs() * u;
+                let u = uf - (v[0] + e.z_m * v[2]);
+                let fx = q * u.abs() * u;
                 f[0] += fx;
                 f[2] += e.z_m * fx;
             }
@@ -232,6 +239,18 @@ impl CumminsModel {
                 "force history shorter than the simulation",
             ));
         }
+        let with_fluid = !force.fluid_velocity.is_empty();
+        if with_fluid
+            && (force.fluid_velocity.len() != self.drag.len()
+                || force.fluid_velocity.iter().any(|u| u.len() < n_steps + 1))
+        {
+            return Err(SeaError::invalid(
+                "fluid_velocity",
+                "need one velocity history per drag element, as long as the simulation",
+            ));
+        }
+        let n_drag = if with_fluid { self.drag.len() } else { 0 };
+        let (mut u0, mut um, mut u1) = (vec![0.0; n_drag], vec![0.0; n_drag], vec![0.0; n_drag]);
         let dt = self.dt_s;
         let n_out = n_steps / output_every + 1;
         let mut out = MotionHistory {
@@ -253,9 +272,14 @@ impl CumminsModel {
             .collect();
         let (mut x, mut v) = (init.x, init.v);
         let mut tension = 0.0;
-        let accel = |x: &[f64; 3], v: &[f64; 3], ext: [f64; 3], mem: &[f64; 3], moor: &[f64; 3]| {
+        let accel = |x: &[f64; 3],
+                     v: &[f64; 3],
+                     ext: [f64; 3],
+                     fluid: &[f64],
+                     mem: &[f64; 3],
+                     moor: &[f64; 3]| {
             let mut f = ext;
-            let d = self.drag_load(v);
+            let d = self.drag_load(v, fluid);
             for i in 0..3 {
                 f[i] += d[i] - mem[i];
                 for j in 0..3 {
@@ -325,20 +349,24 @@ impl CumminsModel {
                 0.5 * (f0[1] + f1[1]),
                 0.5 * (f0[2] + f1[2]),
             ];
+            for e in 0..n_drag {
+                let (a, b) = (force.fluid_velocity[e][n], force.fluid_velocity[e][n + 1]);
+                (u0[e], um[e], u1[e]) = (a, 0.5 * (a + b), b);
+            }
             let add = |a: &[f64; 3], b: &[f64; 3], h: f64| {
                 [a[0] + h * b[0], a[1] + h * b[1], a[2] + h * b[2]]
             };
-            let k1v = accel(&x, &v, f0, &mem, &moor)?;
+            let k1v = accel(&x, &v, f0, &u0, &mem, &moor)?;
             let k1x = v;
             let x2 = add(&x, &k1x, 0.5 * dt);
             let v2 = add(&v, &k1v, 0.5 * dt);
-            let k2v = accel(&x2, &v2, fm, &mem, &moor)?;
+            let k2v = accel(&x2, &v2, fm, &um, &mem, &moor)?;
             let x3 = add(&x, &v2, 0.5 * dt);
             let v3 = add(&v, &k2v, 0.5 * dt);
-            let k3v = accel(&x3, &v3, fm, &mem, &moor)?;
+            let k3v = accel(&x3, &v3, fm, &um, &mem, &moor)?;
             let x4 = add(&x, &v3, dt);
             let v4 = add(&v, &k3v, dt);
-            let k4v = accel(&x4, &v4, f1, &mem, &moor)?;
+            let k4v = accel(&x4, &v4, f1, &u1, &mem, &moor)?;
             for d in 0..3 {
                 x[d] += dt / 6.0 * (k1x[d] + 2.0 * v2[d] + 2.0 * v3[d] + v4[d]);
                 v[d] += dt / 6.0 * (k1v[d] + 2.0 * k2v[d] + 2.0 * k3v[d] + k4v[d]);

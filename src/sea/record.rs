@@ -50,6 +50,9 @@ pub struct SimConfig {
     /// with it the nearly undamped heave resonance was driven to twice its wave-frequency RMS.
     pub drift_heave_pitch: bool,
     pub drag: bool,
+    /// Drag on the velocity relative to the undisturbed wave kinematics (deep-water linear waves at
+    /// each element); false: drag on the body velocity alone (pure damping, no drag excitation).
+    pub drag_relative_velocity: bool,
     /// None: unmoored (free-floating) platform.
     pub mooring: Option<MooringConfig>,
 }
@@ -68,6 +71,7 @@ impl Default for SimConfig {
             drift: true,
             drift_heave_pitch: false,
             drag: true,
+            drag_relative_velocity: true,
             mooring: Some(MooringConfig::default()),
         }
     }
@@ -96,6 +100,9 @@ pub struct Simulator {
     coarse_plan: FftPlan,
     coarse_every: usize,
     table: ExcitationTable,
+    /// Per drag element, the particle velocity along its direction per metre of wave amplitude
+    /// on the component bins (empty when drag is off or on body velocity only).
+    kinematics: Vec<Vec<Complex>>,
     output_every: usize,
 }
 
@@ -114,6 +121,21 @@ impl Simulator {
             return Err(SeaError::invalid(
                 "n_fft",
                 format!("must be a power of two >= 1024, got {}", config.n_fft),
+            ));
+        }
+        if config.nt < 2 {
+            return Err(SeaError::invalid(
+                "nt",
+                format!("need at least 2 output points, got {}", config.nt),
+            ));
+        }
+        if !(config.memory_s >= config.kernel_dtau_s && config.memory_s.is_finite()) {
+            return Err(SeaError::invalid(
+                "memory_s",
+                format!(
+                    "the kernel memory {} s must be at least one tap ({} s)",
+                    config.memory_s, config.kernel_dtau_s
+                ),
             ));
         }
         let grid = WaveGrid {
@@ -165,6 +187,32 @@ impl Simulator {
         let first_bin = (OMEGA_MIN_RAD_S / dw).ceil() as usize;
         let last_bin = (OMEGA_MAX_RAD_S / dw).floor() as usize;
         let table = ExcitationTable::new(&db, first_bin, last_bin + 1 - first_bin, dw);
+        // Airy deep water (the database is infinite depth), waves toward +x:
+        // u = Re{omega e^{kz} e^{-ikx} a e^{i omega t}}, w = Re{i omega e^{kz} e^{-ikx} a e^{i omega t}}
+        let g = db.units.g_m_s2;
+        let kinematics = if config.drag && config.drag_relative_velocity {
+            model
+                .drag
+                .iter()
+                .map(|e| {
+                    (first_bin..=last_bin)
+                        .map(|k| {
+                            let w = k as f64 * dw;
+                            let kw = w * w / g;
+                            let c =
+                                Complex::from_polar(w * (kw * e.z_m.min(0.0)).exp(), -kw * e.x_m);
+                            if e.vertical {
+                                c.times_i()
+                            } else {
+                                c
+                            }
+                        })
+                        .collect()
+                })
+                .collect()
+        } else {
+            Vec::new()
+        };
         // signals are synthesised on the output grid (same period, n_fft / output_every points)
         let coarse_every = output_every;
         if !(config.n_fft / coarse_every).is_power_of_two() {
@@ -182,6 +230,7 @@ impl Simulator {
             mooring,
             grid,
             table,
+            kinematics,
             output_every,
         })
     }
@@ -258,28 +307,36 @@ impl Simulator {
             }
         }
         let len = n_steps + 1;
-        let f: [Vec<f64>; 3] = std::array::from_fn(|d| {
-            let c = &coarse[d];
-            // the grid is periodic (period n_coarse_fft samples), so index -1 wraps to the end
-            let at = |i: isize| -> f64 { c[i.rem_euclid(nc as isize) as usize] };
-            (0..len)
-                .map(|j| {
-                    let (q, r) = ((j / every) as isize, j % every);
-                    if r == 0 {
-                        return at(q);
-                    }
-                    let s = r as f64 / every as f64;
-                    let (ym, y0, y1, y2) = (at(q - 1), at(q), at(q + 1), at(q + 2));
-                    // Lagrange weights on nodes -1, 0, 1, 2
-                    let wm = -s * (s - 1.0) * (s - 2.0) / 6.0;
-                    let w0 = (s + 1.0) * (s - 1.0) * (s - 2.0) / 2.0;
-                    let w1 = -(s + 1.0) * s * (s - 2.0) / 2.0;
-                    let w2 = (s + 1.0) * s * (s - 1.0) / 6.0;
-                    wm * ym + w0 * y0 + w1 * y1 + w2 * y2
-                })
-                .collect()
-        });
-        (eta, ForceHistory { force: f })
+        let f: [Vec<f64>; 3] = std::array::from_fn(|d| cubic_to_steps(&coarse[d], every, len));
+        let mut fluid_velocity = Vec::with_capacity(self.kinematics.len());
+        for pair in self.kinematics.chunks(2) {
+            let ca: Vec<Complex> = a.iter().zip(&pair[0]).map(|(ai, t)| *t * *ai).collect();
+            let cb: Vec<Complex> = match pair.get(1) {
+                Some(p1) => a.iter().zip(p1).map(|(ai, t)| *t * *ai).collect(),
+                None => vec![Complex::ZERO; a.len()],
+            };
+            let (mut s1, mut s2) = (vec![0.0; nc], vec![0.0; nc]);
+            synthesize_real_pair(
+                &self.coarse_plan,
+                comps.first_bin,
+                &ca,
+                &cb,
+                &mut buf,
+                &mut s1,
+                &mut s2,
+            );
+            fluid_velocity.push(cubic_to_steps(&s1, every, len));
+            if pair.len() == 2 {
+                fluid_velocity.push(cubic_to_steps(&s2, every, len));
+            }
+        }
+        (
+            eta,
+            ForceHistory {
+                force: f,
+                fluid_velocity,
+            },
+        )
     }
 
     /// Simulates one record of sea state (hs, tz) with the given seed.
@@ -349,4 +406,44 @@ impl Simulator {
         };
         Ok(rec)
     }
+}
+
+/// Samples `len` integration steps (every `every`-th is a node) from one full period of a
+/// periodic signal on the coarse grid, by 4-point cubic Lagrange interpolation.
+fn cubic_to_steps(c: &[f64], every: usize, len: usize) -> Vec<f64> {
+    let nc = c.len();
+    // Lagrange weights on nodes -1, 0, 1, 2 for each sub-step position s = r / every
+    let weights: Vec<[f64; 4]> = (0..every)
+        .map(|r| {
+            let s = r as f64 / every as f64;
+            [
+                -s * (s - 1.0) * (s - 2.0) / 6.0,
+                (s + 1.0) * (s - 1.0) * (s - 2.0) / 2.0,
+                -(s + 1.0) * s * (s - 2.0) / 2.0,
+                (s + 1.0) * s * (s - 1.0) / 6.0,
+            ]
+        })
+        .collect();
+    let mut out = Vec::with_capacity(len);
+    for j in 0..len {
+        let (q, r) = (j / every, j % every);
+        let nodes = if q >= 1 && q + 2 < nc {
+            [c[q - 1], c[q], c[q + 1], c[q + 2]]
+        } else {
+            // wrap around the period (the node before t = 0 is the value at the end)
+            [
+                c[(q + nc - 1) % nc],
+                c[q % nc],
+                c[(q + 1) % nc],
+                c[(q + 2) % nc],
+            ]
+        };
+        if r == 0 {
+            out.push(nodes[1]);
+            continue;
+        }
+        let w = &weights[r];
+        out.push(w[0] * nodes[0] + w[1] * nodes[1] + w[2] * nodes[2] + w[3] * nodes[3]);
+    }
+    out
 }

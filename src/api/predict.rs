@@ -1,0 +1,303 @@
+//! `POST /v1/models/{id}/predict`: one wave record or a batch in, the predicted response and its time
+//! grid out. Also the Open Inference Protocol (KServe v2) under `/v2`, so KServe and Triton clients work
+//! unchanged: `/v2/health/{live,ready}`, `/v2/models/{name}[/ready]`, `/v2/models/{name}/infer`.
+
+use axum::extract::{Path, State};
+use axum::response::{IntoResponse, Response as HttpResponse};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use serde::Deserialize;
+use serde_json::{json, Value};
+
+use super::error::ApiError;
+use super::extract::ApiJson;
+use super::state::AppState;
+use crate::build_info;
+use crate::dataset::Response;
+use crate::jobs::inference::{InferenceError, PredictInput};
+use crate::store::models::ModelRow;
+
+pub fn router() -> Router<AppState> {
+    Router::new()
+        .route("/v1/models/{id}/predict", post(predict))
+        .route("/v2", get(oip_server))
+        .route("/v2/health/live", get(oip_live))
+        .route("/v2/health/ready", get(oip_ready))
+        .route("/v2/models/{name}", get(oip_model))
+        .route("/v2/models/{name}/ready", get(oip_model_ready))
+        .route("/v2/models/{name}/infer", post(oip_infer))
+}
+
+/// A single record `[nt]` or a batch `[[nt], ...]`.
+#[derive(Debug, Deserialize)]
+#[serde(untagged)]
+enum Records {
+    One(Vec<f32>),
+    Many(Vec<Vec<f32>>),
+}
+
+impl Records {
+    fn flatten(self, what: &str) -> Result<(Vec<f32>, usize, bool), ApiError> {
+        match self {
+            Records::One(v) => Ok((v, 1, true)),
+            Records::Many(rows) => {
+                let n = rows.len();
+                if let Some(first) = rows.first() {
+                    if let Some((i, r)) = rows
+                        .iter()
+                        .enumerate()
+                        .find(|(_, r)| r.len() != first.len())
+                    {
+                        return Err(ApiError::Unprocessable(format!(
+                            "{what} record {i} has {} values but record 0 has {}",
+                            r.len(),
+                            first.len()
+                        )));
+                    }
+                }
+                Ok((rows.into_iter().flatten().collect(), n, false))
+            }
+        }
+    }
+}
+
+#[derive(Debug, Deserialize)]
+#[serde(deny_unknown_fields)]
+struct PredictRequest {
+    /// Wave elevation, m: one record of the model's length or a batch of them.
+    eta: Records,
+    /// Initial conditions (surge m, heave m, pitch deg, rates) for varying-IC models.
+    #[serde(default)]
+    ic: Option<Records>,
+    /// For `deeponet-history`: the first n_h true response values of each record, if known.
+    #[serde(default)]
+    prefix: Option<Records>,
+}
+
+fn inference_error(e: InferenceError) -> ApiError {
+    match e {
+        InferenceError::Overloaded(_) => ApiError::Overloaded { retry_after_s: 1 },
+        InferenceError::Invalid(m) => ApiError::Unprocessable(m),
+        InferenceError::Internal(m) => ApiError::Internal(anyhow::anyhow!(m)),
+    }
+}
+
+async fn predict(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    ApiJson(body): ApiJson<Value>,
+) -> Result<Json<Value>, ApiError> {
+    let request: PredictRequest = serde_json::from_value(body)
+        .map_err(|e| ApiError::Unprocessable(format!("invalid prediction request: {e} (eta must be an array of numbers, or of arrays of numbers)")))?;
+    let model = super::models::find_model(&state, &id).await?;
+    let (eta, n, single) = request.eta.flatten("eta")?;
+    let ic = request
+        .ic
+        .map(|r| r.flatten("ic").map(|(v, _, _)| v))
+        .transpose()?;
+    let prefix = request
+        .prefix
+        .map(|r| r.flatten("prefix").map(|(v, _, _)| v))
+        .transpose()?;
+    let nt = model.nt as usize;
+    let prediction = state
+        .inference
+        .predict(&model, PredictInput { eta, n, ic, prefix })
+        .await
+        .map_err(inference_error)?;
+    let t: Vec<f64> = (0..nt).map(|i| i as f64 * model.dt).collect();
+    let unit = Response::parse(&model.response)
+        .map(|r| r.unit())
+        .unwrap_or("");
+    let rows: Vec<&[f32]> = prediction.values.chunks(nt).collect();
+    let predicted = if single { json!(rows[0]) } else { json!(rows) };
+    Ok(Json(json!({
+        "model_id": model.id,
+        "response": model.response,
+        "unit": unit,
+        "records": n,
+        "t": t,
+        "prediction": predicted,
+        "compute_ms": prediction.seconds * 1e3,
+    })))
+}
+
+/// Errors in the Open Inference Protocol's shape: `{"error": "message"}` with the same status codes.
+struct OipError(ApiError);
+
+impl IntoResponse for OipError {
+    fn into_response(self) -> HttpResponse {
+        let status = self.0.status();
+        if let ApiError::Internal(e) = &self.0 {
+            tracing::error!(error = format!("{e:#}"), "internal error");
+        }
+        let mut r = (status, Json(json!({"error": self.0.to_string()}))).into_response();
+        if let ApiError::Overloaded { retry_after_s } = self.0 {
+            if let Ok(v) = retry_after_s.to_string().parse() {
+                r.headers_mut().insert(axum::http::header::RETRY_AFTER, v);
+            }
+        }
+        r
+    }
+}
+
+impl From<ApiError> for OipError {
+    fn from(e: ApiError) -> Self {
+        OipError(e)
+    }
+}
+
+async fn oip_server() -> Json<Value> {
+    Json(json!({"name": "seakeep", "version": build_info::VERSION, "extensions": []}))
+}
+
+async fn oip_live() -> Json<Value> {
+    Json(json!({"live": true}))
+}
+
+async fn oip_ready(State(state): State<AppState>) -> Result<Json<Value>, OipError> {
+    state
+        .store
+        .ping()
+        .await
+        .map_err(|e| OipError(ApiError::NotReady(format!("store is not reachable: {e}"))))?;
+    Ok(Json(json!({"live": true, "ready": true})))
+}
+
+async fn oip_find(state: &AppState, name: &str) -> Result<ModelRow, OipError> {
+    state
+        .store
+        .model_by_id_or_name(name)
+        .await
+        .map_err(ApiError::from)?
+        .ok_or_else(|| {
+            OipError(ApiError::NotFound(format!(
+                "no model named or with id '{name}'"
+            )))
+        })
+}
+
+async fn oip_model(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<Json<Value>, OipError> {
+    let m = oip_find(&state, &name).await?;
+    let mut inputs = vec![json!({"name": "eta", "datatype": "FP32", "shape": [-1, m.nt]})];
+    if m.varying_ic {
+        inputs.push(json!({"name": "ic", "datatype": "FP32", "shape": [-1, 6]}));
+    }
+    Ok(Json(json!({
+        "name": m.name,
+        "versions": [m.id],
+        "platform": "seakeep-libtorch",
+        "inputs": inputs,
+        "outputs": [{"name": m.response, "datatype": "FP32", "shape": [-1, m.nt]}],
+    })))
+}
+
+async fn oip_model_ready(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+) -> Result<Json<Value>, OipError> {
+    let m = oip_find(&state, &name).await?;
+    Ok(Json(json!({"name": m.name, "ready": true})))
+}
+
+#[derive(Debug, Deserialize)]
+struct OipTensor {
+    name: String,
+    shape: Vec<i64>,
+    datatype: String,
+    data: Value,
+}
+
+#[derive(Debug, Deserialize)]
+struct OipRequest {
+    #[serde(default)]
+    id: Option<String>,
+    inputs: Vec<OipTensor>,
+}
+
+/// Flattens OIP tensor data (flat or nested to match `shape`) into f32 values, checking its length.
+fn oip_values(t: &OipTensor) -> Result<Vec<f32>, ApiError> {
+    if !matches!(t.datatype.as_str(), "FP32" | "FP64") {
+        return Err(ApiError::BadRequest(format!(
+            "input '{}' has datatype {}; seakeep takes FP32 or FP64",
+            t.name, t.datatype
+        )));
+    }
+    let mut out = Vec::new();
+    fn walk(v: &Value, out: &mut Vec<f32>, name: &str) -> Result<(), ApiError> {
+        match v {
+            Value::Array(items) => items.iter().try_for_each(|i| walk(i, out, name)),
+            Value::Number(n) => {
+                out.push(n.as_f64().unwrap_or(f64::NAN) as f32);
+                Ok(())
+            }
+            other => Err(ApiError::BadRequest(format!(
+                "input '{name}' data holds {other}, not a number"
+            ))),
+        }
+    }
+    walk(&t.data, &mut out, &t.name)?;
+    let expected: i64 = t.shape.iter().product();
+    if t.shape.iter().any(|d| *d < 0) || expected as usize != out.len() {
+        return Err(ApiError::BadRequest(format!(
+            "input '{}' has shape {:?} but {} values",
+            t.name,
+            t.shape,
+            out.len()
+        )));
+    }
+    Ok(out)
+}
+
+async fn oip_infer(
+    State(state): State<AppState>,
+    Path(name): Path<String>,
+    ApiJson(body): ApiJson<Value>,
+) -> Result<Json<Value>, OipError> {
+    let request: OipRequest = serde_json::from_value(body).map_err(|e| {
+        OipError(ApiError::BadRequest(format!(
+            "invalid inference request: {e}"
+        )))
+    })?;
+    let m = oip_find(&state, &name).await?;
+    let find = |n: &str| request.inputs.iter().find(|t| t.name == n);
+    let eta_t = find("eta").ok_or_else(|| {
+        OipError(ApiError::BadRequest(
+            "the request needs an input named 'eta'".into(),
+        ))
+    })?;
+    let eta = oip_values(eta_t)?;
+    let n = match eta_t.shape.as_slice() {
+        [b, t] if *t == m.nt => *b as usize,
+        [t] if *t == m.nt => 1,
+        other => {
+            return Err(OipError(ApiError::BadRequest(format!(
+                "input 'eta' must have shape [batch, {}]; got {other:?}",
+                m.nt
+            ))))
+        }
+    };
+    let ic = find("ic").map(oip_values).transpose()?;
+    let prediction = state
+        .inference
+        .predict(
+            &m,
+            PredictInput {
+                eta,
+                n,
+                ic,
+                prefix: None,
+            },
+        )
+        .await
+        .map_err(|e| OipError(inference_error(e)))?;
+    Ok(Json(json!({
+        "model_name": m.name,
+        "model_version": m.id,
+        "id": request.id.unwrap_or_else(|| uuid::Uuid::new_v4().to_string()),
+        "outputs": [{"name": m.response, "datatype": "FP32", "shape": [n, m.nt], "data": prediction.values}],
+    })))
+}

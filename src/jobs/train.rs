@@ -1,0 +1,430 @@
+//! Training jobs: resolve the model (a full spec, or a kind with a preset), train one or more trials on
+//! a stored dataset, write each epoch's metrics and progress as they happen, and register a model per
+//! successful trial with its checkpoint directory written atomically (temp dir + rename).
+//!
+//! A job requeued after a crash skips the trials whose runs already succeeded and restarts the one that
+//! was interrupted; its metric steps are rewritten in place (the store keys them by step), so the history
+//! has no gap and no duplicate.
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use serde::{Deserialize, Serialize};
+use serde_json::{json, Value};
+
+use super::ingest;
+use super::worker::{JobContext, JobOutcome};
+use crate::dataset::{Dataset, Response};
+use crate::operators::{
+    self, Budget, EpochProgress, LrSchedule, ModelSpec, OperatorError, TrainOptions,
+};
+use crate::store::models::NewModel;
+use crate::store::runs::NewRun;
+
+pub const MODELS_DIR: &str = "models";
+pub const MAX_TRIALS: usize = 10;
+
+fn default_preset() -> String {
+    "paper".into()
+}
+fn one() -> usize {
+    1
+}
+
+/// The body of `POST /v1/jobs`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrainRequest {
+    pub dataset_id: String,
+    pub response: Response,
+    /// Model kind, used with `preset` (one of the nine kinds). Not needed when `spec` is given.
+    #[serde(default)]
+    pub model: Option<String>,
+    /// "paper" (the paper's tables for case 1 or 6), "paper-caseN", or "small".
+    #[serde(default = "default_preset")]
+    pub preset: String,
+    /// A full model spec (JSON with a `kind` tag); overrides `model` and `preset`.
+    #[serde(default)]
+    pub spec: Option<ModelSpec>,
+    /// Full training options; otherwise the preset's, adjusted by the fields below.
+    #[serde(default)]
+    pub training: Option<TrainOptions>,
+    #[serde(default)]
+    pub epochs: Option<usize>,
+    #[serde(default)]
+    pub iterations: Option<usize>,
+    #[serde(default)]
+    pub batch_size: Option<usize>,
+    #[serde(default)]
+    pub learning_rate: Option<f64>,
+    #[serde(default)]
+    pub patience: Option<usize>,
+    /// Trial k trains with seed `seed + k`.
+    #[serde(default)]
+    pub seed: u64,
+    #[serde(default = "one")]
+    pub trials: usize,
+    /// Name of the registered models (default: kind-response-dataset prefix).
+    #[serde(default)]
+    pub name: Option<String>,
+}
+
+/// What the dataset tells the resolution: record length and whether its initial conditions vary.
+#[derive(Debug, Clone, Copy)]
+pub struct DatasetShape {
+    pub nt: usize,
+    pub varying_ic: bool,
+}
+
+/// The model and options a trial trains, with the seed applied.
+#[derive(Debug, Clone, Serialize)]
+pub struct Resolved {
+    pub spec: ModelSpec,
+    pub options: TrainOptions,
+}
+
+impl TrainRequest {
+    /// Checks the request against the dataset's shape and returns the spec and options of trial 0.
+    pub fn resolve(&self, shape: DatasetShape, threads: Option<usize>) -> Result<Resolved, String> {
+        if self.trials == 0 || self.trials > MAX_TRIALS {
+            return Err(format!(
+                "trials must be between 1 and {MAX_TRIALS}, got {}",
+                self.trials
+            ));
+        }
+        let (spec, preset_options) = match (&self.spec, &self.model) {
+            (Some(spec), model) => {
+                if let Some(m) = model {
+                    if m != spec.kind() {
+                        return Err(format!(
+                            "model '{m}' disagrees with the spec's kind '{}'",
+                            spec.kind()
+                        ));
+                    }
+                }
+                if spec.io().nt != shape.nt {
+                    return Err(format!(
+                        "the spec is for records of {} points but the dataset's have {}",
+                        spec.io().nt,
+                        shape.nt
+                    ));
+                }
+                (spec.clone(), None)
+            }
+            (None, Some(kind)) => {
+                let p = operators::preset(
+                    kind,
+                    &self.preset,
+                    self.response,
+                    shape.nt,
+                    shape.varying_ic,
+                )
+                .map_err(|e| e.to_string())?;
+                (p.spec, Some(p.options))
+            }
+            (None, None) => return Err("give a model kind (`model`) or a full `spec`".into()),
+        };
+        let mut options = match (&self.training, preset_options) {
+            (Some(t), _) => t.clone(),
+            (None, Some(p)) => p,
+            (None, None) => TrainOptions::default(),
+        };
+        match (self.epochs, self.iterations) {
+            (Some(_), Some(_)) => return Err("give epochs or iterations, not both".into()),
+            (Some(0), _) | (_, Some(0)) => {
+                return Err("epochs and iterations must be at least 1".into())
+            }
+            (Some(e), None) => options.budget = Budget::Epochs(e),
+            (None, Some(i)) => options.budget = Budget::Iterations(i),
+            (None, None) => {}
+        }
+        if let Some(b) = self.batch_size {
+            if b == 0 {
+                return Err("batch_size must be at least 1".into());
+            }
+            options.batch_size = b;
+        }
+        if let Some(lr) = self.learning_rate {
+            if !(lr.is_finite() && lr > 0.0) {
+                return Err(format!("learning_rate must be a positive number, got {lr}"));
+            }
+            options.schedule = LrSchedule::Constant { lr };
+        }
+        if self.patience.is_some() {
+            options.patience = self.patience;
+        }
+        options.seed = self.seed;
+        options.threads = threads;
+        Ok(Resolved { spec, options })
+    }
+}
+
+pub fn checkpoint_rel_path(model_id: &str) -> String {
+    format!("{MODELS_DIR}/{model_id}")
+}
+
+/// Saves a checkpoint under `models/<id>` so that the directory either exists complete or not at all.
+pub fn save_checkpoint_atomically(
+    data_dir: &Path,
+    model: &operators::TrainedModel,
+    model_id: &str,
+) -> Result<PathBuf, OperatorError> {
+    let models = data_dir.join(MODELS_DIR);
+    let io = |path: &Path, source| OperatorError::Io {
+        path: path.display().to_string(),
+        source,
+    };
+    std::fs::create_dir_all(&models).map_err(|e| io(&models, e))?;
+    let tmp = models.join(format!(".tmp-{model_id}"));
+    let _ = std::fs::remove_dir_all(&tmp);
+    let result = operators::save_checkpoint(model, &tmp).and_then(|_| {
+        let dest = models.join(model_id);
+        std::fs::rename(&tmp, &dest).map_err(|e| io(&dest, e))?;
+        Ok(dest)
+    });
+    if result.is_err() {
+        let _ = std::fs::remove_dir_all(&tmp);
+    }
+    result
+}
+
+/// Removes checkpoint directories a killed process left half-written.
+pub fn clean_partial_checkpoints(data_dir: &Path) {
+    if let Ok(rd) = std::fs::read_dir(data_dir.join(MODELS_DIR)) {
+        for e in rd.flatten() {
+            if e.file_name().to_string_lossy().starts_with(".tmp-") {
+                let _ = std::fs::remove_dir_all(e.path());
+            }
+        }
+    }
+}
+
+fn record_epoch(
+    ctx: &JobContext,
+    run_id: &str,
+    trial: usize,
+    trials: usize,
+    total: f64,
+    p: &EpochProgress,
+) {
+    let step = p.epoch as i64;
+    let mut points = vec![
+        ("train_loss", step, p.train_loss),
+        ("lr", step, p.lr),
+        ("epoch_seconds", step, p.seconds),
+    ];
+    if p.val_loss.is_finite() {
+        points.push(("val_loss", step, p.val_loss));
+    }
+    if let Err(e) = ctx.block_on(ctx.store.log_metrics(run_id, &points)) {
+        tracing::warn!(run = run_id, "cannot record metrics: {e}");
+    }
+    metrics::histogram!("seakeep_training_epoch_seconds").record(p.seconds);
+    let within = (p.epoch as f64 / total.max(1.0)).min(1.0);
+    let fraction = (trial as f64 + within) / trials as f64;
+    ctx.progress(
+        fraction,
+        &format!("trial {} of {trials}, epoch {}", trial + 1, p.epoch),
+        Some(&json!({
+            "trial": trial, "run_id": run_id, "epoch": p.epoch, "train_loss": p.train_loss,
+            "val_loss": if p.val_loss.is_finite() { Value::from(p.val_loss) } else { Value::Null },
+            "lr": p.lr, "seconds": p.seconds, "progress": fraction,
+        })),
+    );
+}
+
+fn epochs_planned(options: &TrainOptions, n_train: usize) -> f64 {
+    match options.budget {
+        Budget::Epochs(e) => e as f64,
+        Budget::Iterations(i) => {
+            let per_epoch = n_train.div_ceil(options.batch_size.max(1)).max(1);
+            (i as f64 / per_epoch as f64).ceil()
+        }
+    }
+}
+
+pub fn run(ctx: &JobContext) -> JobOutcome {
+    let request: TrainRequest = match serde_json::from_str(&ctx.job.request) {
+        Ok(r) => r,
+        Err(e) => {
+            return JobOutcome::Failed(format!("stored request is not a training request: {e}"))
+        }
+    };
+    let data_dir = ctx.store.data_dir().to_path_buf();
+    let row = match ctx.block_on(ctx.store.dataset(&request.dataset_id)) {
+        Ok(Some(row)) => row,
+        Ok(None) => {
+            return JobOutcome::Failed(format!("dataset {} no longer exists", request.dataset_id))
+        }
+        Err(e) => return JobOutcome::Failed(format!("reading the dataset record failed: {e}")),
+    };
+    let dataset: Dataset = match ingest::load(&data_dir, &row) {
+        Ok(d) => d,
+        Err(e) => {
+            return JobOutcome::Failed(format!("loading dataset {}: {e}", request.dataset_id))
+        }
+    };
+    let shape = DatasetShape {
+        nt: dataset.nt(),
+        varying_ic: dataset.ic.iter().any(|v| *v != 0.0),
+    };
+    let resolved = match request.resolve(shape, Some(ctx.threads)) {
+        Ok(r) => r,
+        Err(e) => return JobOutcome::Failed(e),
+    };
+    let dt = dataset.t.get(1).copied().unwrap_or(0.0) - dataset.t.first().copied().unwrap_or(0.0);
+    let existing = match ctx.block_on(ctx.store.runs_of_job(&ctx.job.id)) {
+        Ok(r) => r,
+        Err(e) => return JobOutcome::Failed(format!("reading earlier runs failed: {e}")),
+    };
+    let mut summaries = Vec::new();
+    for trial in 0..request.trials {
+        if let Some(done) = existing
+            .iter()
+            .find(|r| r.trial == trial as i64 && r.state == "succeeded")
+        {
+            let models = ctx
+                .block_on(ctx.store.models_of_run(&done.id))
+                .unwrap_or_default();
+            summaries.push(json!({
+                "trial": trial, "run_id": done.id, "model_id": models.first().map(|m| m.id.clone()),
+                "test": done.test_metrics.as_deref().and_then(|m| serde_json::from_str::<Value>(m).ok()),
+                "train_seconds": done.train_seconds, "resumed": true,
+            }));
+            continue;
+        }
+        let mut options = resolved.options.clone();
+        options.seed = request.seed + trial as u64;
+        let params = json!({"spec": resolved.spec, "options": options, "seed": options.seed});
+        let new_run = NewRun {
+            job_id: &ctx.job.id,
+            trial: trial as i64,
+            kind: resolved.spec.kind(),
+            response: request.response.name(),
+            dataset_id: &request.dataset_id,
+            params: &params,
+        };
+        let run = match ctx.block_on(ctx.store.open_run(&new_run)) {
+            Ok(r) => r,
+            Err(e) => return JobOutcome::Failed(format!("opening the run failed: {e}")),
+        };
+        let n_train = dataset
+            .split
+            .as_ref()
+            .map(|s| {
+                s.iter()
+                    .filter(|c| **c == crate::dataset::SPLIT_TRAIN)
+                    .count()
+            })
+            .unwrap_or(dataset.len() * 8 / 10);
+        let total = epochs_planned(&options, n_train);
+        let started = Instant::now();
+        let mut progress =
+            |p: &EpochProgress| record_epoch(ctx, &run.id, trial, request.trials, total, p);
+        let trained = operators::train(
+            &dataset,
+            request.response,
+            &resolved.spec,
+            &options,
+            &mut progress,
+            &ctx.stop,
+        );
+        let outcome = match trained {
+            Ok(o) => o,
+            Err(OperatorError::Cancelled) => {
+                // A cancelled run ends here; one stopped by shutdown stays open for the resumed job.
+                if ctx.stop_reason() == Some(super::StopReason::Cancelled) {
+                    let _ = ctx.block_on(ctx.store.finish_run(&run.id, "cancelled", None, None));
+                }
+                return JobOutcome::Stopped;
+            }
+            Err(e) => {
+                let msg = format!("trial {trial}: {e}");
+                let _ = ctx.block_on(ctx.store.finish_run(
+                    &run.id,
+                    "failed",
+                    Some(&json!({"error": msg})),
+                    None,
+                ));
+                return JobOutcome::Failed(msg);
+            }
+        };
+        let train_seconds = started.elapsed().as_secs_f64();
+        let model_id = uuid::Uuid::now_v7().to_string();
+        if let Err(e) = save_checkpoint_atomically(&data_dir, &outcome.model, &model_id) {
+            return JobOutcome::Failed(format!("saving the checkpoint failed: {e}"));
+        }
+        let test = json!({
+            "test_mse": outcome.test.mse,
+            "test_rel_l2": outcome.test.rel_l2,
+            "trivial_test_mse": outcome.trivial_test.mse,
+            "trivial_test_rel_l2": outcome.trivial_test.rel_l2,
+            "best_epoch": outcome.best_epoch,
+            "epochs": outcome.epochs,
+            "iterations": outcome.iterations,
+            "split_sizes": outcome.split_sizes,
+            "parameters": outcome.model.meta.parameters,
+        });
+        let name = request.name.clone().unwrap_or_else(|| {
+            format!(
+                "{}-{}-{}",
+                resolved.spec.kind(),
+                request.response.name(),
+                &request.dataset_id[..8.min(request.dataset_id.len())]
+            )
+        });
+        let rel = checkpoint_rel_path(&model_id);
+        let new_model = NewModel {
+            id: &model_id,
+            name: &name,
+            run_id: Some(&run.id),
+            kind: resolved.spec.kind(),
+            response: request.response.name(),
+            dataset_id: Some(&request.dataset_id),
+            varying_ic: resolved.spec.io().initial_conditions,
+            nt: dataset.nt() as i64,
+            dt,
+            metrics: &test,
+            checkpoint_path: &rel,
+        };
+        if let Err(e) = ctx.block_on(ctx.store.insert_model(&new_model)) {
+            let _ = std::fs::remove_dir_all(data_dir.join(&rel));
+            return JobOutcome::Failed(format!("registering the model failed: {e}"));
+        }
+        if let Err(e) = ctx.block_on(ctx.store.finish_run(
+            &run.id,
+            "succeeded",
+            Some(&test),
+            Some(train_seconds),
+        )) {
+            return JobOutcome::Failed(format!("recording the run failed: {e}"));
+        }
+        summaries.push(json!({
+            "trial": trial, "run_id": run.id, "model_id": model_id, "test": test, "train_seconds": train_seconds,
+        }));
+    }
+    JobOutcome::Succeeded(json!({"trials": summaries, "summary": summarize_trials(&summaries)}))
+}
+
+/// Mean and sample standard deviation over trials of the test metrics and training time.
+pub fn summarize_trials(trials: &[Value]) -> Value {
+    let stat = |get: &dyn Fn(&Value) -> Option<f64>| {
+        let xs: Vec<f64> = trials.iter().filter_map(get).collect();
+        if xs.is_empty() {
+            return json!(null);
+        }
+        let n = xs.len() as f64;
+        let mean = xs.iter().sum::<f64>() / n;
+        let std = if xs.len() > 1 {
+            (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+        } else {
+            0.0
+        };
+        json!({"mean": mean, "std": std, "n": xs.len()})
+    };
+    json!({
+        "test_mse": stat(&|t| t["test"]["test_mse"].as_f64()),
+        "test_rel_l2": stat(&|t| t["test"]["test_rel_l2"].as_f64()),
+        "train_seconds": stat(&|t| t["train_seconds"].as_f64()),
+    })
+}

@@ -1,0 +1,347 @@
+//! The DeepONet family: branch/trunk MLPs with a dot-product merge (vanilla and the self-adaptive kind,
+//! whose point weights live in the trainer), POD-DeepONet and DeepONet with history. The varying-IC form
+//! adds a second branch on the 6 initial conditions, merged with the first by a Hadamard product.
+use tch::{nn, Kind, Tensor};
+
+use super::spec::{Activation, DeepOnetSpec, HistoryDeepOnetSpec, PodDeepOnetSpec};
+use super::{activate, Inputs, NeuralOperator, OperatorError, Result};
+
+/// Fully connected net with Glorot-normal weights and zero biases (the paper's code), activation on every
+/// layer but the last unless `last_activation`.
+pub struct Mlp {
+    layers: Vec<nn::Linear>,
+    activation: Activation,
+    last_activation: bool,
+}
+
+impl Mlp {
+    /// `sizes`: input width then every layer's width, e.g. `[1000, 100, 100, 100]`.
+    pub fn new(
+        root: &nn::Path,
+        sizes: &[usize],
+        activation: Activation,
+        last_activation: bool,
+    ) -> Mlp {
+        let layers = sizes
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| {
+                let (fan_in, fan_out) = (w[0] as i64, w[1] as i64);
+                let std = (2.0 / (fan_in + fan_out) as f64).sqrt();
+                let cfg = nn::LinearConfig {
+                    ws_init: nn::Init::Randn {
+                        mean: 0.0,
+                        stdev: std,
+                    },
+                    bs_init: Some(nn::Init::Const(0.0)),
+                    bias: true,
+                };
+                nn::linear(root / format!("{i}"), fan_in, fan_out, cfg)
+            })
+            .collect();
+        Mlp {
+            layers,
+            activation,
+            last_activation,
+        }
+    }
+
+    /// `[..., in]` -> `[..., out]`.
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        let n = self.layers.len();
+        let mut h = x.shallow_clone();
+        for (i, layer) in self.layers.iter().enumerate() {
+            h = h.apply(layer);
+            if i + 1 < n || self.last_activation {
+                h = activate(&h, self.activation);
+            }
+        }
+        h
+    }
+}
+
+fn latent(widths: &[usize], what: &str) -> Result<usize> {
+    match widths.last() {
+        Some(&q) if q > 0 && widths.iter().all(|&w| w > 0) => Ok(q),
+        _ => Err(OperatorError::InvalidSpec(format!(
+            "{what} needs at least one layer width, all positive (got {widths:?})"
+        ))),
+    }
+}
+
+/// The branch side: the wave-record branch and, in the varying-IC form, the IC branch. `[batch, q]`.
+pub struct Branches {
+    eta: Mlp,
+    ic: Option<Mlp>,
+}
+
+impl Branches {
+    /// `ic_hidden`: hidden widths of the IC branch (empty: reuse the record branch's hidden widths).
+    pub fn new(
+        root: &nn::Path,
+        input: usize,
+        widths: &[usize],
+        ic_hidden: &[usize],
+        with_ic: bool,
+        activation: Activation,
+    ) -> Result<Branches> {
+        let q = latent(widths, "the branch net")?;
+        let sizes: Vec<usize> = std::iter::once(input)
+            .chain(widths.iter().copied())
+            .collect();
+        let eta = Mlp::new(&(root / "branch"), &sizes, activation, false);
+        let ic = with_ic.then(|| {
+            let hidden = if ic_hidden.is_empty() {
+                &widths[..widths.len() - 1]
+            } else {
+                ic_hidden
+            };
+            let sizes: Vec<usize> = std::iter::once(6)
+                .chain(hidden.iter().copied())
+                .chain([q])
+                .collect();
+            Mlp::new(&(root / "ic_branch"), &sizes, activation, false)
+        });
+        Ok(Branches { eta, ic })
+    }
+
+    pub fn forward(&self, eta: &Tensor, ic: Option<&Tensor>) -> Tensor {
+        let b = self.eta.forward(eta);
+        match (&self.ic, ic) {
+            (Some(net), Some(ic)) => b * net.forward(ic),
+            _ => b,
+        }
+    }
+}
+
+fn check_match(branch: &[usize], trunk: &[usize]) -> Result<usize> {
+    let q = latent(branch, "the branch net")?;
+    let qt = latent(trunk, "the trunk net")?;
+    if q != qt {
+        return Err(OperatorError::InvalidSpec(format!(
+            "branch and trunk must end in the same latent width q, got {q} and {qt}"
+        )));
+    }
+    Ok(q)
+}
+
+/// Vanilla DeepONet: `G(eta)(t) = sum_k b_k(eta) tau_k(t) + b0`, evaluated on the whole grid at once
+/// (Cartesian-product form), `t` scaled to [0, 1].
+pub struct DeepOnet {
+    branches: Branches,
+    trunk: Mlp,
+    bias: Tensor,
+    grid: Tensor,
+}
+
+impl DeepOnet {
+    pub fn new(root: &nn::Path, spec: &DeepOnetSpec) -> Result<DeepOnet> {
+        check_match(&spec.branch, &spec.trunk)?;
+        let nt = spec.io.nt;
+        let branches = Branches::new(
+            root,
+            nt,
+            &spec.branch,
+            &spec.ic_branch,
+            spec.io.initial_conditions,
+            spec.activation,
+        )?;
+        let sizes: Vec<usize> = std::iter::once(1)
+            .chain(spec.trunk.iter().copied())
+            .collect();
+        let trunk = Mlp::new(
+            &(root / "trunk"),
+            &sizes,
+            spec.activation,
+            spec.trunk_last_activation,
+        );
+        let bias = root.zeros("bias", &[1]);
+        let grid = Tensor::linspace(0.0, spec.time_span, nt as i64, (Kind::Float, root.device()))
+            .view([-1, 1]);
+        Ok(DeepOnet {
+            branches,
+            trunk,
+            bias,
+            grid,
+        })
+    }
+}
+
+impl NeuralOperator for DeepOnet {
+    fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
+        let b = self.branches.forward(inputs.eta, inputs.ic);
+        b.matmul(&self.trunk.forward(&self.grid).tr()) + &self.bias
+    }
+}
+
+/// POD-DeepONet: `G(eta)(t) = sum_k b_k(eta) phi_k(t) + phi_0(t)` with the POD modes phi_k of the centred
+/// training outputs (scaled by their singular value / sqrt(n) so the branch targets are O(1)) and their
+/// mean phi_0, both fitted once from the training split and stored as non-trainable variables.
+pub struct PodDeepOnet {
+    branches: Branches,
+    modes: Tensor,
+    mean: Tensor,
+}
+
+impl PodDeepOnet {
+    pub fn new(root: &nn::Path, spec: &PodDeepOnetSpec) -> Result<PodDeepOnet> {
+        let q = latent(&spec.branch, "the branch net")?;
+        if q != spec.modes || spec.modes > spec.io.nt {
+            return Err(OperatorError::InvalidSpec(format!(
+                "pod-deeponet: the branch's last width ({q}) must equal modes ({}), at most nt ({})",
+                spec.modes, spec.io.nt
+            )));
+        }
+        let nt = spec.io.nt as i64;
+        let branches = Branches::new(
+            root,
+            spec.io.nt,
+            &spec.branch,
+            &spec.ic_branch,
+            spec.io.initial_conditions,
+            spec.activation,
+        )?;
+        let modes = root.zeros_no_train("pod_modes", &[spec.modes as i64, nt]);
+        let mean = root.zeros_no_train("pod_mean", &[nt]);
+        Ok(PodDeepOnet {
+            branches,
+            modes,
+            mean,
+        })
+    }
+}
+
+impl NeuralOperator for PodDeepOnet {
+    fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
+        self.branches
+            .forward(inputs.eta, inputs.ic)
+            .matmul(&self.modes)
+            + &self.mean
+    }
+
+    fn fit_training_data(&mut self, _eta: &Tensor, target: &Tensor) -> Result<()> {
+        let (n, _) = target.size2()?;
+        let q = self.modes.size()[0];
+        if n < q {
+            return Err(OperatorError::InvalidSpec(format!(
+                "pod-deeponet with {q} modes needs at least {q} training records, the split has {n}"
+            )));
+        }
+        tch::no_grad(|| -> Result<()> {
+            let mean = target.mean_dim(0, false, Kind::Float);
+            let centred = target - &mean;
+            // svd(some = true): centred = U diag(S) V^T, V `[nt, min(n, nt)]`.
+            let (_u, s, v) = centred.f_svd(true, true)?;
+            let vh = v.tr();
+            let scale = s.narrow(0, 0, q).unsqueeze(1) / (n as f64).sqrt();
+            self.modes.f_copy_(&(vh.narrow(0, 0, q) * scale))?;
+            self.mean.f_copy_(&mean)?;
+            Ok(())
+        })
+    }
+}
+
+/// DeepONet with history: the trunk takes `[t_j, y_{j-n_h}, ..., y_{j-1}]`. Training is teacher-forced
+/// on the true past values; prediction starts from the first n_h values and feeds its own outputs back.
+pub struct HistoryDeepOnet {
+    branches: Branches,
+    trunk: Mlp,
+    bias: Tensor,
+    history: usize,
+    noise: f64,
+    nt: usize,
+    span: f64,
+}
+
+impl HistoryDeepOnet {
+    pub fn new(root: &nn::Path, spec: &HistoryDeepOnetSpec) -> Result<HistoryDeepOnet> {
+        let net = &spec.net;
+        check_match(&net.branch, &net.trunk)?;
+        if spec.history == 0 || spec.history >= net.io.nt {
+            return Err(OperatorError::InvalidSpec(format!(
+                "deeponet-history: history must be between 1 and nt - 1 = {}, got {}",
+                net.io.nt - 1,
+                spec.history
+            )));
+        }
+        let branches = Branches::new(
+            root,
+            net.io.nt,
+            &net.branch,
+            &net.ic_branch,
+            net.io.initial_conditions,
+            net.activation,
+        )?;
+        let sizes: Vec<usize> = std::iter::once(1 + spec.history)
+            .chain(net.trunk.iter().copied())
+            .collect();
+        let trunk = Mlp::new(
+            &(root / "trunk"),
+            &sizes,
+            net.activation,
+            net.trunk_last_activation,
+        );
+        let bias = root.zeros("bias", &[1]);
+        Ok(HistoryDeepOnet {
+            branches,
+            trunk,
+            bias,
+            history: spec.history,
+            noise: spec.history_noise,
+            nt: net.io.nt,
+            span: net.time_span,
+        })
+    }
+
+    fn time(&self, j: i64) -> f64 {
+        j as f64 / (self.nt - 1) as f64 * self.span
+    }
+}
+
+impl NeuralOperator for HistoryDeepOnet {
+    fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
+        let b = self.branches.forward(inputs.eta, inputs.ic);
+        let batch = b.size()[0];
+        let nh = self.history as i64;
+        let prefix = match inputs.prefix {
+            Some(p) => p.shallow_clone(),
+            None => Tensor::zeros([batch, nh], (Kind::Float, b.device())),
+        };
+        let mut values: Vec<Tensor> = (0..nh).map(|k| prefix.narrow(1, k, 1)).collect();
+        for j in nh..self.nt as i64 {
+            let t = Tensor::full([batch, 1], self.time(j), (Kind::Float, b.device()));
+            let past = &values[values.len() - self.history..];
+            let mut parts: Vec<&Tensor> = vec![&t];
+            parts.extend(past.iter());
+            let trunk_in = Tensor::cat(&parts, 1);
+            let y = (&b * self.trunk.forward(&trunk_in)).sum_dim_intlist(1, true, Kind::Float)
+                + &self.bias;
+            values.push(y);
+        }
+        Tensor::cat(&values, 1)
+    }
+
+    fn pointwise_error(&self, inputs: &Inputs, target: &Tensor, train: bool) -> Tensor {
+        let b = self.branches.forward(inputs.eta, inputs.ic);
+        let (batch, nt) = target.size2().expect("target is [batch, nt]");
+        let nh = self.history as i64;
+        let steps = nt - nh;
+        let mut past = target.unfold(1, nh, 1).narrow(1, 0, steps);
+        if train && self.noise > 0.0 {
+            past = &past + past.randn_like() * self.noise;
+        }
+        let t = (Tensor::arange_start(nh, nt, (Kind::Float, target.device()))
+            * (self.span / (nt - 1) as f64))
+            .view([1, steps, 1])
+            .expand([batch, steps, 1], false);
+        let tr = self.trunk.forward(&Tensor::cat(&[t, past], 2));
+        let y = (tr * b.unsqueeze(1)).sum_dim_intlist(2, false, Kind::Float) + &self.bias;
+        (y - target.narrow(1, nh, steps))
+            .square()
+            .mean_dim(0, false, Kind::Float)
+    }
+
+    fn prefix_len(&self) -> usize {
+        self.history
+    }
+}

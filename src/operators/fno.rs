@@ -1,0 +1,113 @@
+//! FNO 1-D (Li et al. 2021, the paper's sec. 3.2): lifting of [record, grid, (ICs)] to `width` channels,
+//! `layers` Fourier layers sigma(W h + K h) with K a spectral convolution (no activation after the last),
+//! optional zero padding on both ends for non-periodic records, and a two-layer projection head.
+use tch::{nn, Tensor};
+
+use super::spec::{Activation, FnoSpec};
+use super::spectral_conv::SpectralConv1d;
+use super::{activate, grid_channels, Inputs, NeuralOperator, OperatorError, Result};
+
+pub struct Fno {
+    lift: nn::Linear,
+    spectral: Vec<SpectralConv1d>,
+    pointwise: Vec<nn::Conv1D>,
+    head: nn::Linear,
+    out: nn::Linear,
+    activation: Activation,
+    pad: i64,
+}
+
+/// Input channels of the grid-based kinds: record + time grid (+ 6 ICs).
+pub fn grid_in_channels(initial_conditions: bool) -> i64 {
+    if initial_conditions {
+        8
+    } else {
+        2
+    }
+}
+
+impl Fno {
+    pub fn new(root: &nn::Path, spec: &FnoSpec) -> Result<Fno> {
+        if spec.width == 0 || spec.layers == 0 {
+            return Err(OperatorError::InvalidSpec(
+                "fno: width and layers must be positive".into(),
+            ));
+        }
+        if !(0.0..=1.0).contains(&spec.padding_fraction) {
+            return Err(OperatorError::InvalidSpec(format!(
+                "fno: padding_fraction must be in [0, 1], got {}",
+                spec.padding_fraction
+            )));
+        }
+        let pad = (spec.padding_fraction * spec.io.nt as f64).round() as i64;
+        let bins = (spec.io.nt as i64 + 2 * pad) / 2 + 1;
+        if spec.modes as i64 > bins {
+            return Err(OperatorError::InvalidSpec(format!(
+                "fno: modes = {} exceeds the {bins} rfft bins of a padded record of {} points",
+                spec.modes,
+                spec.io.nt as i64 + 2 * pad
+            )));
+        }
+        let w = spec.width as i64;
+        let lift = nn::linear(
+            root / "lift",
+            grid_in_channels(spec.io.initial_conditions),
+            w,
+            Default::default(),
+        );
+        let mut spectral = Vec::new();
+        let mut pointwise = Vec::new();
+        for l in 0..spec.layers {
+            spectral.push(SpectralConv1d::new(
+                &(root / format!("spectral{l}")),
+                spec.width,
+                spec.width,
+                spec.modes,
+            )?);
+            pointwise.push(nn::conv1d(
+                root / format!("pointwise{l}"),
+                w,
+                w,
+                1,
+                Default::default(),
+            ));
+        }
+        let head = nn::linear(root / "head", w, spec.head_width as i64, Default::default());
+        let out = nn::linear(root / "out", spec.head_width as i64, 1, Default::default());
+        Ok(Fno {
+            lift,
+            spectral,
+            pointwise,
+            head,
+            out,
+            activation: spec.activation,
+            pad,
+        })
+    }
+}
+
+impl NeuralOperator for Fno {
+    fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
+        let nt = inputs.eta.size()[1];
+        // [batch, channels, time] -> lift along channels.
+        let mut h = grid_channels(inputs)
+            .permute([0, 2, 1])
+            .apply(&self.lift)
+            .permute([0, 2, 1]);
+        if self.pad > 0 {
+            h = h.constant_pad_nd([self.pad, self.pad]);
+        }
+        let last = self.spectral.len() - 1;
+        for (l, (k, w)) in self.spectral.iter().zip(&self.pointwise).enumerate() {
+            h = k.forward(&h) + h.apply(w);
+            if l < last {
+                h = activate(&h, self.activation);
+            }
+        }
+        if self.pad > 0 {
+            h = h.narrow(2, self.pad, nt);
+        }
+        let h = activate(&h.permute([0, 2, 1]).apply(&self.head), self.activation);
+        h.apply(&self.out).squeeze_dim(2)
+    }
+}

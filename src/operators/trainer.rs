@@ -1,0 +1,431 @@
+//! Training loop shared by every kind: seeded split and normalisation from the training split, Adam with a
+//! learning-rate schedule, mini-batches, per-epoch validation keeping the best weights, early stopping,
+//! gradient clipping, the self-adaptive point weights of the `sa-*` kinds, progress and cancellation.
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use rand::seq::SliceRandom;
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+use serde::{Deserialize, Serialize};
+use tch::nn::{self, OptimizerConfig};
+use tch::{Kind, Tensor};
+
+use super::checkpoint::TrainedModel;
+use super::metrics::{evaluate, Metrics};
+use super::normalizer::Normalizer;
+use super::spec::ModelSpec;
+use super::split::{check_dataset, dataset_fingerprint, split_indices};
+use super::{Inputs, OperatorError, Result};
+use crate::dataset::{Dataset, Response};
+
+static SEED_LOCK: Mutex<()> = Mutex::new(());
+
+/// Learning rate as a function of progress.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "type", rename_all = "kebab-case")]
+pub enum LrSchedule {
+    Constant {
+        lr: f64,
+    },
+    /// `lr * gamma^(epoch / every_epochs)` (PyTorch's StepLR, as in the FNO and WNO codes).
+    StepDecay {
+        lr: f64,
+        every_epochs: usize,
+        gamma: f64,
+    },
+    /// `lr` until the first boundary iteration, then each boundary's rate (the paper's "vary lr").
+    Piecewise {
+        lr: f64,
+        boundaries: Vec<(usize, f64)>,
+    },
+}
+
+impl LrSchedule {
+    /// The paper's "vary lr", as in its W-DeepONet code: 5e-4 for the first 80,000 iterations, then 1e-5.
+    pub fn paper_vary_lr() -> LrSchedule {
+        LrSchedule::Piecewise {
+            lr: 5e-4,
+            boundaries: vec![(80_000, 1e-5)],
+        }
+    }
+
+    pub fn at(&self, epoch: usize, iteration: usize) -> f64 {
+        match self {
+            LrSchedule::Constant { lr } => *lr,
+            LrSchedule::StepDecay {
+                lr,
+                every_epochs,
+                gamma,
+            } => lr * gamma.powi((epoch / (*every_epochs).max(1)) as i32),
+            LrSchedule::Piecewise { lr, boundaries } => boundaries
+                .iter()
+                .filter(|(b, _)| iteration >= *b)
+                .map(|(_, r)| *r)
+                .next_back()
+                .unwrap_or(*lr),
+        }
+    }
+}
+
+/// How long to train.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Budget {
+    Epochs(usize),
+    /// Optimiser steps (the DeepONet and GRU tables count iterations); validation still runs per epoch.
+    Iterations(usize),
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TrainOptions {
+    pub budget: Budget,
+    pub batch_size: usize,
+    pub schedule: LrSchedule,
+    /// Adam's (L2-coupled) weight decay.
+    #[serde(default)]
+    pub weight_decay: f64,
+    /// Clip the global gradient L2 norm to this value.
+    #[serde(default)]
+    pub grad_clip: Option<f64>,
+    /// Stop after this many epochs without a better validation loss.
+    #[serde(default)]
+    pub patience: Option<usize>,
+    pub seed: u64,
+    /// libtorch intra-op threads (None: leave libtorch's setting).
+    #[serde(default)]
+    pub threads: Option<usize>,
+    /// Train / validation fractions of the seeded split made when the dataset has no `split`.
+    #[serde(default = "default_fractions")]
+    pub split_fractions: (f64, f64),
+}
+
+fn default_fractions() -> (f64, f64) {
+    (0.8, 0.1)
+}
+
+impl Default for TrainOptions {
+    fn default() -> Self {
+        TrainOptions {
+            budget: Budget::Epochs(100),
+            batch_size: 20,
+            schedule: LrSchedule::Constant { lr: 1e-3 },
+            weight_decay: 0.0,
+            grad_clip: None,
+            patience: None,
+            seed: 0,
+            threads: None,
+            split_fractions: default_fractions(),
+        }
+    }
+}
+
+/// Reported after every epoch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct EpochProgress {
+    pub epoch: usize,
+    pub iteration: usize,
+    /// Mean training loss over the epoch's batches (normalised units, point-weighted for `sa-*`).
+    pub train_loss: f64,
+    /// Mean squared error on the validation split (normalised units, unweighted); NaN when it is empty.
+    pub val_loss: f64,
+    pub lr: f64,
+    pub seconds: f64,
+    pub best_epoch: usize,
+}
+
+/// Set to true from any thread to stop training between batches.
+pub type CancelFlag = AtomicBool;
+
+#[derive(Debug)]
+pub struct TrainOutcome {
+    /// The best-validation weights.
+    pub model: TrainedModel,
+    /// Test split, physical units.
+    pub test: Metrics,
+    /// The trivial predictor (the training split's mean response at each time point) on the same test split.
+    pub trivial_test: Metrics,
+    pub best_epoch: usize,
+    pub epochs: usize,
+    pub iterations: usize,
+    pub train_seconds: f64,
+    pub history: Vec<EpochProgress>,
+    pub split_sizes: (usize, usize, usize),
+    /// Final self-adaptive loss weights g(lambda) per point (`sa-*` kinds only).
+    pub point_weights: Option<Vec<f64>>,
+}
+
+struct Split {
+    eta: Tensor,
+    y: Tensor,
+    ic: Tensor,
+}
+
+impl Split {
+    fn len(&self) -> i64 {
+        self.eta.size()[0]
+    }
+}
+
+/// Trains `spec` for `response` on `dataset`. `progress` is called after every epoch; setting `cancel`
+/// stops between batches with `OperatorError::Cancelled`.
+pub fn train(
+    dataset: &Dataset,
+    response: Response,
+    spec: &ModelSpec,
+    options: &TrainOptions,
+    progress: &mut dyn FnMut(&EpochProgress),
+    cancel: &CancelFlag,
+) -> Result<TrainOutcome> {
+    if options.batch_size == 0 {
+        return Err(OperatorError::InvalidOptions(
+            "batch_size must be at least 1".into(),
+        ));
+    }
+    check_dataset(dataset, response, spec)?;
+    if let Some(t) = options.threads {
+        tch::set_num_threads(t.max(1) as i32);
+    }
+    let started = Instant::now();
+    let (n, nt) = (dataset.len() as i64, dataset.nt() as i64);
+    let eta_all = Tensor::from_slice(&dataset.eta).view([n, nt]);
+    let y_all = Tensor::from_slice(&dataset.responses[&response]).view([n, nt]);
+    let ic_all = Tensor::from_slice(&dataset.ic).view([n, 6]);
+    let idx = split_indices(dataset, options.split_fractions, options.seed)?;
+    let take = |i: &Vec<i64>| {
+        let i = Tensor::from_slice(i);
+        Split {
+            eta: eta_all.index_select(0, &i),
+            y: y_all.index_select(0, &i),
+            ic: ic_all.index_select(0, &i),
+        }
+    };
+    let (raw_train, raw_val, raw_test) = (take(&idx[0]), take(&idx[1]), take(&idx[2]));
+    let norm = Normalizer::fit(&raw_train.eta, &raw_train.y, &raw_train.ic);
+    let encode = |s: &Split| Split {
+        eta: norm.eta.encode(&s.eta.unsqueeze(2)).squeeze_dim(2),
+        y: norm.response.encode(&s.y.unsqueeze(2)).squeeze_dim(2),
+        ic: norm.ic.encode(&s.ic),
+    };
+    let (train_s, val_s) = (encode(&raw_train), encode(&raw_val));
+    let with_ic = spec.io().initial_conditions;
+
+    // libtorch's generator is process-global: hold a lock from seeding to the end of initialisation so
+    // concurrent trainings (a worker pool, parallel tests) cannot interleave draws and break determinism.
+    let init_guard = SEED_LOCK
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    tch::manual_seed(options.seed as i64);
+    let mut model = TrainedModel::new(spec, response, norm.clone(), dataset_fingerprint(dataset))?;
+    model.meta.dt_s = if dataset.nt() > 1 {
+        dataset.t[1] - dataset.t[0]
+    } else {
+        1.0
+    };
+    let k = model.net().prefix_len() as i64;
+    model.meta.prefix_mean =
+        Vec::<f64>::try_from(raw_train.y.narrow(1, 0, k).to_kind(Kind::Double).mean_dim(
+            0,
+            false,
+            Kind::Double,
+        ))?;
+    model
+        .net_mut()
+        .fit_training_data(&train_s.eta, &train_s.y)?;
+
+    let lr0 = options.schedule.at(0, 0);
+    let mut opt = nn::Adam {
+        wd: options.weight_decay,
+        ..Default::default()
+    }
+    .build(model.var_store(), lr0)?;
+    let inputs_of = |s: &Split, rows: &Tensor| -> (Tensor, Option<Tensor>, Tensor) {
+        let eta = s.eta.index_select(0, rows);
+        let ic = with_ic.then(|| s.ic.index_select(0, rows));
+        (eta, ic, s.y.index_select(0, rows))
+    };
+    // Self-adaptive point weights: lambda in their own store and optimiser, g = softplus(lambda), init g = 1.
+    let mut sa = match spec.self_adaptive() {
+        Some(sa_spec) => {
+            let points = tch::no_grad(|| {
+                let rows = Tensor::from_slice(&[0i64]);
+                let (e, c, y) = inputs_of(&train_s, &rows);
+                let p = (k > 0).then(|| y.narrow(1, 0, k));
+                let inputs = Inputs {
+                    eta: &e,
+                    ic: c.as_ref(),
+                    prefix: p.as_ref(),
+                };
+                model.net().pointwise_error(&inputs, &y, false).size()[0]
+            });
+            let vs = nn::VarStore::new(tch::Device::Cpu);
+            let lambda = vs.root().var(
+                "lambda",
+                &[points],
+                nn::Init::Const((1f64.exp() - 1.0).ln()),
+            );
+            let opt = nn::Adam::default().build(&vs, sa_spec.lr)?;
+            Some((vs, lambda, opt))
+        }
+        None => None,
+    };
+    drop(init_guard);
+
+    let n_train = train_s.len() as usize;
+    let bs = options.batch_size.min(n_train);
+    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
+    let mut order: Vec<i64> = (0..n_train as i64).collect();
+    let mut best = (f64::INFINITY, 0usize, model.snapshot());
+    let mut history = Vec::new();
+    let mut iteration = 0usize;
+    let mut epoch = 0usize;
+    let done = |epoch: usize, iteration: usize| match options.budget {
+        Budget::Epochs(e) => epoch >= e,
+        Budget::Iterations(i) => iteration >= i,
+    };
+    while !done(epoch, iteration) {
+        order.shuffle(&mut rng);
+        let perm = Tensor::from_slice(&order);
+        let mut loss_sum = Tensor::zeros([], (Kind::Float, tch::Device::Cpu));
+        let mut batches = 0;
+        let mut lr = lr0;
+        for start in (0..n_train).step_by(bs) {
+            if cancel.load(Ordering::Relaxed) {
+                return Err(OperatorError::Cancelled);
+            }
+            lr = options.schedule.at(epoch, iteration);
+            opt.set_lr(lr);
+            let rows = perm.narrow(0, start as i64, bs.min(n_train - start) as i64);
+            let (e, c, y) = inputs_of(&train_s, &rows);
+            let p = (k > 0).then(|| y.narrow(1, 0, k));
+            let inputs = Inputs {
+                eta: &e,
+                ic: c.as_ref(),
+                prefix: p.as_ref(),
+            };
+            let err = model.net().pointwise_error(&inputs, &y, true);
+            let loss = match &sa {
+                Some((_, lambda, _)) => (err * lambda.softplus()).mean(Kind::Float),
+                None => err.mean(Kind::Float),
+            };
+            opt.zero_grad();
+            if let Some((_, _, o)) = sa.as_mut() {
+                o.zero_grad();
+            }
+            loss.backward();
+            if let Some(c) = options.grad_clip {
+                opt.clip_grad_norm(c);
+            }
+            opt.step();
+            if let Some((_, lambda, o)) = sa.as_mut() {
+                // Ascent on lambda: negate its gradient, then an ordinary descent step.
+                tch::no_grad(|| {
+                    let _ = lambda.grad().neg_();
+                });
+                o.step();
+            }
+            loss_sum += loss.detach();
+            batches += 1;
+            iteration += 1;
+            if matches!(options.budget, Budget::Iterations(max) if iteration >= max) {
+                break;
+            }
+        }
+        epoch += 1;
+        let train_loss = loss_sum.double_value(&[]) / batches.max(1) as f64;
+        let val_loss = if val_s.len() > 0 {
+            eval_loss(&model, &val_s, with_ic, k)
+        } else {
+            f64::NAN
+        };
+        if !train_loss.is_finite() {
+            return Err(OperatorError::Diverged(train_loss, epoch));
+        }
+        let score = if val_loss.is_finite() {
+            val_loss
+        } else {
+            train_loss
+        };
+        if score < best.0 {
+            best = (score, epoch, model.snapshot());
+        }
+        let p = EpochProgress {
+            epoch,
+            iteration,
+            train_loss,
+            val_loss,
+            lr,
+            seconds: started.elapsed().as_secs_f64(),
+            best_epoch: best.1,
+        };
+        progress(&p);
+        history.push(p);
+        if let Some(patience) = options.patience {
+            if epoch - best.1 >= patience {
+                break;
+            }
+        }
+    }
+    model.restore(&best.2)?;
+    let train_seconds = started.elapsed().as_secs_f64();
+
+    let prefix = (k > 0).then(|| raw_test.y.narrow(1, 0, k));
+    let pred = model.predict_tensor(
+        &raw_test.eta,
+        with_ic.then_some(&raw_test.ic),
+        prefix.as_ref(),
+    )?;
+    let test = evaluate(&pred, &raw_test.y);
+    let mean_curve = raw_train
+        .y
+        .mean_dim(0, true, Kind::Float)
+        .expand_as(&raw_test.y);
+    let trivial_test = evaluate(&mean_curve, &raw_test.y);
+    let point_weights = match &sa {
+        Some((_, lambda, _)) => Some(Vec::<f64>::try_from(
+            lambda.softplus().to_kind(Kind::Double),
+        )?),
+        None => None,
+    };
+    Ok(TrainOutcome {
+        point_weights,
+        model,
+        test,
+        trivial_test,
+        best_epoch: best.1,
+        epochs: epoch,
+        iterations: iteration,
+        train_seconds,
+        history,
+        split_sizes: (idx[0].len(), idx[1].len(), idx[2].len()),
+    })
+}
+
+/// Unweighted mean squared error of the model's training objective on a split, normalised units.
+fn eval_loss(model: &TrainedModel, s: &Split, with_ic: bool, k: i64) -> f64 {
+    tch::no_grad(|| {
+        let n = s.len();
+        let mut total = 0f64;
+        let mut start = 0;
+        while start < n {
+            let len = 256.min(n - start);
+            let (e, y) = (s.eta.narrow(0, start, len), s.y.narrow(0, start, len));
+            let c = with_ic.then(|| s.ic.narrow(0, start, len));
+            let p = (k > 0).then(|| y.narrow(1, 0, k));
+            let inputs = Inputs {
+                eta: &e,
+                ic: c.as_ref(),
+                prefix: p.as_ref(),
+            };
+            total += model
+                .net()
+                .pointwise_error(&inputs, &y, false)
+                .mean(Kind::Float)
+                .double_value(&[])
+                * len as f64;
+            start += len;
+        }
+        total / n as f64
+    })
+}

@@ -1,0 +1,138 @@
+//! WNO 1-D (Tripura & Chakraborty 2023) and, with the trainer's point weights, SA-WNO: wavelet integral
+//! layers (multi-level DWT, learned channel mixing on the coarsest approximation and coarsest detail band,
+//! inverse DWT) plus a pointwise path, between a lifting layer and a two-layer projection head.
+//! The finer detail bands are passed through unchanged (WNO v1, the paper's SA-WNO code) or zeroed
+//! (WNO v2), as the spec's `fine_details` says.
+use tch::{nn, Kind, Tensor};
+
+use super::fno::grid_in_channels;
+use super::spec::{Activation, FineDetails, WnoSpec};
+use super::wavelet::{CoarseBands, Dwt1d, Wavelet};
+use super::{activate, grid_channels, Inputs, NeuralOperator, OperatorError, Result};
+
+/// The wavelet integral layer: `[batch, c, n]` -> `[batch, c, n]`. Only the approximation and the coarsest
+/// detail band are learned on, so the layer uses the transform's dense coarse-band maps (see
+/// `CoarseBands`): the same result as DWT -> mix -> inverse DWT at a fraction of the cost.
+pub struct WaveConv1d {
+    bands: CoarseBands,
+    /// `[c, c, approx_len]` mixing of the approximation.
+    w_approx: Tensor,
+    /// `[c, c, detail_len]` mixing of the coarsest detail band.
+    w_detail: Tensor,
+    fine: FineDetails,
+}
+
+impl WaveConv1d {
+    /// Init as WNO: U[0, 1) / (c * c), real weights.
+    pub fn new(
+        root: &nn::Path,
+        channels: usize,
+        bands: &CoarseBands,
+        fine: FineDetails,
+    ) -> WaveConv1d {
+        let c = channels as i64;
+        let scale = 1.0 / (channels * channels) as f64;
+        let init = nn::Init::Uniform { lo: 0.0, up: scale };
+        let (la, ld) = (bands.approx_len as i64, bands.detail_len as i64);
+        WaveConv1d {
+            w_approx: root.var("weight_approx", &[c, c, la], init),
+            w_detail: root.var("weight_detail", &[c, c, ld], init),
+            bands: bands.clone(),
+            fine,
+        }
+    }
+
+    pub fn forward(&self, x: &Tensor) -> Tensor {
+        let (la, ld) = (self.bands.approx_len as i64, self.bands.detail_len as i64);
+        let coef = x.matmul(&self.bands.analysis);
+        let a = Tensor::einsum(
+            "bix,iox->box",
+            &[coef.narrow(2, 0, la), self.w_approx.shallow_clone()],
+            None::<i64>,
+        );
+        let d = Tensor::einsum(
+            "bix,iox->box",
+            &[coef.narrow(2, la, ld), self.w_detail.shallow_clone()],
+            None::<i64>,
+        );
+        let mixed = Tensor::cat(&[a, d], 2);
+        match self.fine {
+            FineDetails::PassThrough => x + (mixed - coef).matmul(&self.bands.synthesis),
+            FineDetails::Zero => mixed.matmul(&self.bands.synthesis),
+        }
+    }
+}
+
+pub struct Wno {
+    lift: nn::Linear,
+    wavelet: Vec<WaveConv1d>,
+    pointwise: Vec<nn::Conv1D>,
+    head: nn::Linear,
+    out: nn::Linear,
+    activation: Activation,
+}
+
+impl Wno {
+    pub fn new(root: &nn::Path, spec: &WnoSpec) -> Result<Wno> {
+        if spec.width == 0 || spec.layers == 0 {
+            return Err(OperatorError::InvalidSpec(
+                "wno: width and layers must be positive".into(),
+            ));
+        }
+        let wavelet = Wavelet::daubechies(&spec.wavelet)?;
+        let w = spec.width as i64;
+        let lift = nn::linear(
+            root / "lift",
+            grid_in_channels(spec.io.initial_conditions),
+            w,
+            Default::default(),
+        );
+        let dwt = Dwt1d::new(wavelet, spec.io.nt, spec.level, root.device())?;
+        let bands = dwt.coarse_bands(Kind::Float)?;
+        let mut layers = Vec::new();
+        let mut pointwise = Vec::new();
+        for l in 0..spec.layers {
+            layers.push(WaveConv1d::new(
+                &(root / format!("wavelet{l}")),
+                spec.width,
+                &bands,
+                spec.fine_details,
+            ));
+            pointwise.push(nn::conv1d(
+                root / format!("pointwise{l}"),
+                w,
+                w,
+                1,
+                Default::default(),
+            ));
+        }
+        let head = nn::linear(root / "head", w, spec.head_width as i64, Default::default());
+        let out = nn::linear(root / "out", spec.head_width as i64, 1, Default::default());
+        Ok(Wno {
+            lift,
+            wavelet: layers,
+            pointwise,
+            head,
+            out,
+            activation: spec.activation,
+        })
+    }
+}
+
+impl NeuralOperator for Wno {
+    fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
+        let mut h = grid_channels(inputs)
+            .permute([0, 2, 1])
+            .apply(&self.lift)
+            .permute([0, 2, 1]);
+        let last = self.wavelet.len() - 1;
+        for (l, (k, w)) in self.wavelet.iter().zip(&self.pointwise).enumerate() {
+            h = k.forward(&h) + h.apply(w);
+            if l < last {
+                h = activate(&h, self.activation);
+            }
+        }
+        let h = activate(&h.permute([0, 2, 1]).apply(&self.head), self.activation);
+        h.apply(&self.out).squeeze_dim(2).to_kind(Kind::Float)
+    }
+}
