@@ -1,5 +1,7 @@
 //! The `seakeep` command line: `serve`, and the same library calls without HTTP.
 
+mod cli;
+
 use clap::{Parser, Subcommand};
 
 use seakeep::api::{shutdown_signal, Application};
@@ -20,6 +22,12 @@ struct Cli {
 enum Command {
     /// Run the HTTP server (REST API, job workers, predictions).
     Serve(ServeConfig),
+    /// Simulate sea states (or a case of the paper) and write a dataset NPZ.
+    Simulate(cli::simulate::SimulateArgs),
+    /// Train a neural operator on a dataset file and write its checkpoint directory.
+    Train(cli::train::TrainArgs),
+    /// Predict responses for wave records with a checkpoint.
+    Predict(cli::predict::PredictArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -27,6 +35,9 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Serve(config) => serve(config),
+        Command::Simulate(args) => cli::simulate::run(args),
+        Command::Train(args) => cli::train::run(args),
+        Command::Predict(args) => cli::predict::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -1,0 +1,68 @@
+//! `seakeep predict`: a checkpoint directory and wave records in, predicted responses (NPZ) out.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+
+use seakeep::dataset::{self, Limits};
+use seakeep::operators;
+
+#[derive(Debug, clap::Args)]
+pub struct PredictArgs {
+    /// Checkpoint directory written by `seakeep train` (or unzipped from the server).
+    #[arg(long)]
+    pub model: PathBuf,
+    /// Input file with `eta` [N, nt] (NPZ, .mat or JSON), and `ic` [N, 6] for varying-IC models.
+    #[arg(long)]
+    pub input: PathBuf,
+    /// libtorch threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Output NPZ with `t` and the predicted response array.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn run(args: PredictArgs) -> anyhow::Result<()> {
+    if let Some(t) = args.threads {
+        tch::set_num_threads(t.max(1) as i32);
+    }
+    let model = operators::load_checkpoint(&args.model)?;
+    let input = dataset::read_inputs_path(&args.input, &Limits::default())
+        .with_context(|| format!("reading {}", args.input.display()))?;
+    let nt = model.spec().io().nt;
+    if input.nt != nt {
+        anyhow::bail!(
+            "the model takes records of {nt} points; {} has {}",
+            args.input.display(),
+            input.nt
+        );
+    }
+    let ic = if model.spec().io().initial_conditions {
+        Some(input.ic.as_deref().with_context(|| {
+            format!(
+                "the model needs initial conditions: {} has no `ic` array [N, 6]",
+                args.input.display()
+            )
+        })?)
+    } else {
+        None
+    };
+    let started = std::time::Instant::now();
+    let pred = operators::predict(&model, &input.eta, input.n, ic)?;
+    let seconds = started.elapsed().as_secs_f64();
+    let t = input
+        .t
+        .clone()
+        .unwrap_or_else(|| (0..nt).map(|i| i as f64 * model.meta.dt_s).collect());
+    dataset::write_predictions(&args.out, &t, model.meta.response, &pred)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    eprintln!(
+        "predicted {} for {} records in {:.3} s -> {}",
+        model.meta.response.name(),
+        input.n,
+        seconds,
+        args.out.display()
+    );
+    Ok(())
+}

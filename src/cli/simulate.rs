@@ -1,0 +1,125 @@
+//! `seakeep simulate`: sea-state parameters or a paper case in, a dataset NPZ out.
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::Context;
+
+use super::progress::Progress;
+use seakeep::dataset::{self, Response};
+use seakeep::sea::{
+    self, CaseRequest, InitialConditions, SeaStateCount, SimulateRequest, SpectrumOptions,
+};
+
+#[derive(Debug, clap::Args)]
+pub struct SimulateArgs {
+    /// Significant wave height, m (with --tz and --samples).
+    #[arg(long, requires_all = ["tz", "samples"], conflicts_with = "case")]
+    pub hs: Option<f64>,
+    /// Zero-crossing period, s.
+    #[arg(long)]
+    pub tz: Option<f64>,
+    /// Records to simulate for the sea state.
+    #[arg(long)]
+    pub samples: Option<usize>,
+    /// Start from rest ("zero", 200 s) or from a developed state ("varying": 600 s, last 200 s kept).
+    #[arg(long, value_parser = ["zero", "varying"])]
+    pub initial: Option<String>,
+    /// A case of the paper (1-10): its sea states, counts, splits and held-out test sea state.
+    #[arg(long, conflicts_with = "hs")]
+    pub case: Option<u8>,
+    /// Which response's sizes a case 1 or 6 recipe uses (they differ per response).
+    #[arg(long, default_value = "heave")]
+    pub response: String,
+    /// Shrinks a case's counts (0 < scale <= 1) for quick runs.
+    #[arg(long, default_value_t = 1.0)]
+    pub scale: f64,
+    /// JONSWAP peak enhancement; 1 is Pierson-Moskowitz.
+    #[arg(long, default_value_t = 3.3)]
+    pub gamma: f64,
+    /// Use DNV-RP-C205's gamma from Tp/sqrt(Hs) instead of --gamma.
+    #[arg(long)]
+    pub dnv_gamma: bool,
+    /// Base RNG seed; record i uses a seed derived from (seed, i), whatever the thread count.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// Simulation threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
+    let spectrum = SpectrumOptions {
+        gamma: args.gamma,
+        dnv_gamma: args.dnv_gamma,
+    };
+    let initial = match args.initial.as_deref() {
+        Some("varying") => Some(InitialConditions::Varying),
+        Some(_) => Some(InitialConditions::Zero),
+        None => None,
+    };
+    let request = match (args.case, args.hs) {
+        (Some(case), _) => {
+            let response = Response::parse(&args.response).with_context(|| {
+                format!(
+                    "--response must be surge, heave, pitch or tension, got {}",
+                    args.response
+                )
+            })?;
+            SimulateRequest {
+                case: Some(CaseRequest {
+                    case,
+                    response,
+                    scale: args.scale,
+                }),
+                initial,
+                seed: args.seed,
+                spectrum,
+                ..Default::default()
+            }
+        }
+        (None, Some(hs)) => SimulateRequest {
+            sea_states: vec![SeaStateCount {
+                hs,
+                tz: args.tz.context("--tz is required with --hs")?,
+                count: args.samples.context("--samples is required with --hs")?,
+            }],
+            initial,
+            seed: args.seed,
+            spectrum,
+            ..Default::default()
+        },
+        (None, None) => anyhow::bail!("give --hs, --tz and --samples, or --case"),
+    };
+    let total = sea::planned_records(&request)?;
+    let threads = args.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.max(1))
+        .build()?;
+    let bar = Progress::new("simulate");
+    let started = std::time::Instant::now();
+    let cancel = AtomicBool::new(false);
+    let ds = pool.install(|| {
+        sea::generate(
+            &request,
+            &|done, total| bar.update(done, total, "records"),
+            &cancel,
+        )
+    })?;
+    bar.finish();
+    let seconds = started.elapsed().as_secs_f64();
+    dataset::write_npz(&ds, &args.out)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    eprintln!(
+        "simulated {total} records in {seconds:.2} s ({:.0} records/s on {threads} threads) -> {}",
+        total as f64 / seconds.max(1e-9),
+        args.out.display()
+    );
+    Ok(())
+}

@@ -1,0 +1,163 @@
+//! `seakeep train`: a dataset file in, a checkpoint directory out; the last stdout line is one JSON
+//! object with the final test metrics.
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+
+use anyhow::Context;
+use serde_json::json;
+
+use super::progress::Progress;
+use seakeep::dataset::{self, Response};
+use seakeep::jobs::train::{DatasetShape, TrainRequest};
+use seakeep::operators::{self, Budget, ModelSpec, TrainOptions};
+
+#[derive(Debug, clap::Args)]
+pub struct TrainArgs {
+    /// Dataset file (NPZ, .mat, JSON or CSV; for the paper's .mat layout its u_* arrays are --response).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// surge, heave, pitch or tension.
+    #[arg(long)]
+    pub response: String,
+    /// Model kind: deeponet, pod-deeponet, deeponet-history, sa-deeponet, w-deeponet, fno, wno, sa-wno, gru.
+    #[arg(long)]
+    pub model: String,
+    /// paper (the paper's tables), paper-caseN, or small.
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    /// A model spec JSON file (overrides the preset's network).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Training options JSON file (budget, batch_size, schedule, ...), overriding the preset's.
+    #[arg(long)]
+    pub training: Option<PathBuf>,
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    #[arg(long)]
+    pub batch_size: Option<usize>,
+    /// Constant learning rate (replaces the preset's schedule).
+    #[arg(long)]
+    pub lr: Option<f64>,
+    #[arg(long)]
+    pub patience: Option<usize>,
+    /// Seed of the split, the initial weights and the batch order.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// libtorch threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+pub fn run(args: TrainArgs) -> anyhow::Result<()> {
+    let response = Response::parse(&args.response).with_context(|| {
+        format!(
+            "--response must be surge, heave, pitch or tension, got {}",
+            args.response
+        )
+    })?;
+    let opts = dataset::ReadOptions {
+        mat_response: Some(response),
+        ..Default::default()
+    };
+    let ds = dataset::read_path_with(&args.data, &opts)
+        .with_context(|| format!("reading {}", args.data.display()))?;
+    if !ds.responses.contains_key(&response) {
+        anyhow::bail!(
+            "{} has no '{}' records",
+            args.data.display(),
+            response.name()
+        );
+    }
+    let spec = match &args.config {
+        Some(p) => Some(ModelSpec::from_json(
+            &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+        )?),
+        None => None,
+    };
+    let training: Option<TrainOptions> = match &args.training {
+        Some(p) => Some(
+            serde_json::from_str(
+                &std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))?,
+            )
+            .with_context(|| format!("{} is not valid training options", p.display()))?,
+        ),
+        None => None,
+    };
+    let request = TrainRequest {
+        dataset_id: String::new(),
+        response,
+        model: Some(args.model.clone()),
+        preset: args.preset.clone(),
+        spec,
+        training,
+        epochs: args.epochs,
+        iterations: args.iterations,
+        batch_size: args.batch_size,
+        learning_rate: args.lr,
+        patience: args.patience,
+        seed: args.seed,
+        trials: 1,
+        name: None,
+    };
+    let threads = args.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let shape = DatasetShape {
+        nt: ds.nt(),
+        varying_ic: ds.ic.iter().any(|v| *v != 0.0),
+    };
+    let resolved = request
+        .resolve(shape, Some(threads))
+        .map_err(|e| anyhow::anyhow!(e))?;
+    let total = match resolved.options.budget {
+        Budget::Epochs(e) => e,
+        Budget::Iterations(i) => i,
+    };
+    let bar = Progress::new("train");
+    let cancel = AtomicBool::new(false);
+    let mut progress = |p: &operators::EpochProgress| {
+        let done = match resolved.options.budget {
+            Budget::Epochs(_) => p.epoch,
+            Budget::Iterations(_) => p.iteration,
+        };
+        bar.update(
+            done,
+            total,
+            &format!("train {:.3e} val {:.3e}", p.train_loss, p.val_loss),
+        );
+    };
+    let outcome = operators::train(
+        &ds,
+        response,
+        &resolved.spec,
+        &resolved.options,
+        &mut progress,
+        &cancel,
+    )?;
+    bar.finish();
+    operators::save_checkpoint(&outcome.model, &args.out)
+        .with_context(|| format!("writing {}", args.out.display()))?;
+    let line = json!({
+        "kind": resolved.spec.kind(),
+        "response": response.name(),
+        "test_mse": outcome.test.mse,
+        "test_rel_l2": outcome.test.rel_l2,
+        "trivial_test_mse": outcome.trivial_test.mse,
+        "trivial_test_rel_l2": outcome.trivial_test.rel_l2,
+        "train_seconds": outcome.train_seconds,
+        "epochs": outcome.epochs,
+        "best_epoch": outcome.best_epoch,
+        "split_sizes": outcome.split_sizes,
+        "parameters": outcome.model.meta.parameters,
+        "checkpoint": args.out,
+    });
+    println!("{line}");
+    Ok(())
+}

@@ -1,0 +1,408 @@
+//! The whole path over HTTP: generate a dataset, train two kinds, find both models with their metrics,
+//! predict (v1 and the Open Inference Protocol) and compare with the library's prediction from the
+//! downloaded checkpoint; cancel a training job; refuse bad jobs and bad prediction inputs.
+mod common;
+
+use std::io::Read;
+
+use common::{expect_error, spawn_app, wait_for_job, wait_until, TestApp};
+use serde_json::{json, Value};
+
+async fn generated_dataset(app: &TestApp, count: usize) -> String {
+    let r = app
+        .client
+        .post(app.url("/v1/datasets/generate"))
+        .json(
+            &json!({"sea_states": [{"hs": 3.5, "tz": 8.5, "count": count}], "seed": 5,
+                      "split": {"validation": 0.2, "test": 0.2}}),
+        )
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 202);
+    let v: Value = r.json().await.unwrap();
+    let job = wait_for_job(app, v["job"]["id"].as_str().unwrap(), 120).await;
+    assert_eq!(job["state"], "succeeded", "{job}");
+    v["dataset_id"].as_str().unwrap().to_string()
+}
+
+async fn submit(app: &TestApp, body: Value) -> reqwest::Response {
+    app.client
+        .post(app.url("/v1/jobs"))
+        .json(&body)
+        .send()
+        .await
+        .unwrap()
+}
+
+fn assert_same(a: &[f32], b: &[f32], what: &str) {
+    assert_eq!(a.len(), b.len());
+    let worst = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
+    assert!(
+        worst == 0.0,
+        "{what}: predictions differ by up to {worst:e}"
+    );
+}
+
+fn unzip(bytes: &[u8], dir: &std::path::Path) {
+    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(bytes)).unwrap();
+    for i in 0..archive.len() {
+        let mut f = archive.by_index(i).unwrap();
+        let mut out = Vec::new();
+        f.read_to_end(&mut out).unwrap();
+        std::fs::write(dir.join(f.name()), out).unwrap();
+    }
+}
+
+#[tokio::test]
+async fn generate_train_two_kinds_list_and_predict() {
+    let app = spawn_app().await;
+    let dataset_id = generated_dataset(&app, 20).await;
+    let mut models = Vec::new();
+    for kind in ["fno", "gru"] {
+        let r = submit(
+            &app,
+            json!({"dataset_id": dataset_id, "response": "heave", "model": kind,
+                                    "preset": "small", "epochs": 3, "seed": 1}),
+        )
+        .await;
+        assert_eq!(r.status(), 202, "{kind}");
+        let job: Value = r.json().await.unwrap();
+        let done = wait_for_job(&app, job["id"].as_str().unwrap(), 300).await;
+        assert_eq!(done["state"], "succeeded", "{done}");
+        let trial = &done["result"]["trials"][0];
+        let run_id = trial["run_id"].as_str().unwrap();
+        // Every epoch's metrics are in the history, once each.
+        let m: Value = app
+            .client
+            .get(app.url(&format!("/v1/runs/{run_id}/metrics?name=train_loss")))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        let steps: Vec<i64> = m["metrics"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|p| p["step"].as_i64().unwrap())
+            .collect();
+        assert_eq!(steps, vec![1, 2, 3], "{m}");
+        let run: Value = app
+            .client
+            .get(app.url(&format!("/v1/runs/{run_id}")))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        assert_eq!(run["state"], "succeeded");
+        assert!(run["test_metrics"]["test_mse"]
+            .as_f64()
+            .unwrap()
+            .is_finite());
+        assert!(run["code_version"]
+            .as_str()
+            .unwrap()
+            .starts_with(env!("CARGO_PKG_VERSION")));
+        models.push(trial["model_id"].as_str().unwrap().to_string());
+    }
+    let listed: Value = app
+        .client
+        .get(app.url("/v1/models?response=heave"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let items = listed["items"].as_array().unwrap();
+    assert_eq!(items.len(), 2);
+    for item in items {
+        assert!(item["metrics"]["test_rel_l2"].as_f64().unwrap().is_finite());
+        assert_eq!(item["nt"], 1000);
+    }
+
+    // The server's prediction equals the library's on the downloaded checkpoint.
+    let eta: Vec<f32> = (0..1000)
+        .map(|i| 0.8 * ((i as f32) * 0.2 * 0.7).sin())
+        .collect();
+    for model_id in &models {
+        let r = app
+            .client
+            .post(app.url(&format!("/v1/models/{model_id}/predict")))
+            .json(&json!({"eta": [eta.clone(), eta.clone()]}))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 200);
+        let v: Value = r.json().await.unwrap();
+        assert_eq!(v["records"], 2);
+        assert_eq!(v["unit"], "m");
+        assert_eq!(v["t"].as_array().unwrap().len(), 1000);
+        let served: Vec<f32> = v["prediction"][0]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap() as f32)
+            .collect();
+
+        let zipped = app
+            .client
+            .get(app.url(&format!("/v1/models/{model_id}/checkpoint")))
+            .send()
+            .await
+            .unwrap()
+            .bytes()
+            .await
+            .unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        unzip(&zipped, dir.path());
+        let model = seakeep::operators::load_checkpoint(dir.path()).unwrap();
+        // Same batch and thread count as the server's call, so the same kernels in the same order.
+        tch::set_num_threads(1);
+        let batch: Vec<f32> = eta.iter().chain(eta.iter()).copied().collect();
+        let local = seakeep::operators::predict(&model, &batch, 2, None).unwrap()[..1000].to_vec();
+        assert_same(&served, &local, model_id);
+
+        // The same through the Open Inference Protocol.
+        let r = app
+            .client
+            .post(app.url(&format!("/v2/models/{model_id}/infer")))
+            .json(&json!({"id": "req-1", "inputs": [{"name": "eta", "shape": [1, 1000], "datatype": "FP32", "data": eta}]}))
+            .send()
+            .await
+            .unwrap();
+        assert_eq!(r.status(), 200);
+        let v: Value = r.json().await.unwrap();
+        assert_eq!(v["id"], "req-1");
+        assert_eq!(v["outputs"][0]["name"], "heave");
+        assert_eq!(v["outputs"][0]["shape"], json!([1, 1000]));
+        let oip: Vec<f32> = v["outputs"][0]["data"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.as_f64().unwrap() as f32)
+            .collect();
+        let single = seakeep::operators::predict(&model, &eta, 1, None).unwrap();
+        assert_same(&oip, &single, model_id);
+        let meta: Value = app
+            .client
+            .get(app.url(&format!("/v2/models/{model_id}")))
+            .send()
+            .await
+            .unwrap()
+            .json()
+            .await
+            .unwrap();
+        assert_eq!(meta["inputs"][0]["shape"], json!([-1, 1000]));
+    }
+
+    // Bad prediction inputs: 422 naming the problem.
+    let m = &models[0];
+    let cases = [
+        (json!({"eta": vec![0.0; 999]}), "999"),
+        (json!({"eta": [vec![0.0; 1000], vec![0.0; 10]]}), "record 1"),
+        (json!({"eta": [1.0, null, 2.0]}), "eta"),
+        (
+            json!({"eta": vec![0.0; 1000], "ic": vec![0.0; 6]}),
+            "omit ic",
+        ),
+        (json!({"wave": vec![0.0; 1000]}), "unknown field"),
+    ];
+    for (body, needle) in cases {
+        let r = app
+            .client
+            .post(app.url(&format!("/v1/models/{m}/predict")))
+            .json(&body)
+            .send()
+            .await
+            .unwrap();
+        let msg = expect_error(r, 422, "invalid_input").await;
+        assert!(msg.contains(needle), "{needle}: {msg}");
+    }
+    let r = app
+        .client
+        .post(app.url("/v1/models/nope/predict"))
+        .json(&json!({"eta": [0.0]}))
+        .send()
+        .await
+        .unwrap();
+    expect_error(r, 404, "not_found").await;
+    let r = app
+        .client
+        .post(app.url(&format!("/v2/models/{m}/infer")))
+        .json(&json!({"inputs": [{"name": "eta", "shape": [1, 10], "datatype": "FP32", "data": vec![0.0; 10]}]}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 400);
+    let v: Value = r.json().await.unwrap();
+    assert!(
+        v["error"].as_str().unwrap().contains("[batch, 1000]"),
+        "{v}"
+    );
+
+    // Deleting a model removes it and its checkpoint.
+    let r = app
+        .client
+        .delete(app.url(&format!("/v1/models/{m}")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    assert!(!app.dir.path().join("models").join(m).exists());
+    let r = app
+        .client
+        .get(app.url(&format!("/v1/models/{m}")))
+        .send()
+        .await
+        .unwrap();
+    expect_error(r, 404, "not_found").await;
+}
+
+#[tokio::test]
+async fn cancelling_a_training_job_stops_it() {
+    let app = spawn_app().await;
+    let dataset_id = generated_dataset(&app, 12).await;
+    let r = submit(
+        &app,
+        json!({"dataset_id": dataset_id, "response": "pitch", "model": "fno",
+                                "preset": "small", "epochs": 10000}),
+    )
+    .await;
+    let job: Value = r.json().await.unwrap();
+    let id = job["id"].as_str().unwrap().to_string();
+    wait_until(&app, &id, 120, |j| {
+        j["progress"].as_f64().unwrap_or(0.0) > 0.0
+    })
+    .await;
+    let r = app
+        .client
+        .post(app.url(&format!("/v1/jobs/{id}/cancel")))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    let done = wait_for_job(&app, &id, 60).await;
+    assert_eq!(done["state"], "cancelled", "{done}");
+    assert_eq!(done["runs"][0]["state"], "cancelled");
+    let models: Value = app
+        .client
+        .get(app.url("/v1/models"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert!(models["items"].as_array().unwrap().is_empty());
+    // The event stream replays the job's history and ends at its terminal state.
+    let text = app
+        .client
+        .get(app.url(&format!("/v1/jobs/{id}/events")))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(text.contains("event: progress"), "{text}");
+    assert!(
+        text.trim_end().ends_with(r#"data: {"state":"cancelled"}"#),
+        "{text}"
+    );
+}
+
+#[tokio::test]
+async fn bad_training_jobs_are_refused_and_enqueue_nothing() {
+    let app = spawn_app().await;
+    let dataset_id = generated_dataset(&app, 3).await;
+    let cases = [
+        (
+            json!({"dataset_id": "nope", "response": "heave", "model": "fno"}),
+            422,
+            "names no dataset",
+        ),
+        (
+            json!({"dataset_id": dataset_id, "response": "heave", "model": "transformer"}),
+            422,
+            "unknown model kind",
+        ),
+        (
+            json!({"dataset_id": dataset_id, "response": "yaw", "model": "fno"}),
+            422,
+            "yaw",
+        ),
+        (
+            json!({"dataset_id": dataset_id, "response": "heave", "model": "fno", "trials": 0}),
+            422,
+            "trials",
+        ),
+        (
+            json!({"dataset_id": dataset_id, "response": "heave", "model": "fno", "preset": "huge"}),
+            422,
+            "unknown preset",
+        ),
+        (
+            json!({"dataset_id": dataset_id, "response": "heave", "model": "fno", "epochs": 0}),
+            422,
+            "at least 1",
+        ),
+        (
+            json!({"dataset_id": dataset_id, "response": "heave", "model": "fno", "learning_rate": -1.0}),
+            422,
+            "learning_rate",
+        ),
+        (
+            json!({"dataset_id": dataset_id, "response": "heave", "model": "fno", "epoch": 3}),
+            422,
+            "unknown field",
+        ),
+        (
+            json!({"dataset_id": dataset_id, "response": "heave"}),
+            422,
+            "model kind",
+        ),
+        (
+            json!({"dataset_id": dataset_id, "response": "heave", "spec": {"kind": "fno", "nt": 500, "width": 8, "layers": 1, "modes": 4}}),
+            422,
+            "500",
+        ),
+    ];
+    for (body, status, needle) in cases {
+        let r = submit(&app, body.clone()).await;
+        let msg = expect_error(r, status, "invalid_input").await;
+        assert!(msg.contains(needle), "{body}: {msg}");
+    }
+    let jobs: Value = app
+        .client
+        .get(app.url("/v1/jobs?state=queued"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    assert!(jobs["items"].as_array().unwrap().is_empty());
+    let r = app
+        .client
+        .get(app.url("/v1/jobs?state=sleeping"))
+        .send()
+        .await
+        .unwrap();
+    expect_error(r, 400, "bad_request").await;
+    let r = app
+        .client
+        .get(app.url("/v1/jobs/nope"))
+        .send()
+        .await
+        .unwrap();
+    expect_error(r, 404, "not_found").await;
+}
