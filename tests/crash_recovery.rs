@@ -1,0 +1,179 @@
+//! Crash safety with a real process: the server runs as a child, is killed with SIGKILL in the middle of
+//! a training job, and restarted on the same data directory. The job resumes and finishes; its metric
+//! history has every epoch exactly once; the store passes SQLite's integrity check.
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use serde_json::{json, Value};
+
+struct Server {
+    child: Child,
+    base: String,
+}
+
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+async fn start(dir: &std::path::Path) -> Server {
+    let port = free_port();
+    let child = Command::new(env!("CARGO_BIN_EXE_seakeep"))
+        .args([
+            "serve",
+            "--bind",
+            &format!("127.0.0.1:{port}"),
+            "--data-dir",
+        ])
+        .arg(dir)
+        .args(["--threads", "1"])
+        .env("RUST_LOG", "warn")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn seakeep serve");
+    let base = format!("http://127.0.0.1:{port}");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    while reqwest::get(format!("{base}/readyz"))
+        .await
+        .map(|r| r.status() != 200)
+        .unwrap_or(true)
+    {
+        assert!(Instant::now() < deadline, "server did not become ready");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+    Server { child, base }
+}
+
+async fn get(url: String) -> Value {
+    reqwest::get(url).await.unwrap().json().await.unwrap()
+}
+
+async fn wait(base: &str, job: &str, timeout_s: u64, pred: impl Fn(&Value) -> bool) -> Value {
+    let deadline = Instant::now() + Duration::from_secs(timeout_s);
+    loop {
+        let j = get(format!("{base}/v1/jobs/{job}")).await;
+        if pred(&j) {
+            return j;
+        }
+        assert!(Instant::now() < deadline, "job not as expected: {j}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
+
+#[tokio::test]
+async fn a_killed_server_resumes_its_training_job_without_losing_or_repeating_metrics() {
+    let dir = tempfile::tempdir().unwrap();
+    let client = reqwest::Client::new();
+    let mut server = start(dir.path()).await;
+    let r: Value = client
+        .post(format!("{}/v1/datasets/generate", server.base))
+        .json(&json!({"sea_states": [{"hs": 4.5, "tz": 9.5, "count": 12}], "seed": 2}))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let gen = r["job"]["id"].as_str().unwrap().to_string();
+    wait(&server.base, &gen, 120, |j| j["state"] == "succeeded").await;
+    let epochs = 30;
+    let job: Value = client
+        .post(format!("{}/v1/jobs", server.base))
+        .json(&json!({"dataset_id": r["dataset_id"], "response": "heave", "model": "fno", "preset": "small",
+                      "epochs": epochs}))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let id = job["id"].as_str().unwrap().to_string();
+
+    let mut kills = 0;
+    for _ in 0..2 {
+        // Kill it once a few epochs are in, and again after the restart.
+        let at = wait(&server.base, &id, 240, |j| {
+            j["state"] == "succeeded" || j["progress"].as_f64().unwrap_or(0.0) > 0.05
+        })
+        .await;
+        if at["state"] == "succeeded" {
+            break;
+        }
+        server.child.kill().unwrap();
+        server.child.wait().unwrap();
+        kills += 1;
+        server = start(dir.path()).await;
+    }
+    assert!(kills >= 1, "the job finished before any kill");
+    let done = wait(&server.base, &id, 600, |j| {
+        ["succeeded", "failed", "cancelled"].contains(&j["state"].as_str().unwrap_or_default())
+    })
+    .await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    assert_eq!(done["attempts"].as_i64().unwrap(), kills + 1);
+    let run = done["runs"][0]["id"].as_str().unwrap();
+    let m = get(format!(
+        "{}/v1/runs/{run}/metrics?name=train_loss",
+        server.base
+    ))
+    .await;
+    let steps: Vec<i64> = m["metrics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["step"].as_i64().unwrap())
+        .collect();
+    assert_eq!(
+        steps,
+        (1..=epochs).collect::<Vec<i64>>(),
+        "every epoch once"
+    );
+
+    // The registered model loads and predicts.
+    let model = done["result"]["trials"][0]["model_id"].as_str().unwrap();
+    let r = client
+        .post(format!("{}/v1/models/{model}/predict", server.base))
+        .json(&json!({"eta": vec![0.1f32; 1000]}))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 200);
+    server.child.kill().unwrap();
+    server.child.wait().unwrap();
+
+    let store = seakeep::store::Store::open(dir.path()).await.unwrap();
+    let check: String = sqlx::query_scalar("PRAGMA integrity_check")
+        .fetch_one(store.pool())
+        .await
+        .unwrap();
+    assert_eq!(check, "ok");
+    let leftovers: Vec<_> = std::fs::read_dir(dir.path().join("models"))
+        .unwrap()
+        .flatten()
+        .filter(|e| e.file_name().to_string_lossy().starts_with(".tmp-"))
+        .collect();
+    assert!(leftovers.is_empty());
+}
+
+#[tokio::test]
+async fn a_second_server_on_the_same_data_directory_is_refused() {
+    let dir = tempfile::tempdir().unwrap();
+    let mut first = start(dir.path()).await;
+    let out = Command::new(env!("CARGO_BIN_EXE_seakeep"))
+        .args(["serve", "--bind", "127.0.0.1:0", "--data-dir"])
+        .arg(dir.path())
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("another seakeep server is using the data directory"),
+        "{err}"
+    );
+    first.child.kill().unwrap();
+    first.child.wait().unwrap();
+}
