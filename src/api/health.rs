@@ -1,5 +1,5 @@
 //! Probes and build facts: `GET /healthz` (the process answers), `GET /readyz` (the store answers),
-//! `GET /v1/version`.
+//! `GET /v1/version`, and the API's own description: `GET /openapi.json` and a browsable `GET /docs`.
 
 use axum::extract::State;
 use axum::routing::get;
@@ -16,6 +16,22 @@ pub fn router() -> Router<AppState> {
         .route("/healthz", get(healthz))
         .route("/readyz", get(readyz))
         .route("/v1/version", get(version))
+        .route("/openapi.json", get(openapi))
+        .route("/docs", get(docs))
+}
+
+/// The OpenAPI document of this server, embedded at build time from `openapi/openapi.json`.
+pub const OPENAPI: &str = include_str!("../../openapi/openapi.json");
+
+async fn openapi() -> impl axum::response::IntoResponse {
+    (
+        [(axum::http::header::CONTENT_TYPE, "application/json")],
+        OPENAPI,
+    )
+}
+
+async fn docs() -> axum::response::Html<&'static str> {
+    axum::response::Html(include_str!("docs.html"))
 }
 
 async fn healthz() -> Json<Value> {

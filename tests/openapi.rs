@@ -1,0 +1,182 @@
+//! The OpenAPI document matches the server: every route the code registers is documented with its
+//! methods, every documented operation is routed, and live responses fit their documented schemas.
+mod common;
+
+use std::collections::{BTreeMap, BTreeSet};
+
+use common::spawn_app;
+use serde_json::{json, Value};
+
+fn document() -> Value {
+    serde_json::from_str(seakeep::api::health::OPENAPI).expect("openapi.json parses")
+}
+
+/// (method, path) pairs registered with `.route(...)` in src/api/*.rs.
+fn routes_in_code() -> BTreeSet<(String, String)> {
+    let mut out = BTreeSet::new();
+    let dir = concat!(env!("CARGO_MANIFEST_DIR"), "/src/api");
+    for entry in std::fs::read_dir(dir).unwrap() {
+        let text = std::fs::read_to_string(entry.unwrap().path()).unwrap_or_default();
+        for chunk in text.split(".route(\"").skip(1) {
+            let (path, rest) = chunk.split_once('"').unwrap();
+            let call = &rest[..rest.find(")\n").unwrap_or(rest.len())];
+            for method in ["get", "post", "delete", "put", "patch"] {
+                if call.contains(&format!(" {method}(")) || call.contains(&format!(".{method}(")) {
+                    out.insert((method.to_string(), path.to_string()));
+                }
+            }
+        }
+    }
+    out
+}
+
+fn routes_in_doc(doc: &Value) -> BTreeSet<(String, String)> {
+    let mut out = BTreeSet::new();
+    for (path, item) in doc["paths"].as_object().unwrap() {
+        for method in item
+            .as_object()
+            .unwrap()
+            .keys()
+            .filter(|k| *k != "parameters")
+        {
+            out.insert((method.clone(), path.clone()));
+        }
+    }
+    out
+}
+
+#[test]
+fn every_route_is_documented_and_every_documented_route_exists() {
+    let code = routes_in_code();
+    let doc = routes_in_doc(&document());
+    assert!(code.len() > 20, "found only {code:?}");
+    let undocumented: Vec<_> = code.difference(&doc).collect();
+    let unrouted: Vec<_> = doc.difference(&code).collect();
+    assert!(
+        undocumented.is_empty(),
+        "routes missing from openapi.json: {undocumented:?}"
+    );
+    assert!(
+        unrouted.is_empty(),
+        "documented but not routed: {unrouted:?}"
+    );
+}
+
+/// A small JSON Schema check (type, required, properties, items, enum, $ref, allOf/oneOf): enough to
+/// catch a response that lost a field or changed a type.
+fn check(schema: &Value, value: &Value, doc: &Value, at: &str) -> Result<(), String> {
+    if let Some(r) = schema["$ref"].as_str() {
+        let name = r.rsplit('/').next().unwrap();
+        return check(&doc["components"]["schemas"][name], value, doc, at);
+    }
+    if let Some(all) = schema["allOf"].as_array() {
+        for s in all {
+            check(s, value, doc, at)?;
+        }
+    }
+    if let Some(one) = schema["oneOf"].as_array() {
+        if !one.iter().any(|s| check(s, value, doc, at).is_ok()) {
+            return Err(format!("{at}: {value} fits none of oneOf"));
+        }
+    }
+    let types: Vec<&str> = match &schema["type"] {
+        Value::String(t) => vec![t.as_str()],
+        Value::Array(ts) => ts.iter().filter_map(|t| t.as_str()).collect(),
+        _ => vec![],
+    };
+    if !types.is_empty() {
+        let actual = match value {
+            Value::Null => "null",
+            Value::Bool(_) => "boolean",
+            Value::Number(n) if n.is_i64() || n.is_u64() => "integer",
+            Value::Number(_) => "number",
+            Value::String(_) => "string",
+            Value::Array(_) => "array",
+            Value::Object(_) => "object",
+        };
+        let ok = types.contains(&actual) || (actual == "integer" && types.contains(&"number"));
+        if !ok {
+            return Err(format!("{at}: expected {types:?}, got {value}"));
+        }
+    }
+    if let Some(e) = schema["enum"].as_array() {
+        if !e.contains(value) {
+            return Err(format!("{at}: {value} not in {e:?}"));
+        }
+    }
+    if let Value::Object(map) = value {
+        for req in schema["required"].as_array().into_iter().flatten() {
+            if !map.contains_key(req.as_str().unwrap()) {
+                return Err(format!("{at}: missing required {req}"));
+            }
+        }
+        if let Some(props) = schema["properties"].as_object() {
+            for (k, s) in props {
+                if let Some(v) = map.get(k) {
+                    check(s, v, doc, &format!("{at}.{k}"))?;
+                }
+            }
+        }
+    }
+    if let (Value::Array(items), Some(s)) = (value, schema.get("items")) {
+        for (i, v) in items.iter().enumerate() {
+            check(s, v, doc, &format!("{at}[{i}]"))?;
+        }
+    }
+    Ok(())
+}
+
+#[tokio::test]
+async fn live_responses_fit_their_schemas() {
+    let app = spawn_app().await;
+    let doc = document();
+    let r = app
+        .client
+        .post(app.url("/v1/datasets/generate"))
+        .json(&json!({"sea_states": [{"hs": 1.5, "tz": 6.5, "count": 2}], "seed": 1}))
+        .send()
+        .await
+        .unwrap();
+    let submitted: Value = r.json().await.unwrap();
+    let job_id = submitted["job"]["id"].as_str().unwrap().to_string();
+    common::wait_for_job(&app, &job_id, 60).await;
+    let dataset_id = submitted["dataset_id"].as_str().unwrap().to_string();
+    let mut calls: BTreeMap<String, (String, u16)> = BTreeMap::new();
+    for (path, code) in [
+        ("/healthz", 200),
+        ("/readyz", 200),
+        ("/v1/version", 200),
+        ("/v1/datasets", 200),
+        ("/v1/jobs", 200),
+        ("/v1/models", 200),
+        ("/v2", 200),
+        ("/v2/health/live", 200),
+        ("/v2/health/ready", 200),
+    ] {
+        calls.insert(path.to_string(), (path.to_string(), code));
+    }
+    calls.insert("/v1/jobs/{id}".into(), (format!("/v1/jobs/{job_id}"), 200));
+    calls.insert(
+        "/v1/datasets/{id}".into(),
+        (format!("/v1/datasets/{dataset_id}"), 200),
+    );
+    calls.insert("/v1/models/{id}".into(), ("/v1/models/nope".into(), 404));
+    calls.insert("/v2/models/{name}".into(), ("/v2/models/nope".into(), 404));
+    for (template, (url, expected)) in calls {
+        let r = app.client.get(app.url(&url)).send().await.unwrap();
+        let status = r.status().as_u16();
+        assert_eq!(status, expected, "{url}");
+        let body: Value = r.json().await.unwrap();
+        let schema = &doc["paths"][&template]["get"]["responses"][status.to_string()]["content"]
+            ["application/json"]["schema"];
+        assert!(!schema.is_null(), "no schema for GET {template} {status}");
+        check(schema, &body, &doc, &url).unwrap();
+    }
+    for path in ["/openapi.json", "/docs", "/metrics"] {
+        assert_eq!(
+            app.client.get(app.url(path)).send().await.unwrap().status(),
+            200,
+            "{path}"
+        );
+    }
+}
