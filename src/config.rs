@@ -29,9 +29,10 @@ pub struct ServeConfig {
     #[arg(long, env = "SEAKEEP_API_TOKEN", hide_env_values = true)]
     pub api_token: Option<String>,
 
-    /// Largest JSON request body in bytes. 16 MiB holds a batch of 1,000 records of 1,000 points as JSON
-    /// text with room to spare; dataset uploads have their own, larger limit.
-    #[arg(long, env = "SEAKEEP_MAX_JSON_BYTES", default_value_t = 16 * 1024 * 1024)]
+    /// Largest JSON request body in bytes. 64 MiB holds a prediction batch of 1,000 records of 1,000
+    /// points (up to 12 characters a number: about 12-20 MB) with room to spare; dataset uploads have
+    /// their own, larger limit.
+    #[arg(long, env = "SEAKEEP_MAX_JSON_BYTES", default_value_t = 64 * 1024 * 1024)]
     pub max_json_bytes: usize,
 
     /// Largest dataset upload in bytes. 2 GiB holds the paper's biggest case (21,600 records of 1,000
@@ -39,10 +40,16 @@ pub struct ServeConfig {
     #[arg(long, env = "SEAKEEP_MAX_UPLOAD_BYTES", default_value_t = 2 * 1024 * 1024 * 1024)]
     pub max_upload_bytes: u64,
 
-    /// Predictions computed at once; more wait up to --predict-queue-wait-ms, then get 429. Two: on a
-    /// 2-core machine more parallel predictions only share the same cores.
-    #[arg(long, env = "SEAKEEP_MAX_CONCURRENT_PREDICTIONS", default_value_t = 2)]
-    pub max_concurrent_predictions: usize,
+    /// Predictions computed at once; more wait up to --predict-queue-wait-ms, then get 429. Defaults to
+    /// the number of cores: with one libtorch thread each, that keeps every core busy without contention.
+    #[arg(long, env = "SEAKEEP_MAX_CONCURRENT_PREDICTIONS")]
+    pub max_concurrent_predictions: Option<usize>,
+
+    /// libtorch threads per prediction. One: a 1,000-point record is too small to gain from more
+    /// (measured with examples/http_bench: paper FNO p50 2.9 ms on 1 thread, 3.9 ms on 2), and batches
+    /// gain little; concurrency across requests uses the cores instead.
+    #[arg(long, env = "SEAKEEP_PREDICT_THREADS", default_value_t = 1)]
+    pub predict_threads: usize,
 
     /// How long a prediction may wait for a free slot before it is refused with 429 and Retry-After.
     #[arg(long, env = "SEAKEEP_PREDICT_QUEUE_WAIT_MS", default_value_t = 2000)]
@@ -62,12 +69,24 @@ impl ServeConfig {
             workers: 1,
             threads: Some(1),
             api_token: None,
-            max_json_bytes: 16 * 1024 * 1024,
+            max_json_bytes: 64 * 1024 * 1024,
             max_upload_bytes: 2 * 1024 * 1024 * 1024,
-            max_concurrent_predictions: 2,
+            max_concurrent_predictions: None,
+            predict_threads: 1,
             predict_queue_wait_ms: 2000,
             shutdown_grace_s: 10,
         }
+    }
+
+    /// Prediction slots: the configured number, or the machine's cores.
+    pub fn prediction_slots(&self) -> usize {
+        self.max_concurrent_predictions
+            .unwrap_or_else(|| {
+                std::thread::available_parallelism()
+                    .map(|n| n.get())
+                    .unwrap_or(1)
+            })
+            .max(1)
     }
 
     /// libtorch threads to use: the configured number, or the machine's cores.

@@ -89,3 +89,39 @@ async fn each_start_is_recorded_in_the_store() {
         .unwrap();
     assert_eq!(mode, "wal");
 }
+
+#[tokio::test]
+async fn prometheus_metrics_count_requests_by_route_and_jobs_by_state() {
+    let app = spawn_app().await;
+    for _ in 0..3 {
+        app.client
+            .get(app.url("/v1/jobs/some-id"))
+            .send()
+            .await
+            .unwrap();
+    }
+    let text = app
+        .client
+        .get(app.url("/metrics"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    let line = text
+        .lines()
+        .find(|l| {
+            l.starts_with("seakeep_http_requests_total") && l.contains("route=\"/v1/jobs/{id}\"")
+        })
+        .unwrap_or_else(|| panic!("no request counter for the route template in:\n{text}"));
+    assert!(line.contains("status=\"404\""), "{line}");
+    let count: f64 = line.rsplit(' ').next().unwrap().parse().unwrap();
+    assert!(count >= 3.0, "{line}");
+    assert!(text.contains("seakeep_queue_depth 0"), "{text}");
+    assert!(text.contains("seakeep_jobs{state=\"queued\"} 0"), "{text}");
+    assert!(
+        text.contains("seakeep_http_request_duration_seconds_bucket"),
+        "{text}"
+    );
+}

@@ -175,8 +175,8 @@ impl Application {
         );
         let inference = Arc::new(crate::jobs::inference::Inference::new(
             config.data_dir.clone(),
-            threads,
-            config.max_concurrent_predictions,
+            config.predict_threads,
+            config.prediction_slots(),
             Duration::from_millis(config.predict_queue_wait_ms),
         ));
         let state = AppState {
