@@ -128,12 +128,14 @@ fn validate(spec: &ModelSpec) -> Result<()> {
     Ok(())
 }
 
-/// Applies an activation.
+/// Applies an activation. GELU is the tanh form: the erf form returns values around -1e-44 for inputs
+/// near -14, float32 denormals that slow every later CPU kernel by an order of magnitude; the tanh form
+/// saturates to exact zeros (it differs from the erf form by less than 1e-3).
 pub fn activate(x: &Tensor, act: Activation) -> Tensor {
     match act {
         Activation::Sin => x.sin(),
         Activation::Relu => x.relu(),
-        Activation::Gelu => x.gelu("none"),
+        Activation::Gelu => x.gelu("tanh"),
         Activation::Tanh => x.tanh(),
     }
 }

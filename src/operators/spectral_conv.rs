@@ -46,20 +46,35 @@ impl SpectralConv1d {
     }
 
     /// `[batch, in, n]` -> `[batch, out, n]`; requires `modes <= n / 2 + 1` (checked by the model).
+    /// The complex product sum_i x[b, i, k] W[i, o, k] is done as one real batched matmul per bin,
+    /// `[re, im] @ [[Wr, Wi], [-Wi, Wr]]`, which libtorch's CPU kernels run far faster than a complex einsum.
     pub fn forward(&self, x: &Tensor) -> Tensor {
         let (b, _, n) = x
             .size3()
             .expect("spectral convolution input is [batch, channels, time]");
+        let (i, o, m) = (self.weight.size()[0], self.weight.size()[1], self.modes);
         let bins = n / 2 + 1;
-        let x_ft = x.fft_rfft(Some(n), -1, "backward").narrow(2, 0, self.modes);
-        let w = self.weight.view_as_complex();
-        let mixed = Tensor::einsum("bix,iox->box", &[x_ft, w], None::<i64>);
-        let out_ft = if self.modes < bins {
-            let out_ch = mixed.size()[1];
-            let zeros = Tensor::zeros(
-                [b, out_ch, bins - self.modes],
-                (Kind::ComplexFloat, x.device()),
-            );
+        let x_ft = x.fft_rfft(Some(n), -1, "backward").narrow(2, 0, m);
+        // [batch, in, m, 2] -> [m, batch, 2 * in] as [re..., im...].
+        let xr = x_ft
+            .view_as_real()
+            .permute([2, 0, 3, 1])
+            .reshape([m, b, 2 * i]);
+        let wr = self.weight.select(3, 0).permute([2, 0, 1]);
+        let wi = self.weight.select(3, 1).permute([2, 0, 1]);
+        let block = Tensor::cat(
+            &[Tensor::cat(&[&wr, &wi], 2), Tensor::cat(&[-&wi, wr], 2)],
+            1,
+        );
+        // [m, batch, 2 * out] -> [batch, out, m, 2] -> complex [batch, out, m].
+        let mixed = xr
+            .bmm(&block)
+            .view([m, b, 2, o])
+            .permute([1, 3, 0, 2])
+            .contiguous()
+            .view_as_complex();
+        let out_ft = if m < bins {
+            let zeros = Tensor::zeros([b, o, bins - m], (Kind::ComplexFloat, x.device()));
             Tensor::cat(&[mixed, zeros], 2)
         } else {
             mixed

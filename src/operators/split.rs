@@ -1,13 +1,12 @@
 //! Which records train, validate and test (the dataset's `split`, or a seeded 80/10/10 one), the checks a
 //! dataset must pass before training, and the dataset fingerprint stored in checkpoints.
-use rand::seq::SliceRandom;
-use rand::SeedableRng;
-use rand_chacha::ChaCha8Rng;
 use sha2::{Digest, Sha256};
 
 use super::spec::ModelSpec;
 use super::{OperatorError, Result};
-use crate::dataset::{Dataset, Response, SPLIT_TEST, SPLIT_TRAIN, SPLIT_VALIDATION};
+use crate::dataset::{
+    assign_splits, Dataset, Response, SplitFractions, SPLIT_TEST, SPLIT_TRAIN, SPLIT_VALIDATION,
+};
 
 /// SHA-256 over the dataset's shape and arrays (t, eta, all responses, ic, split), hex-encoded.
 pub fn dataset_fingerprint(ds: &Dataset) -> String {
@@ -27,11 +26,12 @@ pub fn dataset_fingerprint(ds: &Dataset) -> String {
     h.finalize().iter().map(|b| format!("{b:02x}")).collect()
 }
 
-/// Record indices of the train, validation and test splits.
+/// Record indices of the train, validation and test splits: the dataset's own `split`, or else a seeded
+/// one with `fractions` = (train, validation) drawn by `dataset::assign_splits`.
 pub fn split_indices(ds: &Dataset, fractions: (f64, f64), seed: u64) -> Result<[Vec<i64>; 3]> {
     let n = ds.len();
-    let mut out: [Vec<i64>; 3] = Default::default();
-    match &ds.split {
+    let drawn;
+    let codes: &[u8] = match &ds.split {
         Some(s) => {
             if s.len() != n {
                 return Err(OperatorError::Dataset(format!(
@@ -39,18 +39,7 @@ pub fn split_indices(ds: &Dataset, fractions: (f64, f64), seed: u64) -> Result<[
                     s.len()
                 )));
             }
-            for (i, &c) in s.iter().enumerate() {
-                match c {
-                    SPLIT_TRAIN => out[0].push(i as i64),
-                    SPLIT_VALIDATION => out[1].push(i as i64),
-                    SPLIT_TEST => out[2].push(i as i64),
-                    other => {
-                        return Err(OperatorError::Dataset(format!(
-                            "split[{i}] = {other}; expected 0 (train), 1 (validation) or 2 (test)"
-                        )))
-                    }
-                }
-            }
+            s
         }
         None => {
             let (ft, fv) = fractions;
@@ -59,13 +48,26 @@ pub fn split_indices(ds: &Dataset, fractions: (f64, f64), seed: u64) -> Result<[
                     "split_fractions {fractions:?}: need train > 0, validation >= 0 and their sum < 1"
                 )));
             }
-            let mut idx: Vec<i64> = (0..n as i64).collect();
-            idx.shuffle(&mut ChaCha8Rng::seed_from_u64(seed ^ 0x5eed_0005_0117));
-            let nt = ((n as f64) * ft).round() as usize;
-            let nv = ((n as f64) * fv).round() as usize;
-            out[0] = idx[..nt.min(n)].to_vec();
-            out[1] = idx[nt.min(n)..(nt + nv).min(n)].to_vec();
-            out[2] = idx[(nt + nv).min(n)..].to_vec();
+            let f = SplitFractions {
+                validation: fv,
+                test: 1.0 - ft - fv,
+            };
+            drawn = assign_splits(n, f, seed ^ 0x5eed_0005_0117)
+                .map_err(|e| OperatorError::InvalidOptions(e.to_string()))?;
+            &drawn
+        }
+    };
+    let mut out: [Vec<i64>; 3] = Default::default();
+    for (i, &c) in codes.iter().enumerate() {
+        match c {
+            SPLIT_TRAIN => out[0].push(i as i64),
+            SPLIT_VALIDATION => out[1].push(i as i64),
+            SPLIT_TEST => out[2].push(i as i64),
+            other => {
+                return Err(OperatorError::Dataset(format!(
+                    "split[{i}] = {other}; expected 0 (train), 1 (validation) or 2 (test)"
+                )))
+            }
         }
     }
     if out[0].is_empty() || out[2].is_empty() {
@@ -103,6 +105,15 @@ pub fn check_dataset(ds: &Dataset, response: Response, spec: &ModelSpec) -> Resu
         if len != want {
             return Err(OperatorError::Dataset(format!(
                 "{what} has {len} values, expected {want} ({n} records)"
+            )));
+        }
+    }
+    for (what, values) in [("eta", &ds.eta), (response.name(), y), ("ic", &ds.ic)] {
+        if let Some(i) = values.iter().position(|v| !v.is_finite()) {
+            return Err(OperatorError::Dataset(format!(
+                "{what} holds a non-finite value at record {}, index {}",
+                i / if what == "ic" { 6 } else { nt },
+                i % if what == "ic" { 6 } else { nt }
             )));
         }
     }

@@ -260,9 +260,15 @@ impl Dwt1d {
         let synthesis = exact
             .inverse(&unit.narrow(1, 0, la).view([k, 1, la]), &details)
             .view([k, n]);
+        // Deep levels of long filters leave entries around 1e-50: float32 denormals, which make CPU matmuls
+        // an order of magnitude slower. Anything below 1e-14 is far under float32 resolution.
+        let clean = |m: Tensor| {
+            let tiny = m.abs().lt(1e-14);
+            m.masked_fill(&tiny, 0.0).to_kind(kind)
+        };
         Ok(CoarseBands {
-            analysis: analysis.to_kind(kind),
-            synthesis: synthesis.to_kind(kind),
+            analysis: clean(analysis),
+            synthesis: clean(synthesis),
             approx_len: la as usize,
             detail_len: ld as usize,
         })

@@ -1,0 +1,192 @@
+//! Trainer behaviour: determinism, splits and normalisation from the training split, budgets, schedules,
+//! early stopping, cancellation, self-adaptive ascent, and clear refusals of bad datasets.
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use seakeep::dataset::{Dataset, Response};
+use seakeep::operators::synthetic::{driven_oscillator, OscillatorConfig};
+use seakeep::operators::{preset, train, Budget, LrSchedule, OperatorError, TrainOptions};
+
+fn data(records: usize) -> Dataset {
+    tch::set_num_threads(1);
+    driven_oscillator(&OscillatorConfig {
+        records,
+        nt: 32,
+        ..Default::default()
+    })
+}
+
+fn options(kind: &str, epochs: usize) -> (seakeep::operators::ModelSpec, TrainOptions) {
+    let p = preset(kind, "small", Response::Heave, 32, false).unwrap();
+    let mut o = p.options;
+    o.budget = Budget::Epochs(epochs);
+    o.threads = Some(1);
+    (p.spec, o)
+}
+
+fn never() -> AtomicBool {
+    AtomicBool::new(false)
+}
+
+#[test]
+fn same_seed_same_model_and_default_split_is_80_10_10() {
+    let ds = data(50);
+    let (spec, o) = options("fno", 3);
+    let a = train(&ds, Response::Heave, &spec, &o, &mut |_| {}, &never()).unwrap();
+    let b = train(&ds, Response::Heave, &spec, &o, &mut |_| {}, &never()).unwrap();
+    assert_eq!(a.split_sizes, (40, 5, 5));
+    assert_eq!(a.test, b.test, "same seed must give the same test metrics");
+    let mut o2 = o.clone();
+    o2.seed = 99;
+    let c = train(&ds, Response::Heave, &spec, &o2, &mut |_| {}, &never()).unwrap();
+    assert_ne!(a.test.mse, c.test.mse, "another seed gives another model");
+    assert_eq!(a.test.per_sample.len(), 5);
+}
+
+#[test]
+fn normaliser_is_fitted_on_the_training_split_only() {
+    let mut ds = data(30);
+    let nt = ds.nt();
+    let mut split = vec![0u8; 30];
+    for (i, s) in split.iter_mut().enumerate().skip(20) {
+        *s = if i < 25 { 1 } else { 2 };
+    }
+    // Shift the validation and test records' waves far away: the training statistics must not see them.
+    for i in 20..30 {
+        for v in &mut ds.eta[i * nt..(i + 1) * nt] {
+            *v += 100.0;
+        }
+    }
+    ds.split = Some(split);
+    let train_mean = ds.eta[..20 * nt].iter().map(|&v| v as f64).sum::<f64>() / (20 * nt) as f64;
+    let (spec, o) = options("deeponet", 1);
+    let out = train(&ds, Response::Heave, &spec, &o, &mut |_| {}, &never()).unwrap();
+    assert_eq!(out.split_sizes, (20, 5, 5));
+    assert!((out.model.meta.normalizer.eta.mean[0] - train_mean).abs() < 1e-4);
+}
+
+#[test]
+fn iteration_budget_schedule_and_progress() {
+    let ds = data(40);
+    let (spec, mut o) = options("deeponet", 1);
+    o.budget = Budget::Iterations(7);
+    o.batch_size = 8; // 32 training records: 4 batches per epoch
+    o.schedule = LrSchedule::StepDecay {
+        lr: 1e-3,
+        every_epochs: 1,
+        gamma: 0.5,
+    };
+    let mut seen = Vec::new();
+    let out = train(
+        &ds,
+        Response::Heave,
+        &spec,
+        &o,
+        &mut |p| seen.push(p.clone()),
+        &never(),
+    )
+    .unwrap();
+    assert_eq!(out.iterations, 7);
+    assert_eq!(seen.len(), 2);
+    assert_eq!((seen[0].iteration, seen[1].iteration), (4, 7));
+    assert_eq!((seen[0].lr, seen[1].lr), (1e-3, 5e-4));
+    assert!(seen
+        .iter()
+        .all(|p| p.train_loss.is_finite() && p.val_loss.is_finite() && p.seconds >= 0.0));
+    let vary = LrSchedule::paper_vary_lr();
+    assert_eq!((vary.at(0, 79_999), vary.at(0, 80_000)), (5e-4, 1e-5));
+}
+
+#[test]
+fn early_stopping_keeps_the_best_epoch() {
+    let ds = data(40);
+    let (spec, mut o) = options("fno", 50);
+    // A zero learning rate never improves on epoch 1, so patience 3 stops after epoch 4.
+    o.schedule = LrSchedule::Constant { lr: 0.0 };
+    o.patience = Some(3);
+    let out = train(&ds, Response::Heave, &spec, &o, &mut |_| {}, &never()).unwrap();
+    assert_eq!((out.epochs, out.best_epoch), (4, 1));
+}
+
+#[test]
+fn cancellation_stops_between_batches() {
+    let ds = data(40);
+    let (spec, o) = options("fno", 100);
+    let cancel = AtomicBool::new(false);
+    let mut epochs = 0;
+    let r = train(
+        &ds,
+        Response::Heave,
+        &spec,
+        &o,
+        &mut |_| {
+            epochs += 1;
+            cancel.store(true, Ordering::Relaxed);
+        },
+        &cancel,
+    );
+    assert!(matches!(r, Err(OperatorError::Cancelled)));
+    assert_eq!(epochs, 1);
+}
+
+#[test]
+fn self_adaptive_weights_ascend() {
+    let ds = data(40);
+    let (spec, o) = options("sa-deeponet", 3);
+    let out = train(&ds, Response::Heave, &spec, &o, &mut |_| {}, &never()).unwrap();
+    let w = out
+        .point_weights
+        .expect("sa kinds report their point weights");
+    assert_eq!(w.len(), 32);
+    // g(lambda) starts at 1 and the loss only grows with lambda: ascent must raise every weight.
+    assert!(w.iter().all(|&g| g > 1.0), "{w:?}");
+    let (spec, o) = options("deeponet", 1);
+    assert!(
+        train(&ds, Response::Heave, &spec, &o, &mut |_| {}, &never())
+            .unwrap()
+            .point_weights
+            .is_none()
+    );
+}
+
+#[test]
+fn bad_datasets_are_refused_with_actionable_messages() {
+    let ds = data(20);
+    let p = preset("fno", "small", Response::Heave, 64, false).unwrap();
+    let e = train(
+        &ds,
+        Response::Heave,
+        &p.spec,
+        &p.options,
+        &mut |_| {},
+        &never(),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(e.contains("32 points") && e.contains("nt = 64"), "{e}");
+    let (spec, o) = options("fno", 1);
+    let e = train(&ds, Response::Surge, &spec, &o, &mut |_| {}, &never())
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("no surge response") && e.contains("heave"),
+        "{e}"
+    );
+    let mut bad = ds.clone();
+    bad.split = Some(vec![0; 20]);
+    let e = train(&bad, Response::Heave, &spec, &o, &mut |_| {}, &never())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("one test record"), "{e}");
+    let mut nan = ds.clone();
+    nan.eta[3 * 32 + 7] = f32::NAN;
+    let e = train(&nan, Response::Heave, &spec, &o, &mut |_| {}, &never())
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("eta") && e.contains("record 3, index 7"), "{e}");
+    let mut o2 = o.clone();
+    o2.batch_size = 0;
+    assert!(matches!(
+        train(&ds, Response::Heave, &spec, &o2, &mut |_| {}, &never()),
+        Err(OperatorError::InvalidOptions(_))
+    ));
+}
