@@ -171,7 +171,7 @@ pub fn read_inputs_path(path: impl AsRef<Path>, limits: &Limits) -> Result<Predi
 /// The NPZ bytes of predictions: `t` [nt] and `<response>` [N, nt] with N = pred.len() / nt.
 pub fn write_predictions_bytes(t: &[f64], response: Response, pred: &[f32]) -> Result<Vec<u8>> {
     let nt = t.len();
-    if nt == 0 || pred.len() % nt != 0 || pred.is_empty() {
+    if nt == 0 || !pred.len().is_multiple_of(nt) || pred.is_empty() {
         return Err(DatasetError::Shape {
             array: response.name().into(),
             expected: format!("a whole number of records of nt = {nt} steps"),

@@ -89,6 +89,9 @@ pub enum JobOutcome {
 /// Runs one job to its end. The jobs of each kind live in their own module.
 pub type Executor = dyn Fn(&JobContext) -> JobOutcome + Send + Sync;
 
+/// A running job's stop flag and the reason it was raised.
+type StopSlot = (Arc<AtomicBool>, Arc<Mutex<Option<StopReason>>>);
+
 #[derive(Default)]
 struct Wake {
     pending: Mutex<bool>,
@@ -99,7 +102,7 @@ struct Wake {
 pub struct Workers {
     shutdown: Arc<AtomicBool>,
     wake: Arc<Wake>,
-    running: Arc<Mutex<Vec<(Arc<AtomicBool>, Arc<Mutex<Option<StopReason>>>)>>>,
+    running: Arc<Mutex<Vec<StopSlot>>>,
     handles: Vec<JoinHandle<()>>,
 }
 
@@ -185,7 +188,7 @@ fn worker_loop(
     executor: &Executor,
     shutdown: &AtomicBool,
     wake: &Wake,
-    running: &Mutex<Vec<(Arc<AtomicBool>, Arc<Mutex<Option<StopReason>>>)>>,
+    running: &Mutex<Vec<StopSlot>>,
 ) {
     while !shutdown.load(Ordering::SeqCst) {
         let claimed = runtime.block_on(store.claim_job(owner, LEASE_MS));

@@ -27,7 +27,7 @@ impl WDeepOnet {
     pub fn new(root: &nn::Path, spec: &WDeepOnetSpec) -> Result<WDeepOnet> {
         let net = &spec.net;
         let q = *net.branch.last().unwrap_or(&0);
-        if q == 0 || q % 2 != 0 || net.trunk.last() != Some(&q) {
+        if q == 0 || !q.is_multiple_of(2) || net.trunk.last() != Some(&q) {
             return Err(OperatorError::InvalidSpec(format!(
                 "w-deeponet: branch and trunk must end in the same even latent width q (split in halves for \
                  the A and D bands), got branch {:?} and trunk {:?}",

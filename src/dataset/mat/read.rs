@@ -315,7 +315,7 @@ fn decode_raw(ty: u32, d: &[u8], e: Endian, name: &str) -> Result<Raw> {
             ))
         }
     };
-    if d.len() % size != 0 {
+    if !d.len().is_multiple_of(size) {
         return Err(malformed(
             FMT,
             format!(
