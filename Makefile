@@ -31,3 +31,8 @@ fmt:
 
 clean:
 	$(CARGO) clean
+
+## bench-peers: seakeep vs PyTorch (FNO, GRU paper presets) side by side on this machine; makes bench/peers/.venv once (~2.6 GB download)
+.PHONY: bench-peers
+bench-peers:
+	bench/peers/run.sh

@@ -55,6 +55,12 @@ pub struct ServeConfig {
     #[arg(long, env = "SEAKEEP_PREDICT_QUEUE_WAIT_MS", default_value_t = 2000)]
     pub predict_queue_wait_ms: u64,
 
+    /// A running training job saves its resumable state (weights, best weights, epoch) at the first epoch
+    /// boundary after this many seconds, so a crash costs at most about this much training. Saving the
+    /// paper's FNO takes a few milliseconds; 30 s keeps that well under 1 % of the time.
+    #[arg(long, env = "SEAKEEP_CHECKPOINT_INTERVAL_S", default_value_t = 30)]
+    pub checkpoint_interval_s: u64,
+
     /// Seconds given to in-flight requests after SIGINT/SIGTERM before the server exits anyway.
     #[arg(long, env = "SEAKEEP_SHUTDOWN_GRACE_S", default_value_t = 10)]
     pub shutdown_grace_s: u64,
@@ -75,6 +81,7 @@ impl ServeConfig {
             predict_threads: 1,
             predict_queue_wait_ms: 2000,
             shutdown_grace_s: 10,
+            checkpoint_interval_s: 30,
         }
     }
 

@@ -29,7 +29,7 @@ async fn start(dir: &std::path::Path) -> Server {
             "--data-dir",
         ])
         .arg(dir)
-        .args(["--threads", "1"])
+        .args(["--threads", "1", "--checkpoint-interval-s", "0"])
         .env("RUST_LOG", "warn")
         .stdout(Stdio::null())
         .stderr(Stdio::null())
@@ -94,6 +94,7 @@ async fn a_killed_server_resumes_its_training_job_without_losing_or_repeating_me
     let id = job["id"].as_str().unwrap().to_string();
 
     let mut kills = 0;
+    let mut first_kill_ms = 0i64;
     for _ in 0..2 {
         // Kill it once a few epochs are in, and again after the restart.
         let at = wait(&server.base, &id, 240, |j| {
@@ -105,6 +106,9 @@ async fn a_killed_server_resumes_its_training_job_without_losing_or_repeating_me
         }
         server.child.kill().unwrap();
         server.child.wait().unwrap();
+        if kills == 0 {
+            first_kill_ms = chrono::Utc::now().timestamp_millis();
+        }
         kills += 1;
         server = start(dir.path()).await;
     }
@@ -131,6 +135,21 @@ async fn a_killed_server_resumes_its_training_job_without_losing_or_repeating_me
         steps,
         (1..=epochs).collect::<Vec<i64>>(),
         "every epoch once"
+    );
+    // Resumed, not restarted: the epochs saved before the first kill kept their first attempt's values.
+    let kept = m["metrics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|p| p["wall_ms"].as_i64().unwrap() < first_kill_ms)
+        .count();
+    assert!(
+        kept >= 1,
+        "no epoch survived the kill: the job restarted from scratch ({m})"
+    );
+    assert!(
+        !dir.path().join("runs").join(run).exists(),
+        "resume state removed after success"
     );
 
     // The registered model loads and predicts.

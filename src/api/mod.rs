@@ -169,6 +169,7 @@ impl Application {
         let workers = Workers::start(
             config.workers,
             threads,
+            Duration::from_secs(config.checkpoint_interval_s),
             store.clone(),
             tokio::runtime::Handle::current(),
             Arc::new(crate::jobs::execute),

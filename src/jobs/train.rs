@@ -2,9 +2,9 @@
 //! a stored dataset, write each epoch's metrics and progress as they happen, and register a model per
 //! successful trial with its checkpoint directory written atomically (temp dir + rename).
 //!
-//! A job requeued after a crash skips the trials whose runs already succeeded and restarts the one that
-//! was interrupted; its metric steps are rewritten in place (the store keys them by step), so the history
-//! has no gap and no duplicate.
+//! A job requeued after a crash skips the trials whose runs already succeeded and resumes the one that
+//! was interrupted from its last saved epoch (`operators::resume`); the epochs it repeats are rewritten in
+//! place (the store keys metrics by step), so the history has no gap and no duplicate.
 
 use std::path::{Path, PathBuf};
 use std::time::Instant;
@@ -157,6 +157,11 @@ impl TrainRequest {
         options.threads = threads;
         Ok(Resolved { spec, options })
     }
+}
+
+/// Where a run keeps its resumable training state while it trains.
+pub fn resume_dir(data_dir: &Path, run_id: &str) -> PathBuf {
+    data_dir.join("runs").join(run_id)
 }
 
 pub fn checkpoint_rel_path(model_id: &str) -> String {
@@ -321,14 +326,25 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
         let started = Instant::now();
         let mut progress =
             |p: &EpochProgress| record_epoch(ctx, &run.id, trial, request.trials, total, p);
-        let trained = operators::train(
+        let resume = operators::resume::ResumeConfig {
+            dir: resume_dir(&data_dir, &run.id),
+            interval: ctx.resume_interval,
+        };
+        let trained = operators::train_resumable(
             &dataset,
             request.response,
             &resolved.spec,
             &options,
             &mut progress,
             &ctx.stop,
+            Some(&resume),
         );
+        // Keep the saved state only for a run that will be resumed (stopped by shutdown or a lost lease).
+        let resumable = matches!(trained, Err(OperatorError::Cancelled))
+            && ctx.stop_reason() != Some(super::StopReason::Cancelled);
+        if !resumable {
+            let _ = std::fs::remove_dir_all(&resume.dir);
+        }
         let outcome = match trained {
             Ok(o) => o,
             Err(OperatorError::Cancelled) => {

@@ -28,6 +28,8 @@ pub struct JobContext {
     pub runtime: Handle,
     /// libtorch threads this worker uses.
     pub threads: usize,
+    /// How often a training job saves its resumable state (at epoch boundaries).
+    pub resume_interval: Duration,
     /// Set when the job should stop at its next batch boundary: cancel requested, lease lost, or the
     /// server shutting down. `stop_reason` says which.
     pub stop: Arc<AtomicBool>,
@@ -121,6 +123,7 @@ impl Workers {
     pub fn start(
         count: usize,
         threads: usize,
+        resume_interval: Duration,
         store: Store,
         runtime: Handle,
         executor: Arc<Executor>,
@@ -140,7 +143,13 @@ impl Workers {
                         // libtorch's intra-op thread count is per OS thread (OpenMP): set it here.
                         tch::set_num_threads(threads as i32);
                         worker_loop(
-                            &owner, threads, &store, &runtime, &*executor, &shutdown, &wake,
+                            &owner,
+                            (threads, resume_interval),
+                            &store,
+                            &runtime,
+                            &*executor,
+                            &shutdown,
+                            &wake,
                             &running,
                         )
                     })
@@ -182,7 +191,7 @@ impl Workers {
 #[allow(clippy::too_many_arguments)]
 fn worker_loop(
     owner: &str,
-    threads: usize,
+    (threads, resume_interval): (usize, Duration),
     store: &Store,
     runtime: &Handle,
     executor: &Executor,
@@ -224,6 +233,7 @@ fn worker_loop(
             owner: owner.to_string(),
             runtime: runtime.clone(),
             threads,
+            resume_interval,
             stop: stop.clone(),
             stop_reason: stop_reason.clone(),
         };

@@ -9,6 +9,7 @@ pub mod gru;
 pub mod metrics;
 pub mod normalizer;
 pub mod presets;
+pub mod resume;
 pub mod spec;
 pub mod spectral_conv;
 pub mod split;
@@ -27,7 +28,8 @@ pub use presets::{preset, Preset};
 pub use spec::*;
 pub use split::dataset_fingerprint;
 pub use trainer::{
-    train, Budget, CancelFlag, EpochProgress, LrSchedule, TrainOptions, TrainOutcome,
+    train, train_resumable, Budget, CancelFlag, EpochProgress, LrSchedule, TrainOptions,
+    TrainOutcome,
 };
 
 use tch::{nn, Tensor};

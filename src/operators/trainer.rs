@@ -15,6 +15,7 @@ use tch::{Kind, Tensor};
 use super::checkpoint::TrainedModel;
 use super::metrics::{evaluate, Metrics};
 use super::normalizer::Normalizer;
+use super::resume::ResumeConfig;
 use super::spec::ModelSpec;
 use super::split::{check_dataset, dataset_fingerprint, split_indices};
 use super::{Inputs, OperatorError, Result};
@@ -178,6 +179,21 @@ pub fn train(
     progress: &mut dyn FnMut(&EpochProgress),
     cancel: &CancelFlag,
 ) -> Result<TrainOutcome> {
+    train_resumable(dataset, response, spec, options, progress, cancel, None)
+}
+
+/// As `train`, saving its state in `resume.dir` at epoch boundaries (at most every `resume.interval`)
+/// and, when that directory holds the state of this same training, continuing from it. `progress` is
+/// called only for the epochs run in this call.
+pub fn train_resumable(
+    dataset: &Dataset,
+    response: Response,
+    spec: &ModelSpec,
+    options: &TrainOptions,
+    progress: &mut dyn FnMut(&EpochProgress),
+    cancel: &CancelFlag,
+    resume: Option<&ResumeConfig>,
+) -> Result<TrainOutcome> {
     if options.batch_size == 0 {
         return Err(OperatorError::InvalidOptions(
             "batch_size must be at least 1".into(),
@@ -217,7 +233,8 @@ pub fn train(
         .lock()
         .unwrap_or_else(|poisoned| poisoned.into_inner());
     tch::manual_seed(options.seed as i64);
-    let mut model = TrainedModel::new(spec, response, norm.clone(), dataset_fingerprint(dataset))?;
+    let fingerprint = dataset_fingerprint(dataset);
+    let mut model = TrainedModel::new(spec, response, norm.clone(), fingerprint.clone())?;
     model.meta.dt_s = if dataset.nt() > 1 {
         dataset.t[1] - dataset.t[0]
     } else {
@@ -284,6 +301,25 @@ pub fn train(
         Budget::Epochs(e) => epoch >= e,
         Budget::Iterations(i) => iteration >= i,
     };
+    if let Some(saved) = resume
+        .map(|r| super::resume::load(&r.dir, spec, options, &fingerprint))
+        .transpose()?
+        .flatten()
+    {
+        model.restore(&saved.current)?;
+        if let (Some((_, lambda, _)), Some(l)) = (sa.as_mut(), saved.lambda.as_ref()) {
+            tch::no_grad(|| lambda.f_copy_(l))?;
+        }
+        // Replay the batch orders of the epochs already run, so the rest sees the same batches.
+        for _ in 0..saved.epoch {
+            order.shuffle(&mut rng);
+        }
+        epoch = saved.epoch;
+        iteration = saved.iteration;
+        best = (saved.best_score, saved.best_epoch, saved.best);
+        history = saved.history;
+    }
+    let mut last_save = Instant::now();
     while !done(epoch, iteration) {
         order.shuffle(&mut rng);
         let perm = Tensor::from_slice(&order);
@@ -361,10 +397,33 @@ pub fn train(
         };
         progress(&p);
         history.push(p);
-        if let Some(patience) = options.patience {
-            if epoch - best.1 >= patience {
-                break;
+        let stopping = options
+            .patience
+            .is_some_and(|patience| epoch - best.1 >= patience);
+        if let Some(r) = resume {
+            if last_save.elapsed() >= r.interval && !stopping && !done(epoch, iteration) {
+                let current = model.snapshot();
+                super::resume::save(
+                    &r.dir,
+                    &super::resume::ToSave {
+                        spec,
+                        options,
+                        fingerprint: &fingerprint,
+                        epoch,
+                        iteration,
+                        best_score: best.0,
+                        best_epoch: best.1,
+                        history: &history,
+                        current: &current,
+                        best: &best.2,
+                        lambda: sa.as_ref().map(|(_, l, _)| l),
+                    },
+                )?;
+                last_save = Instant::now();
             }
+        }
+        if stopping {
+            break;
         }
     }
     model.restore(&best.2)?;
