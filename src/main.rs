@@ -28,6 +28,8 @@ enum Command {
     Train(cli::train::TrainArgs),
     /// Predict responses for wave records with a checkpoint.
     Predict(cli::predict::PredictArgs),
+    /// Train several operator kinds on one dataset file and print the comparison.
+    Study(cli::study::StudyArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -38,6 +40,7 @@ fn main() -> std::process::ExitCode {
         Command::Simulate(args) => cli::simulate::run(args),
         Command::Train(args) => cli::train::run(args),
         Command::Predict(args) => cli::predict::run(args),
+        Command::Study(args) => cli::study::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

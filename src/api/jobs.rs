@@ -266,25 +266,16 @@ pub async fn submit(
     }
 }
 
-/// `POST /v1/jobs`: a training job. The request is checked against its dataset now (the dataset is ready
-/// and holds the response; the kind, preset or spec fits its records), so a bad job never reaches a worker.
-async fn create_job(
-    State(state): State<AppState>,
-    headers: HeaderMap,
-    ApiJson(body): ApiJson<Value>,
-) -> Result<(StatusCode, Json<JobView>), ApiError> {
-    let request: TrainRequest = serde_json::from_value(body.clone())
-        .map_err(|e| ApiError::Unprocessable(format!("invalid training request: {e}")))?;
-    let dataset = state
-        .store
-        .dataset(&request.dataset_id)
-        .await?
-        .ok_or_else(|| {
-            ApiError::Unprocessable(format!(
-                "dataset_id '{}' names no dataset",
-                request.dataset_id
-            ))
-        })?;
+/// The dataset a training request names, if it exists, is ready and holds every response asked for;
+/// with the record shape the request is checked against.
+pub async fn trainable_dataset(
+    state: &AppState,
+    dataset_id: &str,
+    responses: &[crate::dataset::Response],
+) -> Result<(crate::store::datasets::DatasetRow, DatasetShape), ApiError> {
+    let dataset = state.store.dataset(dataset_id).await?.ok_or_else(|| {
+        ApiError::Unprocessable(format!("dataset_id '{dataset_id}' names no dataset"))
+    })?;
     if dataset.status != "ready" {
         return Err(ApiError::Conflict(format!(
             "dataset {} is '{}'; train on it once it is ready",
@@ -296,21 +287,37 @@ async fn create_job(
         .as_deref()
         .and_then(|s| serde_json::from_str(s).ok())
         .unwrap_or(Value::Null);
-    let has_response = summary["responses"]
-        .as_array()
-        .is_some_and(|r| r.iter().any(|v| v == request.response.name()));
-    if !has_response {
-        return Err(ApiError::Unprocessable(format!(
-            "dataset {} has no '{}' records (it has {})",
-            dataset.id,
-            request.response.name(),
-            summary["responses"]
-        )));
+    for response in responses {
+        let has = summary["responses"]
+            .as_array()
+            .is_some_and(|r| r.iter().any(|v| v == response.name()));
+        if !has {
+            return Err(ApiError::Unprocessable(format!(
+                "dataset {} has no '{}' records (it has {})",
+                dataset.id,
+                response.name(),
+                summary["responses"]
+            )));
+        }
     }
     let shape = DatasetShape {
         nt: summary["nt"].as_u64().unwrap_or(0) as usize,
         varying_ic: summary["nonzero_ic"].as_bool().unwrap_or(false),
     };
+    Ok((dataset, shape))
+}
+
+/// `POST /v1/jobs`: a training job. The request is checked against its dataset now (the dataset is ready
+/// and holds the response; the kind, preset or spec fits its records), so a bad job never reaches a worker.
+async fn create_job(
+    State(state): State<AppState>,
+    headers: HeaderMap,
+    ApiJson(body): ApiJson<Value>,
+) -> Result<(StatusCode, Json<JobView>), ApiError> {
+    let request: TrainRequest = serde_json::from_value(body.clone())
+        .map_err(|e| ApiError::Unprocessable(format!("invalid training request: {e}")))?;
+    let (dataset, shape) =
+        trainable_dataset(&state, &request.dataset_id, &[request.response]).await?;
     request
         .resolve(shape, None)
         .map_err(ApiError::Unprocessable)?;

@@ -13,6 +13,7 @@ pub mod pagination;
 pub mod predict;
 pub mod runs;
 pub mod state;
+pub mod studies;
 pub mod telemetry;
 
 use std::future::Future;
@@ -48,6 +49,7 @@ pub fn router(state: AppState) -> Router {
         .merge(runs::router())
         .merge(models::router())
         .merge(predict::router())
+        .merge(studies::router())
         .merge(telemetry::router())
         .fallback(not_found)
         .method_not_allowed_fallback(method_not_allowed)

@@ -4,4 +4,5 @@
 pub mod predict;
 pub mod progress;
 pub mod simulate;
+pub mod study;
 pub mod train;

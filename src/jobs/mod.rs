@@ -5,6 +5,7 @@
 pub mod generate;
 pub mod inference;
 pub mod ingest;
+pub mod study;
 pub mod train;
 pub mod worker;
 

@@ -366,6 +366,11 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             }
         };
         let train_seconds = started.elapsed().as_secs_f64();
+        let inference_ms = inference_ms_per_record(
+            &outcome.model,
+            &dataset,
+            resolved.spec.io().initial_conditions,
+        );
         let model_id = uuid::Uuid::now_v7().to_string();
         if let Err(e) = save_checkpoint_atomically(&data_dir, &outcome.model, &model_id) {
             return JobOutcome::Failed(format!("saving the checkpoint failed: {e}"));
@@ -380,6 +385,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             "iterations": outcome.iterations,
             "split_sizes": outcome.split_sizes,
             "parameters": outcome.model.meta.parameters,
+            "inference_ms_per_record": inference_ms,
         });
         let name = request.name.clone().unwrap_or_else(|| {
             format!(
@@ -420,6 +426,20 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
         }));
     }
     JobOutcome::Succeeded(json!({"trials": summaries, "summary": summarize_trials(&summaries)}))
+}
+
+/// Prediction time per record, measured on up to 100 of the dataset's records in one batch.
+pub fn inference_ms_per_record(
+    model: &operators::TrainedModel,
+    dataset: &Dataset,
+    with_ic: bool,
+) -> Option<f64> {
+    let k = dataset.len().min(100);
+    let nt = dataset.nt();
+    let ic = with_ic.then(|| &dataset.ic[..k * 6]);
+    let started = Instant::now();
+    operators::predict(model, &dataset.eta[..k * nt], k, ic).ok()?;
+    Some(started.elapsed().as_secs_f64() * 1e3 / k.max(1) as f64)
 }
 
 /// Mean and sample standard deviation over trials of the test metrics and training time.

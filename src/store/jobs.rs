@@ -94,7 +94,7 @@ pub struct JobEvent {
     pub created_at: String,
 }
 
-const JOB_COLUMNS: &str = "id, kind, state, request, idempotency_key, attempts, max_attempts, lease_owner, \
+pub(crate) const JOB_COLUMNS: &str = "id, kind, state, request, idempotency_key, attempts, max_attempts, lease_owner, \
     lease_expires_ms, cancel_requested, progress, message, error, result, dataset_id, created_at, started_at, \
     finished_at, updated_at";
 

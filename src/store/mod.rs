@@ -14,6 +14,7 @@ pub mod datasets;
 pub mod jobs;
 pub mod models;
 pub mod runs;
+pub mod studies;
 
 /// Wall-clock time in unix milliseconds (lease arithmetic).
 pub fn now_ms() -> i64 {

@@ -1,0 +1,150 @@
+//! `seakeep study`: train several operator kinds on one dataset file and print the comparison table
+//! (the same expansion and table as `POST /v1/studies`, run in this process, one trial after another).
+
+use std::path::PathBuf;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use anyhow::Context;
+
+use super::progress::Progress;
+use seakeep::dataset::{self, Response};
+use seakeep::jobs::study::{comparison, format_table, OneOrMany, StudyRequest, TrialResult};
+use seakeep::jobs::train::{inference_ms_per_record, DatasetShape};
+use seakeep::operators;
+
+#[derive(Debug, clap::Args)]
+pub struct StudyArgs {
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Comma-separated responses (surge, heave, pitch, tension).
+    #[arg(long, default_value = "heave")]
+    pub responses: String,
+    /// Comma-separated kinds, or "all".
+    #[arg(long, default_value = "all")]
+    pub kinds: String,
+    #[arg(long, default_value = "paper")]
+    pub preset: String,
+    #[arg(long, default_value_t = 1)]
+    pub trials: usize,
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    /// libtorch threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+pub fn run(args: StudyArgs) -> anyhow::Result<()> {
+    let responses = args
+        .responses
+        .split(',')
+        .map(|r| Response::parse(r.trim()).with_context(|| format!("unknown response '{r}'")))
+        .collect::<anyhow::Result<Vec<_>>>()?;
+    let kinds = if args.kinds == "all" {
+        OneOrMany::One("all".to_string())
+    } else {
+        OneOrMany::Many(
+            args.kinds
+                .split(',')
+                .map(|k| k.trim().to_string())
+                .collect(),
+        )
+    };
+    let request = StudyRequest {
+        dataset_id: args.data.display().to_string(),
+        responses: OneOrMany::Many(responses.clone()),
+        kinds,
+        preset: args.preset.clone(),
+        presets: Default::default(),
+        specs: Default::default(),
+        trials: args.trials,
+        seed: args.seed,
+        epochs: args.epochs,
+        iterations: args.iterations,
+        batch_size: None,
+        learning_rate: None,
+        patience: None,
+        name: None,
+    };
+    let opts = dataset::ReadOptions {
+        mat_response: responses.first().copied(),
+        ..Default::default()
+    };
+    let ds = dataset::read_path_with(&args.data, &opts)
+        .with_context(|| format!("reading {}", args.data.display()))?;
+    let shape = DatasetShape {
+        nt: ds.nt(),
+        varying_ic: ds.ic.iter().any(|v| *v != 0.0),
+    };
+    let jobs = request.expand(shape).map_err(|e| anyhow::anyhow!(e))?;
+    let threads = args.threads.unwrap_or_else(|| {
+        std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+    });
+    let cancel = AtomicBool::new(false);
+    let bar = Progress::new("study");
+    let mut trials = Vec::with_capacity(jobs.len());
+    for (i, job) in jobs.iter().enumerate() {
+        let kind = job.model.clone().unwrap_or_default();
+        bar.update(i, jobs.len(), &format!("{kind} {}", job.response.name()));
+        let resolved = job
+            .resolve(shape, Some(threads))
+            .map_err(|e| anyhow::anyhow!(e))?;
+        let started = Instant::now();
+        let outcome = operators::train(
+            &ds,
+            job.response,
+            &resolved.spec,
+            &resolved.options,
+            &mut |_| {},
+            &cancel,
+        );
+        let result = match outcome {
+            Ok(o) => TrialResult {
+                kind: kind.clone(),
+                response: job.response.name().into(),
+                seed: job.seed,
+                job_id: format!("local-{i}"),
+                state: "succeeded".into(),
+                run_id: None,
+                model_id: None,
+                test_mse: Some(o.test.mse),
+                test_rel_l2: Some(o.test.rel_l2),
+                train_seconds: Some(started.elapsed().as_secs_f64()),
+                inference_ms_per_record: inference_ms_per_record(
+                    &o.model,
+                    &ds,
+                    resolved.spec.io().initial_conditions,
+                ),
+            },
+            Err(e) => {
+                eprintln!("\n{kind} for {}: {e}", job.response.name());
+                TrialResult {
+                    kind: kind.clone(),
+                    response: job.response.name().into(),
+                    seed: job.seed,
+                    job_id: format!("local-{i}"),
+                    state: "failed".into(),
+                    run_id: None,
+                    model_id: None,
+                    test_mse: None,
+                    test_rel_l2: None,
+                    train_seconds: None,
+                    inference_ms_per_record: None,
+                }
+            }
+        };
+        trials.push(result);
+    }
+    bar.update(jobs.len(), jobs.len(), "done");
+    bar.finish();
+    let table = comparison(&trials);
+    print!("{}", format_table(&table));
+    println!("{table}");
+    Ok(())
+}

@@ -1,0 +1,105 @@
+//! Studies: a row for the request, and its jobs (created in the same transaction, so a study is
+//! enqueued whole or not at all).
+
+use serde_json::Value;
+use sqlx::FromRow;
+
+use super::jobs::{append_event, JobRow, JOB_COLUMNS};
+use super::{now_rfc3339, Store, StoreError};
+
+#[derive(Debug, Clone, FromRow)]
+pub struct StudyRow {
+    pub id: String,
+    pub name: String,
+    pub dataset_id: String,
+    pub request: String,
+    pub created_at: String,
+}
+
+const STUDY_COLUMNS: &str = "id, name, dataset_id, request, created_at";
+
+impl Store {
+    /// Inserts the study and one queued training job per request in `jobs`, atomically.
+    pub async fn create_study(
+        &self,
+        name: &str,
+        dataset_id: &str,
+        request: &Value,
+        jobs: &[Value],
+        max_attempts: i64,
+    ) -> Result<(StudyRow, Vec<JobRow>), StoreError> {
+        let id = uuid::Uuid::now_v7().to_string();
+        let now = now_rfc3339();
+        let mut tx = self.pool().begin().await?;
+        let study: StudyRow = sqlx::query_as(&format!(
+            "INSERT INTO studies (id, name, dataset_id, request, created_at) VALUES (?, ?, ?, ?, ?) \
+             RETURNING {STUDY_COLUMNS}"
+        ))
+        .bind(&id)
+        .bind(name)
+        .bind(dataset_id)
+        .bind(request.to_string())
+        .bind(&now)
+        .fetch_one(&mut *tx)
+        .await?;
+        let mut rows = Vec::with_capacity(jobs.len());
+        for job in jobs {
+            let job_id = uuid::Uuid::now_v7().to_string();
+            let row: JobRow = sqlx::query_as(&format!(
+                "INSERT INTO jobs (id, kind, state, request, max_attempts, dataset_id, study_id, created_at, updated_at) \
+                 VALUES (?, 'train', 'queued', ?, ?, ?, ?, ?, ?) RETURNING {JOB_COLUMNS}"
+            ))
+            .bind(&job_id)
+            .bind(job.to_string())
+            .bind(max_attempts)
+            .bind(dataset_id)
+            .bind(&id)
+            .bind(&now)
+            .bind(&now)
+            .fetch_one(&mut *tx)
+            .await?;
+            append_event(
+                &mut tx,
+                &job_id,
+                "state",
+                &serde_json::json!({"state": "queued"}),
+            )
+            .await?;
+            rows.push(row);
+        }
+        tx.commit().await?;
+        Ok((study, rows))
+    }
+
+    pub async fn study(&self, id: &str) -> Result<Option<StudyRow>, StoreError> {
+        Ok(
+            sqlx::query_as(&format!("SELECT {STUDY_COLUMNS} FROM studies WHERE id = ?"))
+                .bind(id)
+                .fetch_optional(self.pool())
+                .await?,
+        )
+    }
+
+    pub async fn studies(
+        &self,
+        limit: i64,
+        before: Option<&str>,
+    ) -> Result<Vec<StudyRow>, StoreError> {
+        Ok(sqlx::query_as(&format!(
+            "SELECT {STUDY_COLUMNS} FROM studies WHERE (?1 IS NULL OR id < ?1) ORDER BY id DESC LIMIT ?2"
+        ))
+        .bind(before)
+        .bind(limit)
+        .fetch_all(self.pool())
+        .await?)
+    }
+
+    pub async fn jobs_of_study(&self, study_id: &str) -> Result<Vec<JobRow>, StoreError> {
+        Ok(sqlx::query_as(&format!(
+            "SELECT {JOB_COLUMNS} FROM jobs WHERE study_id = ? ORDER BY created_at, id"
+        ))
+        .bind(study_id)
+        .fetch_all(self.pool())
+        .await?)
+    }
+}
