@@ -87,23 +87,22 @@ impl ServeConfig {
 
     /// Prediction slots: the configured number, or the machine's cores.
     pub fn prediction_slots(&self) -> usize {
-        self.max_concurrent_predictions
-            .unwrap_or_else(|| {
-                std::thread::available_parallelism()
-                    .map(|n| n.get())
-                    .unwrap_or(1)
-            })
-            .max(1)
+        or_cores(self.max_concurrent_predictions)
     }
 
     /// libtorch threads to use: the configured number, or the machine's cores.
     pub fn torch_threads(&self) -> usize {
-        self.threads
-            .unwrap_or_else(|| {
-                std::thread::available_parallelism()
-                    .map(|n| n.get())
-                    .unwrap_or(1)
-            })
-            .max(1)
+        or_cores(self.threads)
     }
+}
+
+/// A thread or slot count: the one asked for, or the machine's cores.
+pub fn or_cores(asked: Option<usize>) -> usize {
+    asked
+        .unwrap_or_else(|| {
+            std::thread::available_parallelism()
+                .map(|n| n.get())
+                .unwrap_or(1)
+        })
+        .max(1)
 }

@@ -94,11 +94,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         (None, None) => anyhow::bail!("give --hs, --tz and --samples, or --case"),
     };
     let total = sea::planned_records(&request)?;
-    let threads = args.threads.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
+    let threads = seakeep::config::or_cores(args.threads);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
         .build()?;

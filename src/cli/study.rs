@@ -81,11 +81,7 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         varying_ic: ds.ic.iter().any(|v| *v != 0.0),
     };
     let jobs = request.expand(shape).map_err(|e| anyhow::anyhow!(e))?;
-    let threads = args.threads.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
+    let threads = seakeep::config::or_cores(args.threads);
     let cancel = AtomicBool::new(false);
     let bar = Progress::new("study");
     let mut trials = Vec::with_capacity(jobs.len());

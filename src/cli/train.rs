@@ -104,11 +104,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         trials: 1,
         name: None,
     };
-    let threads = args.threads.unwrap_or_else(|| {
-        std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-    });
+    let threads = seakeep::config::or_cores(args.threads);
     let shape = DatasetShape {
         nt: ds.nt(),
         varying_ic: ds.ic.iter().any(|v| *v != 0.0),

@@ -175,7 +175,8 @@ pub struct TrialResult {
     pub inference_ms_per_record: Option<f64>,
 }
 
-fn stat(xs: &[f64]) -> Value {
+/// Mean and sample standard deviation of `xs` as `{mean, std, n}` (null when empty).
+pub fn mean_std(xs: &[f64]) -> Value {
     if xs.is_empty() {
         return Value::Null;
     }
@@ -236,10 +237,10 @@ pub fn comparison(trials: &[TrialResult]) -> Value {
             "response": response,
             "trials": ts.len(),
             "succeeded": ok.len(),
-            "test_mse": stat(&mse),
-            "test_rel_l2": stat(&rel),
-            "train_seconds": stat(&col(&|t| t.train_seconds)),
-            "inference_ms_per_record": stat(&col(&|t| t.inference_ms_per_record)),
+            "test_mse": mean_std(&mse),
+            "test_rel_l2": mean_std(&rel),
+            "train_seconds": mean_std(&col(&|t| t.train_seconds)),
+            "inference_ms_per_record": mean_std(&col(&|t| t.inference_ms_per_record)),
             "model_ids": ok.iter().filter_map(|t| t.model_id.clone()).collect::<Vec<_>>(),
         }));
     }

@@ -445,18 +445,7 @@ pub fn inference_ms_per_record(
 /// Mean and sample standard deviation over trials of the test metrics and training time.
 pub fn summarize_trials(trials: &[Value]) -> Value {
     let stat = |get: &dyn Fn(&Value) -> Option<f64>| {
-        let xs: Vec<f64> = trials.iter().filter_map(get).collect();
-        if xs.is_empty() {
-            return json!(null);
-        }
-        let n = xs.len() as f64;
-        let mean = xs.iter().sum::<f64>() / n;
-        let std = if xs.len() > 1 {
-            (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-        } else {
-            0.0
-        };
-        json!({"mean": mean, "std": std, "n": xs.len()})
+        super::study::mean_std(&trials.iter().filter_map(get).collect::<Vec<f64>>())
     };
     json!({
         "test_mse": stat(&|t| t["test"]["test_mse"].as_f64()),
