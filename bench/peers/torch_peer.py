@@ -1,0 +1,253 @@
+#!/usr/bin/env python3
+"""PyTorch peer of seakeep's FNO and GRU paper presets, for a side-by-side speed comparison.
+
+Reads a seakeep dataset NPZ (`t` [nt], `eta` [N, nt], `heave` [N, nt], optional `split`), builds in eager
+PyTorch the same networks as seakeep's paper presets (src/operators/{fno,spectral_conv,gru,presets}.rs) and
+prints one JSON line per model:
+
+  {"framework":"pytorch","kind":"fno","params":...,"train_records_per_s":...,"predict_1000_s":...,
+   "predict_one_ms":...}
+
+Networks (heave response, zero ICs, nt = 1000; parameter counts equal seakeep's):
+  fno        paper preset (table S3): grid input [eta, linspace(0, 1)] (2 channels) -> Linear(2, 32) lift,
+             4 Fourier layers h <- K h + W h (K: spectral conv on the lowest 50 rfft bins, weights stored
+             real [32, 32, 50, 2] and applied as one real bmm per bin, as seakeep does; W: Conv1d(32, 32, 1)),
+             ReLU after every layer but the last, no padding, head Linear(32, 128) + ReLU, out Linear(128, 1).
+             418,273 parameters. Adam lr 1e-3, weight decay 1e-4 (L2-coupled, as tch's), batch 20.
+  fno-einsum the same network with the reference FNO code's complex einsum in the spectral conv (the idiomatic
+             PyTorch form; same parameters, stored real and viewed complex).
+  gru        paper preset for heave case 1 (table S5): GRU 1 layer x 50 hidden, batch_first, Linear(50, 1)
+             head. 8,001 parameters. Adam lr 1e-4, batch 20.
+  gru-case2  paper-case2 preset: GRU 2 layers x 200 hidden, Linear(200, 1) head. 363,201 parameters.
+
+Measurement (torch.set_num_threads(--threads), default 2), mirroring examples/ops_bench.rs's work sizes:
+  training   --train-batches mini-batches of the preset batch size per epoch (FNO 8, GRU 2, as ops_bench),
+             drawn from the training records (split == 0 when the NPZ has `split`, else all), shuffled, MSE
+             on normalised data, Adam; one warm-up epoch, then the median of --epochs timed epochs.
+  predict    1,000 records (records are reused cyclically if the NPZ has fewer) under torch.no_grad(), in
+             chunks of 256 as seakeep's predict does, including the normalise/denormalise; median of 3.
+  one        one-record latency under torch.no_grad(): median of 50 calls after 3 warm-up calls.
+  The *_best fields give the fastest epoch / prediction / call as well (ops_bench keeps the faster of 2).
+
+Environment: bench/peers/setup.sh makes bench/peers/.venv with torch 2.13.0 and numpy from PyPI (see there).
+"""
+import argparse
+import json
+import math
+import statistics
+import sys
+import time
+
+import numpy as np
+import torch
+from torch import nn
+
+PREDICT_CHUNK = 256
+
+
+class SpectralConv1d(nn.Module):
+    """seakeep's SpectralConv1d: rfft, complex channel mixing on the lowest `modes` bins, zeros, irfft."""
+
+    def __init__(self, cin, cout, modes, impl="bmm"):
+        super().__init__()
+        self.cin, self.cout, self.modes, self.impl = cin, cout, modes, impl
+        scale = 1.0 / (cin * cout)
+        # [in, out, modes, 2] (real, imaginary), both parts U[0, scale) as the original FNO.
+        self.weight = nn.Parameter(torch.rand(cin, cout, modes, 2) * scale)
+
+    def forward(self, x):
+        b, _, n = x.shape
+        i, o, m = self.cin, self.cout, self.modes
+        bins = n // 2 + 1
+        x_ft = torch.fft.rfft(x, n=n, dim=-1)[:, :, :m]
+        if self.impl == "einsum":
+            mixed = torch.einsum("bix,iox->box", x_ft, torch.view_as_complex(self.weight))
+        else:
+            # [batch, in, m, 2] -> [m, batch, 2 * in] as [re..., im...]; one real bmm per bin with
+            # [[Wr, Wi], [-Wi, Wr]], exactly seakeep's formulation.
+            xr = torch.view_as_real(x_ft).permute(2, 0, 3, 1).reshape(m, b, 2 * i)
+            wr = self.weight[..., 0].permute(2, 0, 1)
+            wi = self.weight[..., 1].permute(2, 0, 1)
+            block = torch.cat([torch.cat([wr, wi], 2), torch.cat([-wi, wr], 2)], 1)
+            mixed = torch.view_as_complex(
+                xr.bmm(block).view(m, b, 2, o).permute(1, 3, 0, 2).contiguous()
+            )
+        if m < bins:
+            zeros = torch.zeros(b, o, bins - m, dtype=torch.complex64, device=x.device)
+            mixed = torch.cat([mixed, zeros], 2)
+        return torch.fft.irfft(mixed, n=n, dim=-1)
+
+
+class Fno(nn.Module):
+    """seakeep's Fno (src/operators/fno.rs) with padding 0 and zero ICs (2 input channels)."""
+
+    def __init__(self, width=32, layers=4, modes=50, head_width=128, impl="bmm"):
+        super().__init__()
+        self.lift = nn.Linear(2, width)
+        self.spectral = nn.ModuleList(SpectralConv1d(width, width, modes, impl) for _ in range(layers))
+        self.pointwise = nn.ModuleList(nn.Conv1d(width, width, 1) for _ in range(layers))
+        self.head = nn.Linear(width, head_width)
+        self.out = nn.Linear(head_width, 1)
+
+    def forward(self, eta):
+        b, nt = eta.shape
+        grid = torch.linspace(0.0, 1.0, nt).view(1, 1, nt).expand(b, 1, nt)
+        h = torch.cat([eta.unsqueeze(1), grid], 1)  # [batch, 2, nt]
+        h = self.lift(h.permute(0, 2, 1)).permute(0, 2, 1)
+        last = len(self.spectral) - 1
+        for l, (k, w) in enumerate(zip(self.spectral, self.pointwise)):
+            h = k(h) + w(h)
+            if l < last:
+                h = torch.relu(h)
+        h = torch.relu(self.head(h.permute(0, 2, 1)))
+        return self.out(h).squeeze(2)
+
+
+class Gru(nn.Module):
+    """seakeep's Gru (src/operators/gru.rs), zero ICs: input 1 channel, stacked GRU, dense head."""
+
+    def __init__(self, hidden, layers):
+        super().__init__()
+        self.gru = nn.GRU(1, hidden, num_layers=layers, batch_first=True)
+        self.head = nn.Linear(hidden, 1)
+
+    def forward(self, eta):
+        out, _ = self.gru(eta.unsqueeze(2))
+        return self.head(out).squeeze(2)
+
+
+# kind -> (constructor, batch size, lr, weight decay, batches per training epoch as ops_bench)
+KINDS = {
+    "fno": (lambda: Fno(impl="bmm"), 20, 1e-3, 1e-4, 8),
+    "fno-einsum": (lambda: Fno(impl="einsum"), 20, 1e-3, 1e-4, 8),
+    "gru": (lambda: Gru(50, 1), 20, 1e-4, 0.0, 2),
+    "gru-case2": (lambda: Gru(200, 2), 20, 1e-4, 0.0, 2),
+}
+
+
+def params(model):
+    return sum(p.numel() for p in model.parameters())
+
+
+def measure(kind, eta, y, train_rows, args):
+    make, batch, lr, wd, batches = KINDS[kind]
+    torch.manual_seed(args.seed)
+    model = make()
+    n_params = params(model)
+    nb = args.train_batches or batches
+    n_train = min(batch * nb, len(train_rows))
+    rows = train_rows[:n_train]
+    # Normalisation from the training records (global mean / std, as a scalar normaliser).
+    e_mu, e_sd = float(eta[rows].mean()), float(eta[rows].std()) or 1.0
+    y_mu, y_sd = float(y[rows].mean()), float(y[rows].std()) or 1.0
+    e_tr = torch.from_numpy((eta[rows] - e_mu) / e_sd).float()
+    y_tr = torch.from_numpy((y[rows] - y_mu) / y_sd).float()
+    opt = torch.optim.Adam(model.parameters(), lr=lr, weight_decay=wd)
+    gen = torch.Generator().manual_seed(args.seed)
+
+    def epoch():
+        model.train()
+        perm = torch.randperm(n_train, generator=gen)
+        losses = []
+        t0 = time.perf_counter()
+        for s in range(0, n_train, batch):
+            idx = perm[s : s + batch]
+            err = (model(e_tr[idx]) - y_tr[idx]).square().mean(0)
+            loss = err.mean()
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+            losses.append(loss.detach())
+        loss = float(torch.stack(losses).mean())
+        if not math.isfinite(loss):
+            sys.exit(f"{kind}: training diverged (loss {loss})")
+        return time.perf_counter() - t0
+
+    epoch()  # warm-up: first allocations, lazy initialisation
+    epochs = [epoch() for _ in range(args.epochs)]
+    train_rate = n_train / statistics.median(epochs)
+
+    model.eval()
+    n_pred = args.predict_records
+    pick = np.arange(n_pred) % eta.shape[0]
+    raw = torch.from_numpy(eta[pick]).float()
+
+    def predict(x):
+        with torch.no_grad():
+            xn = (x - e_mu) / e_sd
+            parts = [model(xn[s : s + PREDICT_CHUNK]) for s in range(0, xn.shape[0], PREDICT_CHUNK)]
+            return torch.cat(parts, 0) * y_sd + y_mu
+
+    pred = []
+    for _ in range(3):
+        t0 = time.perf_counter()
+        out = predict(raw)
+        pred.append(time.perf_counter() - t0)
+    assert out.shape == raw.shape
+    one = raw[:1]
+    for _ in range(3):
+        predict(one)
+    lat = []
+    for _ in range(args.one_calls):
+        t0 = time.perf_counter()
+        predict(one)
+        lat.append(time.perf_counter() - t0)
+    return {
+        "framework": "pytorch",
+        "kind": kind,
+        "params": n_params,
+        "batch": batch,
+        "train_records": n_train,
+        "train_records_per_s": round(train_rate, 2),
+        "train_records_per_s_best": round(n_train / min(epochs), 2),
+        "train_epoch_s": [round(e, 3) for e in epochs],
+        "predict_records": n_pred,
+        "nt": int(raw.shape[1]),
+        "predict_1000_s": round(statistics.median(pred), 3),
+        "predict_1000_s_best": round(min(pred), 3),
+        "predict_one_ms": round(1e3 * statistics.median(lat), 3),
+        "predict_one_ms_best": round(1e3 * min(lat), 3),
+        "threads": torch.get_num_threads(),
+        "torch": torch.__version__,
+    }
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("npz")
+    ap.add_argument("--kinds", default="fno,gru,gru-case2", help=f"comma list of {list(KINDS)}")
+    ap.add_argument("--response", default="heave")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--epochs", type=int, default=3, help="timed epochs after the warm-up epoch")
+    ap.add_argument("--train-batches", type=int, default=0, help="batches per epoch (0: ops_bench's)")
+    ap.add_argument("--predict-records", type=int, default=1000)
+    ap.add_argument("--one-calls", type=int, default=50)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--params-only", action="store_true", help="print the parameter counts and exit")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+
+    kinds = [k for k in args.kinds.split(",") if k]
+    for k in kinds:
+        if k not in KINDS:
+            sys.exit(f"unknown kind {k!r}; expected one of {list(KINDS)}")
+    if args.params_only:
+        for k in kinds:
+            print(json.dumps({"framework": "pytorch", "kind": k, "params": params(KINDS[k][0]())}))
+        return
+
+    d = np.load(args.npz)
+    eta = np.asarray(d["eta"], dtype=np.float32)
+    y = np.asarray(d[args.response], dtype=np.float32)
+    if eta.shape != y.shape or eta.ndim != 2 or d["t"].shape[0] != eta.shape[1]:
+        sys.exit(f"bad NPZ shapes: t {d['t'].shape}, eta {eta.shape}, {args.response} {y.shape}")
+    if "split" in d.files:
+        train_rows = np.flatnonzero(np.asarray(d["split"]) == 0)
+    else:
+        train_rows = np.arange(eta.shape[0])
+    for k in kinds:
+        print(json.dumps(measure(k, eta, y, train_rows, args)), flush=True)
+
+
+if __name__ == "__main__":
+    main()
