@@ -406,3 +406,50 @@ async fn bad_training_jobs_are_refused_and_enqueue_nothing() {
         .unwrap();
     expect_error(r, 404, "not_found").await;
 }
+
+#[tokio::test]
+async fn predictions_beyond_the_concurrency_bound_get_429_with_retry_after() {
+    let app = common::spawn_app_with(|c| {
+        c.max_concurrent_predictions = Some(1);
+        c.predict_queue_wait_ms = 0;
+    })
+    .await;
+    let dataset_id = generated_dataset(&app, 6).await;
+    let job: Value = submit(
+        &app,
+        json!({"dataset_id": dataset_id, "response": "heave", "model": "fno",
+                                         "preset": "small", "epochs": 1}),
+    )
+    .await
+    .json()
+    .await
+    .unwrap();
+    let done = wait_for_job(&app, job["id"].as_str().unwrap(), 120).await;
+    let model = done["result"]["trials"][0]["model_id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let body = json!({"eta": vec![vec![0.5f32; 1000]; 300]});
+    let requests = (0..6).map(|_| {
+        let req = app
+            .client
+            .post(app.url(&format!("/v1/models/{model}/predict")))
+            .json(&body);
+        async move { req.send().await.unwrap() }
+    });
+    let responses = futures_util::future::join_all(requests).await;
+    let mut ok = 0;
+    let mut busy = 0;
+    for r in responses {
+        match r.status().as_u16() {
+            200 => ok += 1,
+            429 => {
+                assert_eq!(r.headers()["retry-after"], "1");
+                expect_error(r, 429, "overloaded").await;
+                busy += 1;
+            }
+            other => panic!("unexpected status {other}"),
+        }
+    }
+    assert!(ok >= 1 && busy >= 1, "{ok} served, {busy} refused");
+}
