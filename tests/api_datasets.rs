@@ -41,15 +41,7 @@ fn stored_files(app: &TestApp) -> Vec<String> {
 }
 
 async fn dataset_count(app: &TestApp) -> usize {
-    let v: Value = app
-        .client
-        .get(app.url("/v1/datasets"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let v: Value = app.get_json("/v1/datasets").await;
     v["items"].as_array().unwrap().len()
 }
 
@@ -79,15 +71,7 @@ async fn upload_get_list_download_delete() {
         serde_json::json!(["heave"])
     );
 
-    let got: Value = app
-        .client
-        .get(app.url(&format!("/v1/datasets/{id}")))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let got: Value = app.get_json(&format!("/v1/datasets/{id}")).await;
     assert_eq!(got["sha256"], created["sha256"]);
     assert_eq!(dataset_count(&app).await, 1);
 

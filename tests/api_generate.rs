@@ -19,24 +19,8 @@ async fn generate(app: &TestApp, body: Value) -> Value {
 }
 
 async fn counts(app: &TestApp) -> (usize, usize) {
-    let jobs: Value = app
-        .client
-        .get(app.url("/v1/jobs"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
-    let ds: Value = app
-        .client
-        .get(app.url("/v1/datasets"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let jobs: Value = app.get_json("/v1/jobs").await;
+    let ds: Value = app.get_json("/v1/datasets").await;
     (
         jobs["items"].as_array().unwrap().len(),
         ds["items"].as_array().unwrap().len(),
@@ -56,15 +40,7 @@ async fn generated_dataset_is_ready_complete_and_deterministic() {
         assert_eq!(job["state"], "succeeded", "{job}");
         assert_eq!(job["result"]["records"], 3);
         let id = submitted["dataset_id"].as_str().unwrap();
-        let d: Value = app
-            .client
-            .get(app.url(&format!("/v1/datasets/{id}")))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let d: Value = app.get_json(&format!("/v1/datasets/{id}")).await;
         assert_eq!(d["status"], "ready");
         assert_eq!(d["source"], "generated");
         assert_eq!(d["name"], "hs5.5");

@@ -20,15 +20,7 @@ async fn health_and_readiness_answer() {
 #[tokio::test]
 async fn version_reports_build_and_threads() {
     let app = spawn_app().await;
-    let v: serde_json::Value = app
-        .client
-        .get(app.url("/v1/version"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let v: serde_json::Value = app.get_json("/v1/version").await;
     assert_eq!(v["seakeep"], env!("CARGO_PKG_VERSION"));
     assert_eq!(
         v["libtorch"], "2.13.0",

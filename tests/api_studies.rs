@@ -24,15 +24,7 @@ async fn dataset(app: &TestApp) -> String {
 async fn wait_finished(app: &TestApp, id: &str, timeout_s: u64) -> Value {
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(timeout_s);
     loop {
-        let s: Value = app
-            .client
-            .get(app.url(&format!("/v1/studies/{id}")))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let s: Value = app.get_json(&format!("/v1/studies/{id}")).await;
         if s["finished"] == true {
             return s;
         }
@@ -106,15 +98,7 @@ async fn a_two_kind_study_compares_its_runs() {
         study["comparison"]["best"]["heave"]["kind"],
         means[0].1.as_str()
     );
-    let list: Value = app
-        .client
-        .get(app.url("/v1/studies"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let list: Value = app.get_json("/v1/studies").await;
     assert_eq!(list["items"][0]["id"], id.as_str());
     // The event stream ends with the finished table.
     let text = app
@@ -200,25 +184,9 @@ async fn bad_studies_are_refused_and_enqueue_nothing() {
         let msg = expect_error(r, 422, "invalid_input").await;
         assert!(msg.contains(needle), "{body}: {msg}");
     }
-    let jobs: Value = app
-        .client
-        .get(app.url("/v1/jobs?state=queued"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let jobs: Value = app.get_json("/v1/jobs?state=queued").await;
     assert!(jobs["items"].as_array().unwrap().is_empty());
-    let studies: Value = app
-        .client
-        .get(app.url("/v1/studies"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let studies: Value = app.get_json("/v1/studies").await;
     assert!(studies["items"].as_array().unwrap().is_empty());
     let r = app
         .client

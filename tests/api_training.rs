@@ -78,14 +78,8 @@ async fn generate_train_two_kinds_list_and_predict() {
         let run_id = trial["run_id"].as_str().unwrap();
         // Every epoch's metrics are in the history, once each.
         let m: Value = app
-            .client
-            .get(app.url(&format!("/v1/runs/{run_id}/metrics?name=train_loss")))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+            .get_json(&format!("/v1/runs/{run_id}/metrics?name=train_loss"))
+            .await;
         let steps: Vec<i64> = m["metrics"]
             .as_array()
             .unwrap()
@@ -93,15 +87,7 @@ async fn generate_train_two_kinds_list_and_predict() {
             .map(|p| p["step"].as_i64().unwrap())
             .collect();
         assert_eq!(steps, vec![1, 2, 3], "{m}");
-        let run: Value = app
-            .client
-            .get(app.url(&format!("/v1/runs/{run_id}")))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let run: Value = app.get_json(&format!("/v1/runs/{run_id}")).await;
         assert_eq!(run["state"], "succeeded");
         assert!(run["test_metrics"]["test_mse"]
             .as_f64()
@@ -113,15 +99,7 @@ async fn generate_train_two_kinds_list_and_predict() {
             .starts_with(env!("CARGO_PKG_VERSION")));
         models.push(trial["model_id"].as_str().unwrap().to_string());
     }
-    let listed: Value = app
-        .client
-        .get(app.url("/v1/models?response=heave"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let listed: Value = app.get_json("/v1/models?response=heave").await;
     let items = listed["items"].as_array().unwrap();
     assert_eq!(items.len(), 2);
     for item in items {
@@ -192,15 +170,7 @@ async fn generate_train_two_kinds_list_and_predict() {
             .collect();
         let single = seakeep::operators::predict(&model, &eta, 1, None).unwrap();
         assert_same(&oip, &single, model_id);
-        let meta: Value = app
-            .client
-            .get(app.url(&format!("/v2/models/{model_id}")))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
+        let meta: Value = app.get_json(&format!("/v2/models/{model_id}")).await;
         assert_eq!(meta["inputs"][0]["shape"], json!([-1, 1000]));
     }
 
@@ -293,15 +263,7 @@ async fn cancelling_a_training_job_stops_it() {
     let done = wait_for_job(&app, &id, 60).await;
     assert_eq!(done["state"], "cancelled", "{done}");
     assert_eq!(done["runs"][0]["state"], "cancelled");
-    let models: Value = app
-        .client
-        .get(app.url("/v1/models"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let models: Value = app.get_json("/v1/models").await;
     assert!(models["items"].as_array().unwrap().is_empty());
     // The event stream replays the job's history and ends at its terminal state.
     let text = app
@@ -381,15 +343,7 @@ async fn bad_training_jobs_are_refused_and_enqueue_nothing() {
         let msg = expect_error(r, status, "invalid_input").await;
         assert!(msg.contains(needle), "{body}: {msg}");
     }
-    let jobs: Value = app
-        .client
-        .get(app.url("/v1/jobs?state=queued"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let jobs: Value = app.get_json("/v1/jobs?state=queued").await;
     assert!(jobs["items"].as_array().unwrap().is_empty());
     let r = app
         .client

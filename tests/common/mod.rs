@@ -16,6 +16,18 @@ impl TestApp {
     pub fn url(&self, path: &str) -> String {
         format!("http://{}{}", self.addr, path)
     }
+
+    /// GET `path` and parse the body as JSON, whatever the status.
+    pub async fn get_json(&self, path: &str) -> serde_json::Value {
+        self.client
+            .get(self.url(path))
+            .send()
+            .await
+            .expect("GET")
+            .json()
+            .await
+            .expect("JSON body")
+    }
 }
 
 pub async fn spawn_app() -> TestApp {
@@ -64,27 +76,10 @@ pub async fn expect_error(response: reqwest::Response, status: u16, code: &str) 
 
 /// Polls a job until it reaches a terminal state (or `timeout_s` passes) and returns it.
 pub async fn wait_for_job(app: &TestApp, id: &str, timeout_s: u64) -> serde_json::Value {
-    let deadline = std::time::Instant::now() + std::time::Duration::from_secs(timeout_s);
-    loop {
-        let job: serde_json::Value = app
-            .client
-            .get(app.url(&format!("/v1/jobs/{id}")))
-            .send()
-            .await
-            .expect("get job")
-            .json()
-            .await
-            .expect("job json");
-        let state = job["state"].as_str().unwrap_or_default().to_string();
-        if ["succeeded", "failed", "cancelled"].contains(&state.as_str()) {
-            return job;
-        }
-        assert!(
-            std::time::Instant::now() < deadline,
-            "job {id} still {state} after {timeout_s} s: {job}"
-        );
-        tokio::time::sleep(std::time::Duration::from_millis(100)).await;
-    }
+    wait_until(app, id, timeout_s, |job| {
+        ["succeeded", "failed", "cancelled"].contains(&job["state"].as_str().unwrap_or_default())
+    })
+    .await
 }
 
 /// Polls a job until `pred` holds for it.
@@ -96,15 +91,7 @@ pub async fn wait_until(
 ) -> serde_json::Value {
     let deadline = std::time::Instant::now() + std::time::Duration::from_secs(timeout_s);
     loop {
-        let job: serde_json::Value = app
-            .client
-            .get(app.url(&format!("/v1/jobs/{id}")))
-            .send()
-            .await
-            .expect("get job")
-            .json()
-            .await
-            .expect("job json");
+        let job = app.get_json(&format!("/v1/jobs/{id}")).await;
         if pred(&job) {
             return job;
         }
