@@ -111,7 +111,7 @@ impl Store {
         generates: Option<&GeneratedDataset<'_>>,
     ) -> Result<Enqueued, StoreError> {
         let request_text = request.to_string();
-        let mut tx = self.pool().begin().await?;
+        let mut tx = self.write_tx().await?;
         if let Some((key, digest)) = idempotency {
             let existing: Option<(String, Option<String>)> =
                 sqlx::query_as("SELECT id, request_digest FROM jobs WHERE idempotency_key = ?")
@@ -210,7 +210,7 @@ impl Store {
         lease_ms: i64,
     ) -> Result<Option<JobRow>, StoreError> {
         let now = now_rfc3339();
-        let mut tx = self.pool().begin().await?;
+        let mut tx = self.write_tx().await?;
         let job: Option<JobRow> = sqlx::query_as(&format!(
             "UPDATE jobs SET state = 'running', lease_owner = ?1, lease_expires_ms = ?2, attempts = attempts + 1, \
              started_at = COALESCE(started_at, ?3), updated_at = ?3 \
@@ -266,7 +266,7 @@ impl Store {
         message: &str,
         event: Option<&Value>,
     ) -> Result<bool, StoreError> {
-        let mut tx = self.pool().begin().await?;
+        let mut tx = self.write_tx().await?;
         let updated = sqlx::query(
             "UPDATE jobs SET progress = ?, message = ?, updated_at = ? WHERE id = ? AND lease_owner = ? AND state = 'running'",
         )
@@ -301,7 +301,7 @@ impl Store {
     ) -> Result<bool, StoreError> {
         debug_assert!(is_terminal(state));
         let now = now_rfc3339();
-        let mut tx = self.pool().begin().await?;
+        let mut tx = self.write_tx().await?;
         let updated = sqlx::query(
             "UPDATE jobs SET state = ?, result = ?, error = ?, finished_at = ?, updated_at = ?, lease_owner = NULL, \
              lease_expires_ms = NULL, progress = CASE WHEN ? = 'succeeded' THEN 1.0 ELSE progress END \
@@ -332,7 +332,7 @@ impl Store {
 
     /// Gives a running job back to the queue (graceful shutdown): the attempt is not counted.
     pub async fn release_job(&self, id: &str, owner: &str) -> Result<bool, StoreError> {
-        let mut tx = self.pool().begin().await?;
+        let mut tx = self.write_tx().await?;
         let updated = sqlx::query(
             "UPDATE jobs SET state = 'queued', lease_owner = NULL, lease_expires_ms = NULL, \
              attempts = MAX(attempts - 1, 0), updated_at = ? WHERE id = ? AND lease_owner = ? AND state = 'running'",
@@ -358,7 +358,7 @@ impl Store {
 
     /// Cancels a queued job at once, or asks a running one to stop.
     pub async fn cancel_job(&self, id: &str) -> Result<CancelOutcome, StoreError> {
-        let mut tx = self.pool().begin().await?;
+        let mut tx = self.write_tx().await?;
         let Some(job): Option<JobRow> =
             sqlx::query_as(&format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = ?"))
                 .bind(id)
@@ -419,7 +419,7 @@ impl Store {
     /// process that is gone.
     pub async fn reap_leases_expiring_before(&self, cutoff_ms: i64) -> Result<Reaped, StoreError> {
         let now = now_rfc3339();
-        let mut tx = self.pool().begin().await?;
+        let mut tx = self.write_tx().await?;
         let expired: Vec<(String, i64, i64, bool)> = sqlx::query_as(
             "SELECT id, attempts, max_attempts, cancel_requested FROM jobs WHERE state = 'running' AND lease_expires_ms < ?",
         )

@@ -80,6 +80,15 @@ impl Store {
         &self.pool
     }
 
+    /// A transaction that writes. BEGIN IMMEDIATE takes the write lock up front: a deferred transaction
+    /// that reads first and writes later fails at once (SQLITE_BUSY, no busy-timeout wait) when another
+    /// connection committed in between, which a worker's progress writes make likely.
+    pub(crate) async fn write_tx(
+        &self,
+    ) -> Result<sqlx::Transaction<'static, sqlx::Sqlite>, StoreError> {
+        Ok(self.pool.begin_with("BEGIN IMMEDIATE").await?)
+    }
+
     pub fn data_dir(&self) -> &Path {
         &self.data_dir
     }

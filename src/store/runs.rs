@@ -101,7 +101,7 @@ impl Store {
         points: &[(&str, i64, f64)],
     ) -> Result<(), StoreError> {
         let wall = now_ms();
-        let mut tx = self.pool().begin().await?;
+        let mut tx = self.write_tx().await?;
         for (name, step, value) in points {
             sqlx::query(
                 "INSERT INTO metrics (run_id, name, step, value, wall_ms) VALUES (?, ?, ?, ?, ?) \

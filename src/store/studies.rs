@@ -30,7 +30,7 @@ impl Store {
     ) -> Result<(StudyRow, Vec<JobRow>), StoreError> {
         let id = uuid::Uuid::now_v7().to_string();
         let now = now_rfc3339();
-        let mut tx = self.pool().begin().await?;
+        let mut tx = self.write_tx().await?;
         let study: StudyRow = sqlx::query_as(&format!(
             "INSERT INTO studies (id, name, dataset_id, request, created_at) VALUES (?, ?, ?, ?, ?) \
              RETURNING {STUDY_COLUMNS}"
