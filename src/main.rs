@@ -30,6 +30,8 @@ enum Command {
     Predict(cli::predict::PredictArgs),
     /// Train several operator kinds on one dataset file and print the comparison.
     Study(cli::study::StudyArgs),
+    /// Measure the simulator's or the operators' speed on this machine.
+    Bench(cli::bench::BenchArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -41,6 +43,7 @@ fn main() -> std::process::ExitCode {
         Command::Train(args) => cli::train::run(args),
         Command::Predict(args) => cli::predict::run(args),
         Command::Study(args) => cli::study::run(args),
+        Command::Bench(args) => cli::bench::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

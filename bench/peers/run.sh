@@ -9,9 +9,9 @@
 # Steps:
 #   1. the dataset NPZ: `seakeep simulate --hs 5.5 --tz 13.5 --samples 1000 --seed 1` (1,000 records of
 #      1,000 points, heave among the responses); the release binary is built if missing;
-#   2. seakeep: examples/ops_bench.rs (`--threads $THREADS --kinds $KINDS`): training records/s at the preset
+#   2. seakeep: `seakeep bench operators` (src/cli/bench.rs) (`--threads $THREADS --kinds $KINDS`): training records/s at the preset
 #      batch (8 batches for FNO, 2 for GRU; the faster of 2 epochs) and the wall time to predict 1,000 records
-#      of 1,000 points (the faster of 2). ops_bench trains and predicts on its own synthetic oscillator
+#      of 1,000 points (the faster of 2). it trains and predicts on its own synthetic oscillator
 #      records of the same shape (the networks' cost does not depend on the values); with SEAKEEP_CLI=1 the
 #      CLI also trains one step on the NPZ and times `seakeep predict` of its 1,000 records (in-process
 #      time, as the CLI reports it);
@@ -63,8 +63,8 @@ step_end() { # label
 }
 
 # Build first (not timed): other people's edits of src/ may make cargo rebuild.
-./scripts/with-libtorch.sh cargo build --quiet --release --example ops_bench
-OPS=$ROOT/target/release/examples/ops_bench
+./scripts/with-libtorch.sh cargo build --quiet --release
+OPS="$ROOT/target/release/seakeep bench operators"
 IFS=, read -r -a kinds <<< "$KINDS"
 IFS=, read -r -a extra <<< "$PT_EXTRA"
 rm -rf "$OUT"/r[0-9]*
@@ -76,9 +76,9 @@ for round in $(seq 1 "$ROUNDS"); do
   : > "$R/pytorch.jsonl"
   # Interleaved per kind (seakeep, then PyTorch) so that a load change hits both sides of a row alike.
   for label in "${kinds[@]}"; do
-    echo "== round $round, $label: seakeep ops_bench --threads $THREADS --kinds $label"
+    echo "== round $round, $label: seakeep bench operators --threads $THREADS --kinds $label"
     step_start
-    ./scripts/with-libtorch.sh "$OPS" --threads "$THREADS" --kinds "$label" | tee -a "$R/seakeep.txt"
+    $OPS --threads "$THREADS" --kinds "$label" | tee -a "$R/seakeep.txt"
     step_end "seakeep:$label"
     pt="$label"
     for x in "${extra[@]}"; do

@@ -2,7 +2,7 @@
 """Table of seakeep vs PyTorch from bench/peers/run.sh's outputs: OUT/rN/{seakeep.txt, pytorch.jsonl,
 others.txt} per round and OUT/seakeep_cli.txt. Standard library only.
 
-Each round's row: seakeep = examples/ops_bench.rs (train: the faster of 2 epochs; predict: the faster of 2);
+Each round's row: seakeep = `seakeep bench operators` (src/cli/bench.rs) (train: the faster of 2 epochs; predict: the faster of 2);
 PyTorch = torch_peer.py medians (3 epochs after a warm-up, 3 predictions, 50 one-record calls). The summary
 takes, per cell, the best round (the machine is shared; a busy neighbour only ever slows a figure down).
 """
@@ -77,7 +77,7 @@ def main(out):
                       s.get("pred"), p["predict_1000_s"], p["predict_one_ms"],
                       oth.get(("seakeep", sk_kind(kind))), oth.get(("pytorch", kind))))
     print()
-    print(f"best of {len(data)} round(s) per cell (PyTorch: best epoch / prediction / call, as ops_bench's faster-of-2):")
+    print(f"best of {len(data)} round(s) per cell (PyTorch: best epoch / prediction / call, as seakeep bench's faster-of-2):")
     print(HDR.replace(" round", "      ").replace("others sk/pt", "pred sk CLI"))
     print("-" * len(HDR))
     for kind in kinds:

@@ -20,14 +20,14 @@ Networks (heave response, zero ICs, nt = 1000; parameter counts equal seakeep's)
              head. 8,001 parameters. Adam lr 1e-4, batch 20.
   gru-case2  paper-case2 preset: GRU 2 layers x 200 hidden, Linear(200, 1) head. 363,201 parameters.
 
-Measurement (torch.set_num_threads(--threads), default 2), mirroring examples/ops_bench.rs's work sizes:
-  training   --train-batches mini-batches of the preset batch size per epoch (FNO 8, GRU 2, as ops_bench),
+Measurement (torch.set_num_threads(--threads), default 2), mirroring `seakeep bench operators` (src/cli/bench.rs)'s work sizes:
+  training   --train-batches mini-batches of the preset batch size per epoch (FNO 8, GRU 2, as seakeep bench),
              drawn from the training records (split == 0 when the NPZ has `split`, else all), shuffled, MSE
              on normalised data, Adam; one warm-up epoch, then the median of --epochs timed epochs.
   predict    1,000 records (records are reused cyclically if the NPZ has fewer) under torch.no_grad(), in
              chunks of 256 as seakeep's predict does, including the normalise/denormalise; median of 3.
   one        one-record latency under torch.no_grad(): median of 50 calls after 3 warm-up calls.
-  The *_best fields give the fastest epoch / prediction / call as well (ops_bench keeps the faster of 2).
+  The *_best fields give the fastest epoch / prediction / call as well (seakeep bench operators keeps the faster of 2).
 
 Environment: bench/peers/setup.sh makes bench/peers/.venv with torch 2.13.0 and numpy from PyPI (see there).
 """
@@ -116,7 +116,7 @@ class Gru(nn.Module):
         return self.head(out).squeeze(2)
 
 
-# kind -> (constructor, batch size, lr, weight decay, batches per training epoch as ops_bench)
+# kind -> (constructor, batch size, lr, weight decay, batches per training epoch as seakeep bench)
 KINDS = {
     "fno": (lambda: Fno(impl="bmm"), 20, 1e-3, 1e-4, 8),
     "fno-einsum": (lambda: Fno(impl="einsum"), 20, 1e-3, 1e-4, 8),
@@ -219,7 +219,7 @@ def main():
     ap.add_argument("--response", default="heave")
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--epochs", type=int, default=3, help="timed epochs after the warm-up epoch")
-    ap.add_argument("--train-batches", type=int, default=0, help="batches per epoch (0: ops_bench's)")
+    ap.add_argument("--train-batches", type=int, default=0, help="batches per epoch (0: seakeep bench's)")
     ap.add_argument("--predict-records", type=int, default=1000)
     ap.add_argument("--one-calls", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)

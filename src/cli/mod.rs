@@ -1,6 +1,7 @@
 //! The CLI's commands other than `serve`: each parses its flags and calls the same library functions
 //! the server's jobs call.
 
+pub mod bench;
 pub mod predict;
 pub mod progress;
 pub mod simulate;

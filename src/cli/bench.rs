@@ -1,25 +1,119 @@
-//! Per-kind throughput of the paper presets on 1,000-point records: training records per second at the
-//! preset's batch size and the wall time to predict 1,000 records.
-//! Run: `cargo run --release --example ops_bench -- [--threads 2] [--kinds fno,gru,...]`
+//! `seakeep bench`: the speed figures of the README, measured on this machine.
+//! - `seakeep bench simulate [--records N] [--threads T]`: records per second of the simulator for 200 s
+//!   zero-IC and 600 s varying-IC records (medians of 3 runs), and the cost of one record's parts.
+//! - `seakeep bench operators [--kinds fno,gru,...] [--threads T]`: per kind, with the paper presets on
+//!   1,000-point records, training records per second at the preset's batch size and the wall time to
+//!   predict 1,000 records (the faster of two runs each: the machine is shared).
+
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use seakeep::dataset::Response;
 use seakeep::operators::synthetic::{driven_oscillator, OscillatorConfig};
 use seakeep::operators::{predict, preset, train, Budget, KINDS};
+use seakeep::sea::*;
 
-fn arg(name: &str) -> Option<String> {
-    let args: Vec<String> = std::env::args().collect();
-    args.iter()
-        .position(|a| a == name)
-        .and_then(|i| args.get(i + 1).cloned())
+#[derive(Debug, clap::Args)]
+pub struct BenchArgs {
+    #[command(subcommand)]
+    pub what: Bench,
 }
 
-fn main() {
-    let threads: i32 = arg("--threads").and_then(|t| t.parse().ok()).unwrap_or(2);
+#[derive(Debug, clap::Subcommand)]
+pub enum Bench {
+    /// Simulator throughput.
+    Simulate {
+        #[arg(long, default_value_t = 1000)]
+        records: usize,
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+    },
+    /// Training and prediction speed of each model kind's paper preset.
+    Operators {
+        /// Comma-separated kinds (default: all nine, plus gru-case2 and fno-surge).
+        #[arg(long)]
+        kinds: Option<String>,
+        #[arg(long, default_value_t = 2)]
+        threads: usize,
+    },
+}
+
+pub fn run(args: BenchArgs) -> anyhow::Result<()> {
+    match args.what {
+        Bench::Simulate { records, threads } => simulate(records, threads),
+        Bench::Operators { kinds, threads } => {
+            operators(kinds, threads as i32);
+            Ok(())
+        }
+    }
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(|a, b| a.total_cmp(b));
+    v[v.len() / 2]
+}
+
+fn simulate(n: usize, threads: usize) -> anyhow::Result<()> {
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
+    let t0 = Instant::now();
+    let sim = Simulator::mss_default()?;
+    println!(
+        "simulator build (parse WAMIT, kernel, mooring table): {:.1} ms",
+        t0.elapsed().as_secs_f64() * 1e3
+    );
+    // split of one record's cost
+    let sea = SeaState::from_hs_tz(5.5, 9.5, &SpectrumOptions::default())?;
+    let comps = sim.components(&sea, 1);
+    let t = Instant::now();
+    let reps = 20;
+    for _ in 0..reps {
+        std::hint::black_box(sim.wave_forcing(&comps, 4000));
+    }
+    println!(
+        "wave + force synthesis (FFTs): {:.2} ms/record",
+        t.elapsed().as_secs_f64() * 1e3 / reps as f64
+    );
+    let cancel = AtomicBool::new(false);
+    for (label, initial, count) in [
+        ("zero-IC 200 s", InitialConditions::Zero, n),
+        (
+            "varying-IC 600 s",
+            InitialConditions::Varying,
+            (n / 3).max(1),
+        ),
+    ] {
+        let req = SimulateRequest {
+            sea_states: vec![SeaStateCount {
+                hs: 5.5,
+                tz: 9.5,
+                count,
+            }],
+            initial: Some(initial),
+            seed: 42,
+            ..SimulateRequest::default()
+        };
+        let mut times = Vec::new();
+        for _ in 0..3 {
+            let t = Instant::now();
+            let ds = pool.install(|| generate_with(&sim, &req, &|_, _| {}, &cancel))?;
+            times.push(t.elapsed().as_secs_f64());
+            assert_eq!(ds.len(), count);
+        }
+        let med = median(times);
+        println!(
+            "{label}: {count} records on {threads} threads in {med:.2} s (median of 3) = {:.0} records/s",
+            count as f64 / med
+        );
+    }
+    Ok(())
+}
+
+fn operators(kinds: Option<String>, threads: i32) {
     tch::set_num_threads(threads);
     let nt = 1000;
-    let kinds: Vec<String> = arg("--kinds")
+    let kinds: Vec<String> = kinds
         .map(|k| k.split(',').map(str::to_string).collect())
         .unwrap_or_else(|| {
             KINDS
