@@ -7,13 +7,7 @@ use seakeep::dataset::{self, Response};
 use serde_json::{json, Value};
 
 async fn generate(app: &TestApp, body: Value) -> Value {
-    let r = app
-        .client
-        .post(app.url("/v1/datasets/generate"))
-        .json(&body)
-        .send()
-        .await
-        .unwrap();
+    let r = app.post_json("/v1/datasets/generate", &body).await;
     assert_eq!(r.status(), 202, "{:?}", r.text().await);
     r.json().await.unwrap()
 }
@@ -174,13 +168,7 @@ async fn bad_generation_requests_get_4xx_and_enqueue_nothing() {
 async fn token_is_required_on_mutating_routes_when_set() {
     let app = spawn_app_with(|c| c.api_token = Some("s3cret".into())).await;
     let body = json!({"sea_states": [{"hs": 1.5, "tz": 6.5, "count": 1}]});
-    let r = app
-        .client
-        .post(app.url("/v1/datasets/generate"))
-        .json(&body)
-        .send()
-        .await
-        .unwrap();
+    let r = app.post_json("/v1/datasets/generate", &body).await;
     expect_error(r, 401, "unauthorized").await;
     let r = app
         .client

@@ -7,12 +7,11 @@ use serde_json::{json, Value};
 
 async fn dataset(app: &TestApp) -> String {
     let v: Value = app
-        .client
-        .post(app.url("/v1/datasets/generate"))
-        .json(&json!({"sea_states": [{"hs": 3.5, "tz": 8.5, "count": 15}], "seed": 9}))
-        .send()
+        .post_json(
+            "/v1/datasets/generate",
+            &json!({"sea_states": [{"hs": 3.5, "tz": 8.5, "count": 15}], "seed": 9}),
+        )
         .await
-        .unwrap()
         .json()
         .await
         .unwrap();
@@ -40,14 +39,8 @@ async fn wait_finished(app: &TestApp, id: &str, timeout_s: u64) -> Value {
 async fn a_two_kind_study_compares_its_runs() {
     let app = spawn_app().await;
     let d = dataset(&app).await;
-    let r = app
-        .client
-        .post(app.url("/v1/studies"))
-        .json(&json!({"dataset_id": d, "responses": "heave", "kinds": ["fno", "gru"], "preset": "small",
-                      "epochs": 2, "trials": 2, "seed": 3, "name": "fno-vs-gru"}))
-        .send()
-        .await
-        .unwrap();
+    let r = app.post_json("/v1/studies", &json!({"dataset_id": d, "responses": "heave", "kinds": ["fno", "gru"], "preset": "small",
+                      "epochs": 2, "trials": 2, "seed": 3, "name": "fno-vs-gru"})).await;
     assert_eq!(r.status(), 202);
     let created: Value = r.json().await.unwrap();
     assert_eq!(created["jobs"], 4);
@@ -117,13 +110,7 @@ async fn a_two_kind_study_compares_its_runs() {
 async fn cancelling_a_study_stops_all_its_jobs() {
     let app = spawn_app().await;
     let d = dataset(&app).await;
-    let created: Value = app
-        .client
-        .post(app.url("/v1/studies"))
-        .json(&json!({"dataset_id": d, "responses": ["heave", "pitch"], "kinds": ["fno"], "preset": "small", "epochs": 100000}))
-        .send()
-        .await
-        .unwrap()
+    let created: Value = app.post_json("/v1/studies", &json!({"dataset_id": d, "responses": ["heave", "pitch"], "kinds": ["fno"], "preset": "small", "epochs": 100000})).await
         .json()
         .await
         .unwrap();
@@ -174,13 +161,7 @@ async fn bad_studies_are_refused_and_enqueue_nothing() {
         ),
     ];
     for (body, needle) in cases {
-        let r = app
-            .client
-            .post(app.url("/v1/studies"))
-            .json(&body)
-            .send()
-            .await
-            .unwrap();
+        let r = app.post_json("/v1/studies", &body).await;
         let msg = expect_error(r, 422, "invalid_input").await;
         assert!(msg.contains(needle), "{body}: {msg}");
     }

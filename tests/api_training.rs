@@ -27,12 +27,7 @@ async fn generated_dataset(app: &TestApp, count: usize) -> String {
 }
 
 async fn submit(app: &TestApp, body: Value) -> reqwest::Response {
-    app.client
-        .post(app.url("/v1/jobs"))
-        .json(&body)
-        .send()
-        .await
-        .unwrap()
+    app.post_json("/v1/jobs", &body).await
 }
 
 fn assert_same(a: &[f32], b: &[f32], what: &str) {
@@ -113,12 +108,11 @@ async fn generate_train_two_kinds_list_and_predict() {
         .collect();
     for model_id in &models {
         let r = app
-            .client
-            .post(app.url(&format!("/v1/models/{model_id}/predict")))
-            .json(&json!({"eta": [eta.clone(), eta.clone()]}))
-            .send()
-            .await
-            .unwrap();
+            .post_json(
+                &format!("/v1/models/{model_id}/predict"),
+                &json!({"eta": [eta.clone(), eta.clone()]}),
+            )
+            .await;
         assert_eq!(r.status(), 200);
         let v: Value = r.json().await.unwrap();
         assert_eq!(v["records"], 2);
@@ -150,13 +144,7 @@ async fn generate_train_two_kinds_list_and_predict() {
         assert_same(&served, &local, model_id);
 
         // The same through the Open Inference Protocol.
-        let r = app
-            .client
-            .post(app.url(&format!("/v2/models/{model_id}/infer")))
-            .json(&json!({"id": "req-1", "inputs": [{"name": "eta", "shape": [1, 1000], "datatype": "FP32", "data": eta}]}))
-            .send()
-            .await
-            .unwrap();
+        let r = app.post_json(&format!("/v2/models/{model_id}/infer"), &json!({"id": "req-1", "inputs": [{"name": "eta", "shape": [1, 1000], "datatype": "FP32", "data": eta}]})).await;
         assert_eq!(r.status(), 200);
         let v: Value = r.json().await.unwrap();
         assert_eq!(v["id"], "req-1");
@@ -188,30 +176,16 @@ async fn generate_train_two_kinds_list_and_predict() {
     ];
     for (body, needle) in cases {
         let r = app
-            .client
-            .post(app.url(&format!("/v1/models/{m}/predict")))
-            .json(&body)
-            .send()
-            .await
-            .unwrap();
+            .post_json(&format!("/v1/models/{m}/predict"), &body)
+            .await;
         let msg = expect_error(r, 422, "invalid_input").await;
         assert!(msg.contains(needle), "{needle}: {msg}");
     }
     let r = app
-        .client
-        .post(app.url("/v1/models/nope/predict"))
-        .json(&json!({"eta": [0.0]}))
-        .send()
-        .await
-        .unwrap();
+        .post_json("/v1/models/nope/predict", &json!({"eta": [0.0]}))
+        .await;
     expect_error(r, 404, "not_found").await;
-    let r = app
-        .client
-        .post(app.url(&format!("/v2/models/{m}/infer")))
-        .json(&json!({"inputs": [{"name": "eta", "shape": [1, 10], "datatype": "FP32", "data": vec![0.0; 10]}]}))
-        .send()
-        .await
-        .unwrap();
+    let r = app.post_json(&format!("/v2/models/{m}/infer"), &json!({"inputs": [{"name": "eta", "shape": [1, 10], "datatype": "FP32", "data": vec![0.0; 10]}]})).await;
     assert_eq!(r.status(), 400);
     let v: Value = r.json().await.unwrap();
     assert!(

@@ -131,12 +131,11 @@ async fn live_responses_fit_their_schemas() {
     let app = spawn_app().await;
     let doc = document();
     let r = app
-        .client
-        .post(app.url("/v1/datasets/generate"))
-        .json(&json!({"sea_states": [{"hs": 1.5, "tz": 6.5, "count": 2}], "seed": 1}))
-        .send()
-        .await
-        .unwrap();
+        .post_json(
+            "/v1/datasets/generate",
+            &json!({"sea_states": [{"hs": 1.5, "tz": 6.5, "count": 2}], "seed": 1}),
+        )
+        .await;
     let submitted: Value = r.json().await.unwrap();
     let job_id = submitted["job"]["id"].as_str().unwrap().to_string();
     common::wait_for_job(&app, &job_id, 60).await;

@@ -201,10 +201,6 @@ impl Application {
         self.listener.local_addr()
     }
 
-    pub fn state(&self) -> &AppState {
-        &self.state
-    }
-
     /// Serves until `shutdown` resolves, then lets in-flight requests finish (bounded by the configured
     /// grace period) and closes the store.
     pub async fn run_until(
@@ -214,16 +210,15 @@ impl Application {
         let grace = Duration::from_secs(self.state.config.shutdown_grace_s);
         let store = self.state.store.clone();
         let app = router(self.state);
-        let (stop_tx, stop_rx) = tokio::sync::watch::channel(false);
+        let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
         let server = axum::serve(self.listener, app).with_graceful_shutdown(async move {
             shutdown.await;
             let _ = stop_tx.send(true);
         });
-        let mut stop_rx_grace = stop_rx.clone();
         let served = tokio::select! {
             result = server => result.context("serving HTTP"),
             _ = async move {
-                let _ = stop_rx_grace.wait_for(|stopped| *stopped).await;
+                let _ = stop_rx.wait_for(|stopped| *stopped).await;
                 tokio::time::sleep(grace).await;
             } => {
                 tracing::warn!(grace_s = grace.as_secs(), "in-flight requests outlived the shutdown grace period");

@@ -321,7 +321,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
                     .filter(|c| **c == crate::dataset::SPLIT_TRAIN)
                     .count()
             })
-            .unwrap_or(dataset.len() * 8 / 10);
+            .unwrap_or_else(|| (dataset.len() as f64 * options.split_fractions.0).round() as usize);
         let total = epochs_planned(&options, n_train);
         let started = Instant::now();
         let mut progress =

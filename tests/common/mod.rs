@@ -102,3 +102,15 @@ pub async fn wait_until(
         tokio::time::sleep(std::time::Duration::from_millis(50)).await;
     }
 }
+
+impl TestApp {
+    /// POST `body` as JSON to `path`.
+    pub async fn post_json(&self, path: &str, body: &serde_json::Value) -> reqwest::Response {
+        self.client
+            .post(self.url(path))
+            .json(body)
+            .send()
+            .await
+            .expect("POST")
+    }
+}
