@@ -38,4 +38,43 @@ fn main() {
         .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
         .unwrap_or_else(|| "unknown".to_string());
     println!("cargo:rustc-env=SEAKEEP_GIT_REV={rev}");
+    embed_dashboard();
+}
+
+/// The dashboard's files (`dashboard/`), embedded in the binary through a generated table of
+/// `(path, bytes)` pairs, so `seakeep serve` needs no separate build step or asset directory.
+fn embed_dashboard() {
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("dashboard");
+    println!("cargo:rerun-if-changed={}", root.display());
+    let mut files = Vec::new();
+    collect(&root, &root, &mut files);
+    files.sort();
+    let mut out = String::from("&[\n");
+    for (rel, abs) in &files {
+        println!("cargo:rerun-if-changed={abs}");
+        out.push_str(&format!("    ({rel:?}, include_bytes!({abs:?})),\n"));
+    }
+    out.push_str("]\n");
+    let dest = std::path::Path::new(&std::env::var("OUT_DIR").unwrap()).join("dashboard_assets.rs");
+    std::fs::write(dest, out).expect("writing the dashboard asset table");
+}
+
+fn collect(root: &std::path::Path, dir: &std::path::Path, files: &mut Vec<(String, String)>) {
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    for entry in entries.flatten() {
+        let path = entry.path();
+        if path.is_dir() {
+            println!("cargo:rerun-if-changed={}", path.display());
+            collect(root, &path, files);
+        } else {
+            let rel = path
+                .strip_prefix(root)
+                .unwrap()
+                .to_string_lossy()
+                .replace('\\', "/");
+            files.push((rel, path.display().to_string()));
+        }
+    }
 }

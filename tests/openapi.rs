@@ -22,7 +22,7 @@ fn routes_in_code() -> BTreeSet<(String, String)> {
             let call = &rest[..rest.find(")\n").unwrap_or(rest.len())];
             for method in ["get", "post", "delete", "put", "patch"] {
                 if call.contains(&format!(" {method}(")) || call.contains(&format!(".{method}(")) {
-                    out.insert((method.to_string(), path.to_string()));
+                    out.insert((method.to_string(), path.replace("{*", "{")));
                 }
             }
         }

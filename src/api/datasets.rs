@@ -29,6 +29,8 @@ pub fn router() -> Router<AppState> {
         .route("/v1/datasets/generate", post(generate_dataset))
         .route("/v1/datasets/{id}", get(get_dataset).delete(delete_dataset))
         .route("/v1/datasets/{id}/download", get(download_dataset))
+        .route("/v1/datasets/{id}/records", get(list_records))
+        .route("/v1/datasets/{id}/records/{index}", get(get_record))
 }
 
 pub fn dataset_view(d: &DatasetRow) -> Value {
@@ -77,6 +79,141 @@ async fn get_dataset(
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
     Ok(Json(dataset_view(&find_dataset(&state, &id).await?)))
+}
+
+#[derive(Debug, Deserialize)]
+struct RecordsQuery {
+    /// train, validation or test.
+    split: Option<String>,
+    /// Seed of the drawn split when the dataset carries none (a run's `params.seed`); default 0.
+    seed: Option<u64>,
+    offset: Option<usize>,
+    limit: Option<usize>,
+}
+
+const MAX_RECORDS_PAGE: usize = 1000;
+
+/// Reads a ready dataset's stored file and its split codes (its own, or the seeded 80/10/10 split that
+/// training with `seed` draws), off the async threads.
+async fn load_ready(
+    state: &AppState,
+    id: &str,
+    seed: u64,
+) -> Result<(crate::dataset::Dataset, Vec<u8>, &'static str), ApiError> {
+    let d = find_dataset(state, id).await?;
+    let Some(path) = d.path.clone().filter(|_| d.status == "ready") else {
+        return Err(ApiError::Conflict(format!(
+            "dataset {id} is '{}', not ready",
+            d.status
+        )));
+    };
+    let full = state.store.data_dir().join(path);
+    tokio::task::spawn_blocking(move || {
+        let ds = crate::dataset::read_path(&full)
+            .map_err(|e| ApiError::Internal(anyhow::anyhow!("reading {}: {e}", full.display())))?;
+        let (codes, source) = match &ds.split {
+            Some(s) => (s.clone(), "dataset"),
+            None => {
+                let idx = crate::operators::split::split_indices(&ds, (0.8, 0.1), seed)
+                    .map_err(|e| ApiError::Conflict(e.to_string()))?;
+                let mut codes = vec![0u8; ds.len()];
+                for (code, rows) in idx.iter().enumerate() {
+                    for &r in rows {
+                        codes[r as usize] = code as u8;
+                    }
+                }
+                (codes, "seeded")
+            }
+        };
+        Ok((ds, codes, source))
+    })
+    .await
+    .map_err(|e| ApiError::Internal(anyhow::anyhow!("reading dataset: {e}")))?
+}
+
+const SPLIT_NAMES: [&str; 3] = ["train", "validation", "test"];
+
+/// `GET /v1/datasets/{id}/records`: index, sea state, seed and split of each record, optionally of one
+/// split only, `offset`/`limit` paged (limit 1..=1000, default 100).
+async fn list_records(
+    State(state): State<AppState>,
+    Path(id): Path<String>,
+    Query(q): Query<RecordsQuery>,
+) -> Result<Json<Value>, ApiError> {
+    let want = match q.split.as_deref() {
+        None => None,
+        Some(s) => Some(SPLIT_NAMES.iter().position(|n| *n == s).ok_or_else(|| {
+            ApiError::BadRequest(format!(
+                "split must be train, validation or test, got '{s}'"
+            ))
+        })? as u8),
+    };
+    let limit = q.limit.unwrap_or(100);
+    if !(1..=MAX_RECORDS_PAGE).contains(&limit) {
+        return Err(ApiError::BadRequest(format!(
+            "limit must be between 1 and {MAX_RECORDS_PAGE}, got {limit}"
+        )));
+    }
+    let (ds, codes, source) = load_ready(&state, &id, q.seed.unwrap_or(0)).await?;
+    let matching: Vec<usize> = (0..ds.len())
+        .filter(|&i| want.is_none_or(|w| codes[i] == w))
+        .collect();
+    let offset = q.offset.unwrap_or(0);
+    let items: Vec<Value> = matching
+        .iter()
+        .skip(offset)
+        .take(limit)
+        .map(|&i| {
+            json!({"index": i, "hs": ds.hs[i], "tz": ds.tz[i], "seed": ds.seed[i],
+                   "split": SPLIT_NAMES[codes[i] as usize]})
+        })
+        .collect();
+    Ok(Json(json!({
+        "dataset_id": id,
+        "total": matching.len(),
+        "offset": offset,
+        "split_source": source,
+        "items": items,
+    })))
+}
+
+/// `GET /v1/datasets/{id}/records/{index}`: one record's arrays (eta, every response, initial
+/// conditions) with its time grid, sea state and split.
+async fn get_record(
+    State(state): State<AppState>,
+    Path((id, index)): Path<(String, String)>,
+    Query(q): Query<RecordsQuery>,
+) -> Result<Json<Value>, ApiError> {
+    let i: usize = index.parse().map_err(|_| {
+        ApiError::BadRequest(format!(
+            "record index must be a non-negative integer, got '{index}'"
+        ))
+    })?;
+    let (ds, codes, source) = load_ready(&state, &id, q.seed.unwrap_or(0)).await?;
+    if i >= ds.len() {
+        return Err(ApiError::NotFound(format!(
+            "dataset {id} has {} records; no record {i}",
+            ds.len()
+        )));
+    }
+    let responses: serde_json::Map<String, Value> = ds
+        .responses
+        .iter()
+        .map(|(r, v)| (r.name().to_string(), json!(ds.row(v, i))))
+        .collect();
+    Ok(Json(json!({
+        "dataset_id": id,
+        "index": i,
+        "hs": ds.hs[i],
+        "tz": ds.tz[i],
+        "seed": ds.seed[i],
+        "split": SPLIT_NAMES[codes[i] as usize],
+        "split_source": source,
+        "t": ds.t,
+        "eta": ds.row(&ds.eta, i),
+        "ic": &ds.ic[i * 6..i * 6 + 6],
+        "responses": responses,
+    })))
 }
 
 async fn download_dataset(

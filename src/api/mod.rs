@@ -3,6 +3,7 @@
 //! (request ids, tracing, body limit, JSON error bodies). Handlers parse, call one core function, map.
 
 pub mod auth;
+pub mod dashboard;
 pub mod datasets;
 pub mod error;
 pub mod extract;
@@ -44,6 +45,7 @@ pub fn router(state: AppState) -> Router {
     let body_limit = state.config.max_json_bytes;
     Router::new()
         .merge(health::router())
+        .merge(dashboard::router())
         .merge(datasets::router())
         .merge(jobs::router())
         .merge(runs::router())

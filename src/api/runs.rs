@@ -1,4 +1,4 @@
-//! Runs and their metric history: `GET /v1/runs/{id}` and `GET /v1/runs/{id}/metrics?name=&since_step=`,
+//! Runs and their metric history: `GET /v1/runs` (filtered list), `GET /v1/runs/{id}` and `GET /v1/runs/{id}/metrics?name=&since_step=`,
 //! cheap enough for a dashboard to poll with `since_step` set to the last step it has.
 
 use axum::extract::{Path, Query, State};
@@ -8,11 +8,13 @@ use serde::Deserialize;
 use serde_json::{json, Value};
 
 use super::error::ApiError;
+use super::pagination::{Page, PageQuery};
 use super::state::AppState;
-use crate::store::runs::RunRow;
+use crate::store::runs::{RunFilter, RunRow};
 
 pub fn router() -> Router<AppState> {
     Router::new()
+        .route("/v1/runs", get(list_runs))
         .route("/v1/runs/{id}", get(get_run))
         .route("/v1/runs/{id}/metrics", get(run_metrics))
 }
@@ -33,6 +35,42 @@ pub fn run_view(r: RunRow) -> Value {
         "started_at": r.started_at,
         "finished_at": r.finished_at,
     })
+}
+
+#[derive(Debug, Deserialize)]
+struct RunsQuery {
+    limit: Option<i64>,
+    before: Option<String>,
+    job_id: Option<String>,
+    kind: Option<String>,
+    response: Option<String>,
+    dataset_id: Option<String>,
+    state: Option<String>,
+}
+
+/// `GET /v1/runs`: newest first, filtered by any of job_id, kind, response, dataset_id, state.
+async fn list_runs(
+    State(state): State<AppState>,
+    Query(q): Query<RunsQuery>,
+) -> Result<Json<Page<Value>>, ApiError> {
+    let limit = PageQuery {
+        limit: q.limit,
+        before: None,
+    }
+    .limit()?;
+    let filter = RunFilter {
+        before: q.before.as_deref(),
+        job_id: q.job_id.as_deref(),
+        kind: q.kind.as_deref(),
+        response: q.response.as_deref(),
+        dataset_id: q.dataset_id.as_deref(),
+        state: q.state.as_deref(),
+    };
+    let rows = state.store.runs(&filter, limit).await?;
+    let items = rows.into_iter().map(run_view).collect();
+    Ok(Json(Page::new(items, limit, |r: &Value| {
+        r["id"].as_str().unwrap_or_default().to_string()
+    })))
 }
 
 async fn find_run(state: &AppState, id: &str) -> Result<RunRow, ApiError> {

@@ -39,6 +39,17 @@ const RUN_COLUMNS: &str =
     "id, job_id, trial, kind, response, dataset_id, params, state, code_version, \
     test_metrics, train_seconds, started_at, finished_at";
 
+/// Filters of `Store::runs`; `None` matches everything.
+#[derive(Debug, Default)]
+pub struct RunFilter<'a> {
+    pub before: Option<&'a str>,
+    pub job_id: Option<&'a str>,
+    pub kind: Option<&'a str>,
+    pub response: Option<&'a str>,
+    pub dataset_id: Option<&'a str>,
+    pub state: Option<&'a str>,
+}
+
 pub struct NewRun<'a> {
     pub job_id: &'a str,
     pub trial: i64,
@@ -83,6 +94,28 @@ impl Store {
                 .fetch_optional(self.pool())
                 .await?,
         )
+    }
+
+    /// Newest first, optionally only those of one job, kind, response, dataset or state.
+    pub async fn runs(
+        &self,
+        filter: &RunFilter<'_>,
+        limit: i64,
+    ) -> Result<Vec<RunRow>, StoreError> {
+        Ok(sqlx::query_as(&format!(
+            "SELECT {RUN_COLUMNS} FROM runs WHERE (?1 IS NULL OR id < ?1) AND (?2 IS NULL OR job_id = ?2) \
+             AND (?3 IS NULL OR kind = ?3) AND (?4 IS NULL OR response = ?4) AND (?5 IS NULL OR dataset_id = ?5) \
+             AND (?6 IS NULL OR state = ?6) ORDER BY id DESC LIMIT ?7"
+        ))
+        .bind(filter.before)
+        .bind(filter.job_id)
+        .bind(filter.kind)
+        .bind(filter.response)
+        .bind(filter.dataset_id)
+        .bind(filter.state)
+        .bind(limit)
+        .fetch_all(self.pool())
+        .await?)
     }
 
     pub async fn runs_of_job(&self, job_id: &str) -> Result<Vec<RunRow>, StoreError> {
