@@ -32,6 +32,17 @@ fmt:
 clean:
 	$(CARGO) clean
 
+## bench: the reduced paper study (all nine kinds, cases 1, 2, 3 and 8, four responses, three trials, the
+## PyTorch peer), under an hour on 2 cores; report and figures in bench/results/paper. The full-scale study
+## is `seakeep bench paper --cases 1,2,3,4,5,6,7,8,9,10` (see the README).
+BENCH_ARGS ?= --cases 1,2,3,8 --responses heave,pitch,tension,surge --models all --scale 0.05 --min-eval 10 \
+	--trials 3 --max-train-s 5 --threads 2 --peers
+.PHONY: bench
+bench: build
+	bench/peers/setup.sh > /dev/null
+	./target/release/seakeep bench paper $(BENCH_ARGS) --out bench/results/paper \
+		--command-line "make bench (seakeep bench paper $(strip $(BENCH_ARGS)))"
+
 ## bench-peers: seakeep vs PyTorch (FNO, GRU paper presets) side by side on this machine; makes bench/peers/.venv once (~2.6 GB download)
 .PHONY: bench-peers
 bench-peers:

@@ -6,6 +6,7 @@
 pub mod api;
 pub mod config;
 pub mod dataset;
+pub mod figures;
 pub mod jobs;
 pub mod operators;
 pub mod sea;

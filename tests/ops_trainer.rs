@@ -190,3 +190,21 @@ fn bad_datasets_are_refused_with_actionable_messages() {
         Err(OperatorError::InvalidOptions(_))
     ));
 }
+
+#[test]
+fn a_wall_clock_cap_stops_after_one_step_and_still_evaluates() {
+    let ds = data(50);
+    let (spec, mut o) = options("fno", 50);
+    o.batch_size = 10;
+    // A cap already spent: the first optimiser step runs, then training finishes as if the budget were.
+    o.max_seconds = Some(0.0);
+    let out = train(&ds, Response::Heave, &spec, &o, &mut |_| {}, &never()).unwrap();
+    assert_eq!((out.epochs, out.iterations), (1, 1));
+    assert_eq!(out.history.len(), 1);
+    assert!(out.test.mse.is_finite() && out.test.per_sample.len() == 5);
+    // No cap: the whole budget.
+    o.max_seconds = None;
+    o.budget = Budget::Epochs(2);
+    let full = train(&ds, Response::Heave, &spec, &o, &mut |_| {}, &never()).unwrap();
+    assert_eq!((full.epochs, full.iterations), (2, 8));
+}

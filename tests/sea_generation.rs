@@ -56,6 +56,13 @@ fn case_recipes_have_the_papers_sizes() {
     let small = case_recipe(3, Response::Heave, 0.05).unwrap();
     assert_eq!(small.sizes.validation, 1);
     assert!(small.train.iter().all(|c| c.count >= 1) && small.sizes.train < 959);
+    // A floor on the held-out counts, never above the full case's.
+    let floored = seakeep::sea::case_recipe_with(3, Response::Heave, 0.05, 10).unwrap();
+    assert_eq!((floored.sizes.validation, floored.sizes.test), (10, 10));
+    assert_eq!(floored.held_out[0].count, 20);
+    assert_eq!(floored.sizes.train, small.sizes.train);
+    let capped = seakeep::sea::case_recipe_with(3, Response::Heave, 0.05, 50).unwrap();
+    assert_eq!((capped.sizes.validation, capped.sizes.test), (23, 20));
     assert!(case_recipe(11, Response::Heave, 1.0).is_err());
     assert!(case_recipe(3, Response::Heave, 0.0).is_err());
 }
@@ -105,6 +112,7 @@ fn case_dataset_is_complete_split_and_independent_of_thread_count() {
             case: 3,
             response: Response::Heave,
             scale: 0.01,
+            min_eval: 0,
         }),
         seed: 99,
         ..SimulateRequest::default()

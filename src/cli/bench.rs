@@ -4,6 +4,7 @@
 //! - `seakeep bench operators [--kinds fno,gru,...] [--threads T]`: per kind, with the paper presets on
 //!   1,000-point records, training records per second at the preset's batch size and the wall time to
 //!   predict 1,000 records (the faster of two runs each: the machine is shared).
+//! - `seakeep bench paper [--cases ..] [--scale F] ...`: the paper's study with a report (`cli/paper`).
 
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
@@ -36,6 +37,8 @@ pub enum Bench {
         #[arg(long, default_value_t = 2)]
         threads: usize,
     },
+    /// The paper's study: every kind on the paper's cases, accuracy, time, figures and a report.
+    Paper(super::paper::PaperArgs),
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
@@ -45,6 +48,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             operators(kinds, threads as i32);
             Ok(())
         }
+        Bench::Paper(args) => super::paper::run(args),
     }
 }
 

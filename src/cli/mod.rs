@@ -2,6 +2,7 @@
 //! the server's jobs call.
 
 pub mod bench;
+pub mod paper;
 pub mod predict;
 pub mod progress;
 pub mod simulate;

@@ -34,6 +34,9 @@ pub struct SimulateArgs {
     /// Shrinks a case's counts (0 < scale <= 1) for quick runs.
     #[arg(long, default_value_t = 1.0)]
     pub scale: f64,
+    /// With --case: at least this many validation and test records each, whatever the scale.
+    #[arg(long, default_value_t = 0)]
+    pub min_eval: usize,
     /// JONSWAP peak enhancement; 1 is Pierson-Moskowitz.
     #[arg(long, default_value_t = 3.3)]
     pub gamma: f64,
@@ -73,6 +76,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
                     case,
                     response,
                     scale: args.scale,
+                    min_eval: args.min_eval,
                 }),
                 initial,
                 seed: args.seed,

@@ -98,6 +98,11 @@ impl TrainedModel {
         self.net.as_mut()
     }
 
+    /// Leading true response values the model needs per record (`deeponet-history`: its history; else 0).
+    pub fn prefix_len(&self) -> usize {
+        self.net.prefix_len()
+    }
+
     /// Trainable parameter count.
     pub fn parameters(&self) -> i64 {
         self.meta.parameters

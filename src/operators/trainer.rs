@@ -100,6 +100,11 @@ pub struct TrainOptions {
     /// Train / validation fractions of the seeded split made when the dataset has no `split`.
     #[serde(default = "default_fractions")]
     pub split_fractions: (f64, f64),
+    /// Wall-clock cap (s) of this call, on top of `budget`: training stops after the first optimiser
+    /// step past it and finishes as if the budget were spent (validation, best weights, test). For
+    /// equal-time comparisons such as the reduced paper study; `None` for no cap.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_seconds: Option<f64>,
 }
 
 fn default_fractions() -> (f64, f64) {
@@ -118,6 +123,7 @@ impl Default for TrainOptions {
             seed: 0,
             threads: None,
             split_fractions: default_fractions(),
+            max_seconds: None,
         }
     }
 }
@@ -319,8 +325,15 @@ pub fn train_resumable(
         best = (saved.best_score, saved.best_epoch, saved.best);
         history = saved.history;
     }
+    let out_of_time = || {
+        options
+            .max_seconds
+            .is_some_and(|s| started.elapsed().as_secs_f64() >= s)
+    };
     let mut last_save = Instant::now();
-    while !done(epoch, iteration) {
+    // At least one step always runs, so a spent cap still yields a (barely) trained model.
+    let mut stepped = false;
+    while !done(epoch, iteration) && !(stepped && out_of_time()) {
         order.shuffle(&mut rng);
         let perm = Tensor::from_slice(&order);
         let mut loss_sum = Tensor::zeros([], (Kind::Float, tch::Device::Cpu));
@@ -364,7 +377,10 @@ pub fn train_resumable(
             loss_sum += loss.detach();
             batches += 1;
             iteration += 1;
-            if matches!(options.budget, Budget::Iterations(max) if iteration >= max) {
+            stepped = true;
+            if matches!(options.budget, Budget::Iterations(max) if iteration >= max)
+                || out_of_time()
+            {
                 break;
             }
         }

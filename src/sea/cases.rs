@@ -81,6 +81,17 @@ fn scaled(n: usize, scale: f64) -> usize {
 /// The recipe of case 1..=10 for one response; `scale` in (0, 1] shrinks every count
 /// (rounded, at least 1 per non-empty cell) for quick runs.
 pub fn case_recipe(case: u8, response: Response, scale: f64) -> Result<CaseRecipe, SeaError> {
+    case_recipe_with(case, response, scale, 0)
+}
+
+/// As `case_recipe`, with at least `min_eval` validation and `min_eval` test records (capped by the
+/// full case's counts) whatever the scale.
+pub fn case_recipe_with(
+    case: u8,
+    response: Response,
+    scale: f64,
+    min_eval: usize,
+) -> Result<CaseRecipe, SeaError> {
     if !(scale > 0.0 && scale <= 1.0) {
         return Err(SeaError::invalid(
             "scale",
@@ -175,8 +186,8 @@ pub fn case_recipe(case: u8, response: Response, scale: f64) -> Result<CaseRecip
             ..c
         })
         .collect();
-    let validation = scaled(full.validation, scale);
-    let test = scaled(full.test, scale);
+    let validation = scaled(full.validation, scale).max(min_eval.min(full.validation));
+    let test = scaled(full.test, scale).max(min_eval.min(full.test));
     let held_out = held
         .into_iter()
         .map(|c| SeaStateCount {

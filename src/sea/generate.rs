@@ -1,7 +1,7 @@
 //! Dataset generation, the library side of `seakeep simulate`: a serde request (explicit sea states or
 //! a paper case recipe), records simulated in parallel with rayon, each seeded from (base seed, record
 //! index) so the bytes do not depend on the thread count, assembled into `crate::dataset::Dataset`.
-use super::cases::{case_recipe, SeaStateCount};
+use super::cases::{case_recipe_with, SeaStateCount};
 use super::record::{InitialConditions, Simulator};
 use super::spectrum::SpectrumOptions;
 use super::SeaError;
@@ -26,6 +26,14 @@ pub struct CaseRequest {
     /// Shrinks every count (0 < scale <= 1) for quick runs.
     #[serde(default = "default_scale")]
     pub scale: f64,
+    /// At least this many validation and this many test records (at most the full case's), so a scaled
+    /// case still has a test set worth the name; 0 keeps the scaled counts.
+    #[serde(default, skip_serializing_if = "is_zero")]
+    pub min_eval: usize,
+}
+
+fn is_zero(n: &usize) -> bool {
+    *n == 0
 }
 
 /// Validation and test fractions of each explicit sea state's records (the last ones are test).
@@ -94,7 +102,7 @@ fn plan(req: &SimulateRequest) -> Result<(Vec<Planned>, InitialConditions, bool)
                     "a case carries its own train/validation/test split",
                 ));
             }
-            let r = case_recipe(c.case, c.response, c.scale)?;
+            let r = case_recipe_with(c.case, c.response, c.scale, c.min_eval)?;
             if let Some(i) = req.initial {
                 if i != r.initial {
                     return Err(SeaError::invalid(

@@ -30,8 +30,8 @@ mod wamit;
 mod waves;
 
 pub use cases::{
-    case_recipe, north_atlantic_scatter, CaseRecipe, CaseSplitSizes, SeaStateCount, SCATTER_COUNTS,
-    SCATTER_TZ_S,
+    case_recipe, case_recipe_with, north_atlantic_scatter, CaseRecipe, CaseSplitSizes,
+    SeaStateCount, SCATTER_COUNTS, SCATTER_TZ_S,
 };
 pub use catenary::{solve_catenary, LineEnd, LineProperties};
 pub use drift::newman_drift_spectra;

@@ -1,0 +1,495 @@
+//! `seakeep bench paper`: the study of Cao et al. (2023) end to end on this machine. For each case and
+//! response it simulates the case's dataset (cached by request, seed and code revision), trains every
+//! model kind with its paper preset (`paper-caseN`) for `--trials` seeds, evaluates on the held-out sea
+//! state, times prediction of 1,000 records, draws figures, optionally runs the PyTorch peer on the same
+//! exported data, and writes `report.md`, `results.csv` and `summary.csv` (see `report`).
+//!
+//! The reduced study (`make bench`) shrinks the record counts (`--scale`), the epochs and iterations
+//! (`--budget-scale`) and caps each training's wall time (`--max-train-s`): an equal-time comparison,
+//! not the paper's budgets. The report says which budget each run reached.
+
+mod peers;
+mod published;
+mod report;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use anyhow::Context;
+
+use seakeep::dataset::{self, Dataset, Response};
+use seakeep::operators::{self, preset, split::split_indices, Budget, KINDS};
+use seakeep::sea::{self, CaseRequest, SimulateRequest};
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct PaperArgs {
+    /// Comma-separated case numbers (1-5 zero initial conditions, 6-10 varying).
+    #[arg(long, default_value = "1,2,3,8")]
+    pub cases: String,
+    #[arg(long, default_value = "heave,pitch,tension,surge")]
+    pub responses: String,
+    /// Comma-separated model kinds, or "all" (the nine kinds).
+    #[arg(long, default_value = "all")]
+    pub models: String,
+    /// Fraction of each case's records to simulate (0 < F <= 1).
+    #[arg(long, default_value_t = 1.0)]
+    pub scale: f64,
+    /// Fraction of each preset's epochs / iterations to train (default: --scale).
+    #[arg(long)]
+    pub budget_scale: Option<f64>,
+    /// Wall-clock cap per training in seconds (none by default).
+    #[arg(long)]
+    pub max_train_s: Option<f64>,
+    /// At least this many validation and test records per case, whatever the scale.
+    #[arg(long, default_value_t = 0)]
+    pub min_eval: usize,
+    #[arg(long, default_value_t = 3)]
+    pub trials: usize,
+    /// Base seed: of the simulated records, and trial k trains with seed + k.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Where the report, CSVs and figures go.
+    #[arg(long, default_value = "bench/results/paper")]
+    pub out: PathBuf,
+    /// Simulated datasets are cached here (default ~/.cache/seakeep/paper-data).
+    #[arg(long)]
+    pub cache_dir: Option<PathBuf>,
+    /// Test records drawn per case and response, prediction against truth.
+    #[arg(long, default_value_t = 2)]
+    pub figure_records: usize,
+    /// Also train the PyTorch peer (bench/peers/paper_peer.py) on the same exported data.
+    #[arg(long)]
+    pub peers: bool,
+    /// Python with torch for the peer (bench/peers/setup.sh makes it).
+    #[arg(long, default_value = "bench/peers/.venv/bin/python")]
+    pub peer_python: PathBuf,
+    /// The case and response the peer comparison trains on.
+    #[arg(long, default_value = "2:heave")]
+    pub peer_on: String,
+    #[arg(long, default_value_t = 10)]
+    pub peer_fno_epochs: usize,
+    #[arg(long, default_value_t = 3)]
+    pub peer_gru_epochs: usize,
+    /// The command line to print in the report (make bench passes its own).
+    #[arg(long)]
+    pub command_line: Option<String>,
+}
+
+/// One simulated case dataset.
+pub struct CaseData {
+    pub case: u8,
+    pub response: Response,
+    pub path: PathBuf,
+    pub ds: Dataset,
+    /// Seconds the simulator took (when it was cached: the time recorded when it was made).
+    pub sim_seconds: f64,
+    pub cached: bool,
+    pub sizes: [usize; 3],
+    pub sea_states: usize,
+    /// Training records of the full-scale case (for projecting full-budget training times).
+    pub full_train: usize,
+}
+
+/// One trained trial.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct TrialRow {
+    pub case: u8,
+    pub response: String,
+    pub kind: String,
+    pub trial: usize,
+    pub seed: u64,
+    pub params: i64,
+    pub n_train: usize,
+    pub n_test: usize,
+    /// The preset's budget at full scale, e.g. "epochs 300" or "iterations 100000".
+    pub paper_budget: String,
+    pub epochs: usize,
+    pub iterations: usize,
+    /// True when --max-train-s stopped training before the scaled budget.
+    pub capped: bool,
+    pub best_epoch: usize,
+    pub train_s: f64,
+    pub records_per_s: f64,
+    /// Training time at the paper's full data and budget, extrapolated from this run's rate.
+    pub projected_full_s: f64,
+    pub mse: f64,
+    pub rel_l2: f64,
+    pub trivial_mse: f64,
+    /// Wall time to predict 1,000 records (trial 0 only).
+    pub predict_1000_s: Option<f64>,
+    /// A change to the preset this run needed (e.g. fewer POD modes than the paper's on a scaled case).
+    pub note: Option<String>,
+    pub error: Option<String>,
+}
+
+fn list<T>(text: &str, parse: impl Fn(&str) -> anyhow::Result<T>) -> anyhow::Result<Vec<T>> {
+    text.split(',')
+        .map(str::trim)
+        .filter(|s| !s.is_empty())
+        .map(parse)
+        .collect()
+}
+
+fn parse_response(r: &str) -> anyhow::Result<Response> {
+    Response::parse(r).with_context(|| format!("unknown response '{r}'"))
+}
+
+pub fn run(args: PaperArgs) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let cases = list(&args.cases, |c| {
+        let n: u8 = c.parse().with_context(|| format!("bad case '{c}'"))?;
+        anyhow::ensure!((1..=10).contains(&n), "case {n} is not one of 1..10");
+        Ok(n)
+    })?;
+    let responses = list(&args.responses, parse_response)?;
+    let kinds: Vec<String> = if args.models == "all" {
+        KINDS.iter().map(|k| k.to_string()).collect()
+    } else {
+        list(&args.models, |k| {
+            anyhow::ensure!(
+                KINDS.contains(&k),
+                "unknown model kind '{k}'; expected {KINDS:?}"
+            );
+            Ok(k.to_string())
+        })?
+    };
+    let budget_scale = args.budget_scale.unwrap_or(args.scale);
+    anyhow::ensure!(
+        budget_scale > 0.0 && budget_scale <= 1.0,
+        "--budget-scale must be in (0, 1]"
+    );
+    anyhow::ensure!(args.trials >= 1, "--trials must be at least 1");
+    let cache = args.cache_dir.clone().unwrap_or_else(default_cache);
+    std::fs::create_dir_all(args.out.join("figures"))
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let load_before = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    tch::set_num_threads(args.threads as i32);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build()?;
+
+    let mut data = Vec::new();
+    for &case in &cases {
+        for &response in &responses {
+            let d = pool.install(|| case_data(&args, &cache, case, response))?;
+            eprintln!(
+                "case {case} {}: {} / {} / {} records ({} sea states), simulated in {:.1} s{}",
+                response.name(),
+                d.sizes[0],
+                d.sizes[1],
+                d.sizes[2],
+                d.sea_states,
+                d.sim_seconds,
+                if d.cached { " (cached)" } else { "" }
+            );
+            data.push(d);
+        }
+    }
+
+    let cancel = AtomicBool::new(false);
+    let mut rows = Vec::new();
+    let total = data.len() * kinds.len() * args.trials;
+    for d in &data {
+        let mut curves = Vec::new();
+        let mut shown = Vec::new();
+        for kind in &kinds {
+            for trial in 0..args.trials {
+                let done = rows.len();
+                let (row, model) = train_one(&args, d, kind, trial, budget_scale, &cancel);
+                eprintln!(
+                    "[{}/{total}] case {} {} {kind} trial {trial}: {}",
+                    done + 1,
+                    d.case,
+                    d.response.name(),
+                    match &row.error {
+                        Some(e) => format!("failed: {e}"),
+                        None => format!(
+                            "mse {:.3e} rel_l2 {:.3} in {:.1} s ({} epochs, {} iterations{})",
+                            row.mse,
+                            row.rel_l2,
+                            row.train_s,
+                            row.epochs,
+                            row.iterations,
+                            if row.capped { ", capped" } else { "" }
+                        ),
+                    }
+                );
+                if let (0, Some((model, history))) = (trial, model) {
+                    curves.push((kind.clone(), history));
+                    shown.push((kind.clone(), model));
+                }
+                rows.push(row);
+            }
+        }
+        report::case_figures(&args.out, d, &shown, &curves, args.figure_records)?;
+    }
+
+    let peer = if args.peers {
+        Some(peers::run(&args, &data, &cancel)?)
+    } else {
+        None
+    };
+    let meta = report::Meta {
+        command: args
+            .command_line
+            .clone()
+            .unwrap_or_else(|| std::env::args().collect::<Vec<_>>().join(" ")),
+        args: args.clone(),
+        budget_scale,
+        seconds: started.elapsed().as_secs_f64(),
+        load_before,
+        load_after: std::fs::read_to_string("/proc/loadavg").unwrap_or_default(),
+    };
+    report::write(&args.out, &meta, &data, &rows, peer.as_ref())?;
+    eprintln!(
+        "wrote {} ({} trainings in {:.0} s)",
+        args.out.join("report.md").display(),
+        rows.len(),
+        meta.seconds
+    );
+    Ok(())
+}
+
+fn default_cache() -> PathBuf {
+    std::env::var_os("HOME")
+        .map(PathBuf::from)
+        .unwrap_or_else(std::env::temp_dir)
+        .join(".cache/seakeep/paper-data")
+}
+
+/// The case's dataset, from the cache when the same request was simulated by the same code revision.
+fn case_data(
+    args: &PaperArgs,
+    cache: &Path,
+    case: u8,
+    response: Response,
+) -> anyhow::Result<CaseData> {
+    let req = SimulateRequest {
+        case: Some(CaseRequest {
+            case,
+            response,
+            scale: args.scale,
+            min_eval: args.min_eval,
+        }),
+        seed: args.seed,
+        ..Default::default()
+    };
+    let key = serde_json::json!({
+        "request": &req,
+        "version": seakeep::build_info::VERSION,
+        "revision": seakeep::build_info::GIT_REVISION,
+    });
+    let digest = dataset::summary::sha256_hex(key.to_string().as_bytes());
+    let stem = format!("case{case}-{}-{}", response.name(), &digest[..12]);
+    let path = cache.join(format!("{stem}.npz"));
+    let info = cache.join(format!("{stem}.json"));
+    let (ds, sim_seconds, cached) =
+        match (dataset::read_path(&path), std::fs::read_to_string(&info)) {
+            (Ok(ds), Ok(text)) => {
+                let v: serde_json::Value = serde_json::from_str(&text).unwrap_or_default();
+                (ds, v["sim_seconds"].as_f64().unwrap_or(f64::NAN), true)
+            }
+            _ => {
+                std::fs::create_dir_all(cache)
+                    .with_context(|| format!("creating {}", cache.display()))?;
+                let t = Instant::now();
+                let ds = sea::generate(&req, &|_, _| {}, &AtomicBool::new(false))?;
+                let secs = t.elapsed().as_secs_f64();
+                let tmp = cache.join(format!("{stem}.npz.tmp"));
+                dataset::write_npz(&ds, &tmp)?;
+                std::fs::rename(&tmp, &path)?;
+                dataset::atomic::write_atomic(
+                    &info,
+                    serde_json::json!({"sim_seconds": secs, "key": key})
+                        .to_string()
+                        .as_bytes(),
+                )?;
+                (ds, secs, false)
+            }
+        };
+    let idx = split_indices(&ds, (0.8, 0.1), 0)?;
+    let full_train = sea::case_recipe(case, response, 1.0)?.sizes.train;
+    let mut states: Vec<(u64, u64)> = ds
+        .hs
+        .iter()
+        .zip(&ds.tz)
+        .map(|(h, t)| (h.to_bits(), t.to_bits()))
+        .collect();
+    states.sort_unstable();
+    states.dedup();
+    Ok(CaseData {
+        case,
+        response,
+        path,
+        sizes: [idx[0].len(), idx[1].len(), idx[2].len()],
+        sea_states: states.len(),
+        ds,
+        sim_seconds,
+        cached,
+        full_train,
+    })
+}
+
+fn scale_budget(b: Budget, f: f64) -> Budget {
+    let s = |n: usize| ((n as f64 * f).round() as usize).max(1);
+    match b {
+        Budget::Epochs(e) => Budget::Epochs(s(e)),
+        Budget::Iterations(i) => Budget::Iterations(s(i)),
+    }
+}
+
+fn budget_text(b: Budget) -> String {
+    match b {
+        Budget::Epochs(e) => format!("epochs {e}"),
+        Budget::Iterations(i) => format!("iterations {i}"),
+    }
+}
+
+type Curve = Vec<(usize, f64, f64)>;
+
+/// Trains one trial; on success also returns the model and its (epoch, train, validation) loss curve.
+fn train_one(
+    args: &PaperArgs,
+    d: &CaseData,
+    kind: &str,
+    trial: usize,
+    budget_scale: f64,
+    cancel: &AtomicBool,
+) -> (TrialRow, Option<(operators::TrainedModel, Curve)>) {
+    let mut row = TrialRow {
+        case: d.case,
+        response: d.response.name().to_string(),
+        kind: kind.to_string(),
+        trial,
+        seed: args.seed + trial as u64,
+        n_train: d.sizes[0],
+        n_test: d.sizes[2],
+        ..Default::default()
+    };
+    let varying = d.case >= 6;
+    let p = match preset(
+        kind,
+        &format!("paper-case{}", d.case),
+        d.response,
+        d.ds.nt(),
+        varying,
+    ) {
+        Ok(p) => p,
+        Err(e) => {
+            row.error = Some(e.to_string());
+            return (row, None);
+        }
+    };
+    let mut spec = p.spec.clone();
+    // POD needs at least as many training records as modes; a scaled case may have fewer.
+    if let operators::ModelSpec::PodDeeponet(s) = &mut spec {
+        if s.modes > d.sizes[0] {
+            row.note = Some(format!(
+                "POD modes {} -> {} (training records)",
+                s.modes, d.sizes[0]
+            ));
+            s.modes = d.sizes[0];
+        }
+    }
+    let mut o = p.options.clone();
+    row.paper_budget = budget_text(o.budget);
+    let full_passes = match o.budget {
+        Budget::Epochs(e) => (e * d.full_train) as f64,
+        Budget::Iterations(i) => (i * o.batch_size.min(d.full_train)) as f64,
+    };
+    o.budget = scale_budget(o.budget, budget_scale);
+    o.seed = row.seed;
+    o.threads = Some(args.threads);
+    o.max_seconds = args.max_train_s;
+    let t = Instant::now();
+    let out = match operators::train(&d.ds, d.response, &spec, &o, &mut |_| {}, cancel) {
+        Ok(out) => out,
+        Err(e) => {
+            row.error = Some(e.to_string());
+            row.train_s = t.elapsed().as_secs_f64();
+            return (row, None);
+        }
+    };
+    row.params = out.model.parameters();
+    row.epochs = out.epochs;
+    row.iterations = out.iterations;
+    row.capped = match o.budget {
+        Budget::Epochs(e) => out.epochs < e,
+        Budget::Iterations(i) => out.iterations < i,
+    } && o.patience.is_none();
+    row.best_epoch = out.best_epoch;
+    row.train_s = out.train_seconds;
+    // Records passed through the network: whole epochs, plus the share of a cut-short last epoch.
+    let n = d.sizes[0].max(1);
+    let per_epoch = n.div_ceil(o.batch_size.min(n).max(1));
+    let passes = out.iterations as f64 * n as f64 / per_epoch as f64;
+    row.records_per_s = passes / out.train_seconds.max(1e-9);
+    row.projected_full_s = full_passes / row.records_per_s;
+    row.mse = out.test.mse;
+    row.rel_l2 = out.test.rel_l2;
+    row.trivial_mse = out.trivial_test.mse;
+    if trial == 0 {
+        row.predict_1000_s = predict_1000(&out.model, &d.ds, varying);
+    }
+    let curve = out
+        .history
+        .iter()
+        .map(|h| (h.epoch, h.train_loss, h.val_loss))
+        .collect();
+    (row, Some((out.model, curve)))
+}
+
+/// Wall time of one call predicting 1,000 records (the dataset's records reused cyclically).
+fn predict_1000(model: &operators::TrainedModel, ds: &Dataset, varying: bool) -> Option<f64> {
+    let (n, nt) = (1000, ds.nt());
+    let eta: Vec<f32> = (0..n)
+        .flat_map(|i| ds.row(&ds.eta, i % ds.len()).to_vec())
+        .collect();
+    let ic: Vec<f32> = (0..n)
+        .flat_map(|i| ds.ic[(i % ds.len()) * 6..(i % ds.len()) * 6 + 6].to_vec())
+        .collect();
+    let ic = varying.then_some(ic.as_slice());
+    // warm-up on one record (first-call allocations)
+    operators::predict(model, &eta[..nt], 1, ic.map(|c| &c[..6])).ok()?;
+    let t = Instant::now();
+    operators::predict(model, &eta, n, ic).ok()?;
+    Some(t.elapsed().as_secs_f64())
+}
+
+/// Test-split record indices of a case dataset, in order.
+pub fn test_records(ds: &Dataset) -> Vec<usize> {
+    split_indices(ds, (0.8, 0.1), 0)
+        .map(|i| i[2].iter().map(|&r| r as usize).collect())
+        .unwrap_or_default()
+}
+
+/// Mean and sample standard deviation (0 for one value), of the finite values.
+pub fn mean_std(xs: &[f64]) -> Option<(f64, f64)> {
+    let v: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
+    if v.is_empty() {
+        return None;
+    }
+    let n = v.len() as f64;
+    let mean = v.iter().sum::<f64>() / n;
+    let std = if v.len() > 1 {
+        (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
+    } else {
+        0.0
+    };
+    Some((mean, std))
+}
+
+/// Rows grouped by (case, response, kind), in first-seen order of kinds.
+pub fn grouped(rows: &[TrialRow]) -> BTreeMap<(u8, String, String), Vec<&TrialRow>> {
+    let mut out: BTreeMap<(u8, String, String), Vec<&TrialRow>> = BTreeMap::new();
+    for r in rows {
+        out.entry((r.case, r.response.clone(), r.kind.clone()))
+            .or_default()
+            .push(r);
+    }
+    out
+}

@@ -1,0 +1,774 @@
+//! What `seakeep bench paper` writes: `results.csv` (one row per trained trial), `summary.csv` (mean and
+//! standard deviation over trials per case, response and kind, with the paper's surge figures beside
+//! ours), `figures/` (prediction against truth with the pointwise error for representative test
+//! records, validation-loss curves) and `report.md`, which puts it together with a reading of the
+//! paper's observations computed from the numbers.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use anyhow::Context;
+
+use super::peers::PeerReport;
+use super::published::{surge_mse, surge_train_s};
+use super::{grouped, mean_std, test_records, CaseData, Curve, PaperArgs, TrialRow};
+use seakeep::dataset::Response;
+use seakeep::figures::{self, Panel, Series};
+use seakeep::operators::{self, TrainedModel};
+
+pub struct Meta {
+    pub command: String,
+    pub args: PaperArgs,
+    pub budget_scale: f64,
+    pub seconds: f64,
+    pub load_before: String,
+    pub load_after: String,
+}
+
+/// The vanilla forms the paper compares first (its Fig. 5): DeepONet, FNO, WNO and GRU.
+const VANILLA: [&str; 4] = ["deeponet", "fno", "wno", "gru"];
+const NEURAL_OPERATORS: [&str; 8] = [
+    "deeponet",
+    "pod-deeponet",
+    "deeponet-history",
+    "sa-deeponet",
+    "w-deeponet",
+    "fno",
+    "wno",
+    "sa-wno",
+];
+
+fn figure_name(case: u8, response: Response, what: &str) -> String {
+    format!("case{case}-{}-{what}.svg", response.name())
+}
+
+/// Prediction against truth for the first `records` test records, and the validation-loss curves.
+pub fn case_figures(
+    out: &Path,
+    d: &CaseData,
+    models: &[(String, TrainedModel)],
+    curves: &[(String, Curve)],
+    records: usize,
+) -> anyhow::Result<()> {
+    let ds = &d.ds;
+    let truth_all = &ds.responses[&d.response];
+    let unit = d.response.unit();
+    let varying = d.case >= 6;
+    for &i in test_records(ds).iter().take(records) {
+        let truth = ds.row(truth_all, i);
+        let t = ds.t.clone();
+        let f64s = |v: &[f32]| v.iter().map(|x| *x as f64).collect::<Vec<_>>();
+        let mut motion = vec![Series::new("truth", t.clone(), f64s(truth)).color("#000000")];
+        let mut error = Vec::new();
+        for (k, (kind, model)) in models.iter().enumerate() {
+            let ic = &ds.ic[i * 6..i * 6 + 6];
+            let prefix = &truth[..model.prefix_len()];
+            let pred = operators::predict_with_prefix(
+                model,
+                ds.row(&ds.eta, i),
+                1,
+                varying.then_some(ic),
+                (!prefix.is_empty()).then_some(prefix),
+            )?;
+            let color = figures::PALETTE[k % figures::PALETTE.len()];
+            motion.push(Series::new(kind.clone(), t.clone(), f64s(&pred)).color(color));
+            let err: Vec<f64> = pred
+                .iter()
+                .zip(truth)
+                .map(|(p, y)| (p - y) as f64)
+                .collect();
+            error.push(Series::new(kind.clone(), t.clone(), err).color(color));
+        }
+        let title = format!(
+            "Case {}, {}, test record {i} (Hs {} m, Tz {} s)",
+            d.case,
+            d.response.name(),
+            ds.hs[i],
+            ds.tz[i]
+        );
+        let panels = [
+            Panel {
+                title,
+                x_label: "t (s)".into(),
+                y_label: format!("{} ({unit})", d.response.name()),
+                series: motion,
+                log_y: false,
+            },
+            Panel {
+                title: "Pointwise error, prediction − truth".into(),
+                x_label: "t (s)".into(),
+                y_label: format!("error ({unit})"),
+                series: error,
+                log_y: false,
+            },
+        ];
+        let name = figure_name(d.case, d.response, &format!("record{i}"));
+        std::fs::write(
+            out.join("figures").join(name),
+            figures::svg(&panels, 1100.0, 340.0),
+        )?;
+    }
+    let loss = Panel {
+        title: format!(
+            "Case {}, {}: validation loss (normalised MSE), trial 0",
+            d.case,
+            d.response.name()
+        ),
+        x_label: "epoch".into(),
+        y_label: "validation MSE".into(),
+        series: curves
+            .iter()
+            .map(|(kind, c)| {
+                Series::new(
+                    kind.clone(),
+                    c.iter().map(|p| p.0 as f64).collect(),
+                    c.iter().map(|p| p.2).collect(),
+                )
+            })
+            .collect(),
+        log_y: true,
+    };
+    let name = figure_name(d.case, d.response, "loss");
+    std::fs::write(
+        out.join("figures").join(name),
+        figures::svg(&[loss], 1100.0, 380.0),
+    )?;
+    Ok(())
+}
+
+fn sci(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v:.2e}")
+    } else {
+        "–".into()
+    }
+}
+
+fn pm(ms: Option<(f64, f64)>) -> String {
+    ms.map(|(m, s)| format!("{} ± {}", sci(m), sci(s)))
+        .unwrap_or_else(|| "–".into())
+}
+
+fn secs(v: f64) -> String {
+    if !v.is_finite() {
+        "–".into()
+    } else if v >= 100.0 {
+        let s = format!("{:.0}", v);
+        // thousands separators, as the paper prints them
+        let mut out = String::new();
+        for (k, ch) in s.chars().enumerate() {
+            if k > 0 && (s.len() - k) % 3 == 0 {
+                out.push(',');
+            }
+            out.push(ch);
+        }
+        out
+    } else {
+        format!("{v:.1}")
+    }
+}
+
+type Groups<'a> = BTreeMap<(u8, String, String), Vec<&'a TrialRow>>;
+
+fn ok_rows<'a>(g: &'a Groups, case: u8, response: &str, kind: &str) -> Vec<&'a TrialRow> {
+    g.get(&(case, response.to_string(), kind.to_string()))
+        .map(|v| v.iter().copied().filter(|r| r.error.is_none()).collect())
+        .unwrap_or_default()
+}
+
+fn stat(
+    g: &Groups,
+    case: u8,
+    response: &str,
+    kind: &str,
+    f: fn(&TrialRow) -> f64,
+) -> Option<(f64, f64)> {
+    mean_std(
+        &ok_rows(g, case, response, kind)
+            .iter()
+            .map(|r| f(r))
+            .collect::<Vec<_>>(),
+    )
+}
+
+pub fn write(
+    out: &Path,
+    meta: &Meta,
+    data: &[CaseData],
+    rows: &[TrialRow],
+    peer: Option<&PeerReport>,
+) -> anyhow::Result<()> {
+    write_csvs(out, rows)?;
+    let g = grouped(rows);
+    let cases: Vec<u8> = {
+        let mut c: Vec<u8> = data.iter().map(|d| d.case).collect();
+        c.dedup();
+        c
+    };
+    let mut responses: Vec<Response> = data.iter().map(|d| d.response).collect();
+    responses.sort_by_key(|r| r.name());
+    responses.dedup();
+    let order = [
+        Response::Heave,
+        Response::Pitch,
+        Response::Tension,
+        Response::Surge,
+    ];
+    let responses: Vec<Response> = order
+        .into_iter()
+        .filter(|r| responses.contains(r))
+        .collect();
+    let mut kinds: Vec<String> = Vec::new();
+    for r in rows {
+        if !kinds.contains(&r.kind) {
+            kinds.push(r.kind.clone());
+        }
+    }
+
+    let mut md = String::new();
+    let a = &meta.args;
+    let _ = writeln!(md, "# The paper's study, reproduced with seakeep\n");
+    let _ = writeln!(
+        md,
+        "Cao et al. (2023), *Deep neural operators can predict the real-time response of floating offshore \
+         structures under irregular waves*: every model kind trained on the paper's cases with its paper \
+         preset, evaluated on the held-out sea state. Generated by `seakeep bench paper`.\n"
+    );
+    let _ = writeln!(md, "- Command: `{}`", meta.command);
+    let _ = writeln!(
+        md,
+        "- Commit: `{}` (seakeep {}, libtorch {})",
+        seakeep::build_info::GIT_REVISION,
+        seakeep::build_info::VERSION,
+        seakeep::build_info::LIBTORCH_VERSION
+    );
+    let _ = writeln!(md, "- Machine: {}", machine());
+    let _ = writeln!(
+        md,
+        "- Wall time {:.0} s; load average before `{}`, after `{}` (the machine is shared)",
+        meta.seconds,
+        meta.load_before.trim(),
+        meta.load_after.trim()
+    );
+    let _ = writeln!(
+        md,
+        "- Scale: {} of each case's records (at least {} validation and {} test records), {} of each \
+         preset's epochs or iterations{}; {} trial(s) per model (seeds {}..{}); {} libtorch threads.\n",
+        a.scale,
+        a.min_eval,
+        a.min_eval,
+        meta.budget_scale,
+        a.max_train_s
+            .map(|s| format!(", and at most {s} s of training each"))
+            .unwrap_or_default(),
+        a.trials,
+        a.seed,
+        a.seed + a.trials as u64 - 1,
+        a.threads
+    );
+    if a.max_train_s.is_some() || a.scale < 1.0 || meta.budget_scale < 1.0 {
+        let _ = writeln!(
+            md,
+            "**This is a reduced study.** With fewer records and a capped training budget the models are \
+             far from converged, and the slow kinds (deeponet-history, GRU 2×200, WNO) are hit hardest \
+             by an equal time cap. Read the accuracy as *what each kind learns in the same short time*, \
+             not as the paper's converged accuracy; the full-scale command is in the README.\n"
+        );
+    }
+
+    // datasets
+    let _ = writeln!(md, "## Data\n");
+    let _ = writeln!(
+        md,
+        "| case | response | train / validation / test records | sea states | simulated in (s) |\n|---|---|---|---|---|"
+    );
+    for d in data {
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} / {} / {} | {} | {}{} |",
+            d.case,
+            d.response.name(),
+            d.sizes[0],
+            d.sizes[1],
+            d.sizes[2],
+            d.sea_states,
+            secs(d.sim_seconds),
+            if d.cached { " (cached)" } else { "" }
+        );
+    }
+    let _ = writeln!(
+        md,
+        "\nRecords are 200 s at 0.2 s (1,000 points) from seakeep's simulator (`docs/simulator.md`), not \
+         OrcaFlex; test records come from the held-out sea state of each case.\n"
+    );
+
+    // accuracy
+    let _ = writeln!(md, "## Test accuracy\n");
+    let _ = writeln!(
+        md,
+        "Test MSE in physical units (m² for surge and heave, deg² for pitch, kN² for tension), mean ± \
+         sample standard deviation over the trials, and in brackets the mean relative L2 error. \
+         `trivial` is the training split's mean response at each time point, the floor any model must \
+         beat. Bold: the lowest MSE of the column.\n"
+    );
+    for r in &responses {
+        let rn = r.name();
+        let _ = writeln!(md, "### {rn}\n");
+        let header: Vec<String> = cases.iter().map(|c| format!("case {c}")).collect();
+        let _ = writeln!(md, "| kind | {} |", header.join(" | "));
+        let _ = writeln!(md, "|---|{}", "---|".repeat(cases.len()));
+        let best: Vec<Option<String>> = cases
+            .iter()
+            .map(|&c| {
+                best_kind(
+                    &g,
+                    c,
+                    rn,
+                    &kinds.iter().map(String::as_str).collect::<Vec<_>>(),
+                )
+            })
+            .collect();
+        for k in &kinds {
+            let cells: Vec<String> = cases
+                .iter()
+                .zip(&best)
+                .map(|(&c, b)| {
+                    let mse = stat(&g, c, rn, k, |r| r.mse);
+                    let rel = stat(&g, c, rn, k, |r| r.rel_l2);
+                    let failed = g
+                        .get(&(c, rn.to_string(), k.clone()))
+                        .map(|v| v.iter().filter(|r| r.error.is_some()).count())
+                        .unwrap_or(0);
+                    let mut s = match (mse, rel) {
+                        (Some(m), Some(l)) => format!("{} ({:.2})", pm(Some(m)), l.0),
+                        _ => "–".into(),
+                    };
+                    if b.as_deref() == Some(k.as_str()) {
+                        s = format!("**{s}**");
+                    }
+                    if failed > 0 {
+                        s.push_str(&format!(" ({failed} failed)"));
+                    }
+                    s
+                })
+                .collect();
+            let _ = writeln!(md, "| {k} | {} |", cells.join(" | "));
+        }
+        let trivial: Vec<String> = cases
+            .iter()
+            .map(|&c| {
+                let all: Vec<f64> = kinds
+                    .iter()
+                    .flat_map(|k| ok_rows(&g, c, rn, k))
+                    .map(|r| r.trivial_mse)
+                    .collect();
+                sci(mean_std(&all).map(|m| m.0).unwrap_or(f64::NAN))
+            })
+            .collect();
+        let _ = writeln!(md, "| trivial | {} |\n", trivial.join(" | "));
+    }
+
+    let mut notes: Vec<String> = rows
+        .iter()
+        .filter_map(|r| {
+            r.note
+                .as_ref()
+                .map(|n| format!("case {} {} {}: {n}", r.case, r.response, r.kind))
+        })
+        .collect();
+    notes.dedup();
+    let mut errors: Vec<String> = rows
+        .iter()
+        .filter_map(|r| {
+            r.error
+                .as_ref()
+                .map(|e| format!("case {} {} {}: {e}", r.case, r.response, r.kind))
+        })
+        .collect();
+    errors.dedup();
+    if !notes.is_empty() || !errors.is_empty() {
+        let _ = writeln!(
+            md,
+            "Changes to the presets and failures:
+"
+        );
+        for n in notes.iter().chain(&errors) {
+            let _ = writeln!(md, "- {n}");
+        }
+        let _ = writeln!(md);
+    }
+
+    // surge against the paper
+    if responses.contains(&Response::Surge) {
+        let _ = writeln!(md, "## Surge beside the paper (its table S1)\n");
+        let _ = writeln!(
+            md,
+            "The paper's surge test MSE (mean ± std over three trials) and ours. The paper does not say \
+             whether its MSE is in metres² or on normalised data, and its data come from OrcaFlex with \
+             its own platform model, so compare orders and rankings rather than digits.\n"
+        );
+        let header: Vec<String> = cases
+            .iter()
+            .map(|c| format!("case {c}: paper | case {c}: seakeep"))
+            .collect();
+        let _ = writeln!(md, "| kind | {} |", header.join(" | "));
+        let _ = writeln!(md, "|---|{}", "---|---|".repeat(cases.len()));
+        for k in &kinds {
+            let cells: Vec<String> = cases
+                .iter()
+                .map(|&c| {
+                    format!(
+                        "{} | {}",
+                        pm(surge_mse(k, c)),
+                        pm(stat(&g, c, "surge", k, |r| r.mse))
+                    )
+                })
+                .collect();
+            let _ = writeln!(md, "| {k} | {} |", cells.join(" | "));
+        }
+        let _ = writeln!(md);
+    }
+
+    // time
+    let _ = writeln!(md, "## Training and prediction time\n");
+    let _ = writeln!(
+        md,
+        "Per kind and case for surge (the response the paper times): our training time in this run \
+         (scaled data and budget), the budget reached (epochs / iterations; * = stopped by the time cap), \
+         the training throughput, the time the paper's full budget on the full case would take on this \
+         machine at that throughput (a projection: throughput changes with batch size), the paper's \
+         published training time (its hardware, not stated beyond 40 threads for OrcaFlex), and the \
+         wall time to predict 1,000 records.\n"
+    );
+    let time_response = if responses.contains(&Response::Surge) {
+        "surge"
+    } else {
+        responses.first().map(|r| r.name()).unwrap_or("heave")
+    };
+    let _ = writeln!(
+        md,
+        "| case | kind | paper budget | reached | train (s) | records/s | projected full (s) | paper (s) | predict 1,000 (s) |\n|---|---|---|---|---|---|---|---|---|"
+    );
+    for &c in &cases {
+        for k in &kinds {
+            let rs = ok_rows(&g, c, time_response, k);
+            let Some(first) = rs.first() else { continue };
+            let m = |f: fn(&TrialRow) -> f64| {
+                mean_std(&rs.iter().map(|r| f(r)).collect::<Vec<_>>())
+                    .map(|v| v.0)
+                    .unwrap_or(f64::NAN)
+            };
+            let capped = rs.iter().any(|r| r.capped);
+            let _ = writeln!(
+                md,
+                "| {c} | {k} | {} | {:.0} ep / {:.0} it{} | {} | {} | {} | {} | {} |",
+                first.paper_budget,
+                m(|r| r.epochs as f64),
+                m(|r| r.iterations as f64),
+                if capped { "*" } else { "" },
+                secs(m(|r| r.train_s)),
+                secs(m(|r| r.records_per_s)),
+                secs(m(|r| r.projected_full_s)),
+                if time_response == "surge" {
+                    surge_train_s(k, c).map(secs).unwrap_or_else(|| "–".into())
+                } else {
+                    "–".into()
+                },
+                first
+                    .predict_1000_s
+                    .map(|s| format!("{s:.2}"))
+                    .unwrap_or_else(|| "–".into()),
+            );
+        }
+    }
+    let _ = writeln!(md);
+
+    if let Some(p) = peer {
+        let _ = writeln!(md, "{}", p.markdown());
+    }
+
+    let _ = writeln!(md, "## Reading: the paper's observations on our data\n");
+    for line in reading(&g, &cases, &responses) {
+        let _ = writeln!(md, "- {line}");
+    }
+    let _ = writeln!(md);
+
+    let _ = writeln!(md, "## Figures\n");
+    let _ = writeln!(
+        md,
+        "Prediction against truth (trial 0 of every kind) and the pointwise error for the first test \
+         records of each case, as in the paper's Fig. 6, 8 and 10-17, and the validation-loss curves.\n"
+    );
+    for d in data {
+        let mut links = vec![format!(
+            "[loss](figures/{})",
+            figure_name(d.case, d.response, "loss")
+        )];
+        for &i in test_records(&d.ds).iter().take(a.figure_records) {
+            links.push(format!(
+                "[record {i}](figures/{})",
+                figure_name(d.case, d.response, &format!("record{i}"))
+            ));
+        }
+        let _ = writeln!(
+            md,
+            "- case {} {}: {}",
+            d.case,
+            d.response.name(),
+            links.join(", ")
+        );
+    }
+    if let Some(d) = data.first() {
+        if let Some(&i) = test_records(&d.ds).first() {
+            let _ = writeln!(
+                md,
+                "\n![case {} {} record {i}](figures/{})",
+                d.case,
+                d.response.name(),
+                figure_name(d.case, d.response, &format!("record{i}"))
+            );
+        }
+    }
+    let _ = writeln!(
+        md,
+        "\nEvery trial's numbers: [results.csv](results.csv); means and standard deviations with the \
+         paper's surge figures: [summary.csv](summary.csv)."
+    );
+    std::fs::write(out.join("report.md"), md).context("writing report.md")?;
+    Ok(())
+}
+
+fn best_kind(g: &Groups, case: u8, response: &str, among: &[&str]) -> Option<String> {
+    among
+        .iter()
+        .filter_map(|k| stat(g, case, response, k, |r| r.mse).map(|m| (m.0, k.to_string())))
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|m| m.1)
+}
+
+fn verdict(hits: usize, of: usize) -> &'static str {
+    if of == 0 {
+        "not tested in this run"
+    } else if hits == of {
+        "holds"
+    } else if hits * 3 >= of * 2 {
+        "mostly holds"
+    } else if hits > 0 {
+        "holds only in part"
+    } else {
+        "does not hold"
+    }
+}
+
+/// The paper's four headline observations, checked against this run's means.
+fn reading(g: &Groups, cases: &[u8], responses: &[Response]) -> Vec<String> {
+    let mut lines = Vec::new();
+    let names: Vec<&str> = responses.iter().map(|r| r.name()).collect();
+    // (1) FNO best among the vanilla forms for the narrow-band responses
+    let mut cells = Vec::new();
+    for &c in cases {
+        for r in names.iter().filter(|r| **r != "surge") {
+            if let Some(b) = best_kind(g, c, r, &VANILLA) {
+                cells.push((c, *r, b));
+            }
+        }
+    }
+    let hits = cells.iter().filter(|x| x.2 == "fno").count();
+    let misses: Vec<String> = cells
+        .iter()
+        .filter(|x| x.2 != "fno")
+        .map(|x| format!("case {} {}: {}", x.0, x.1, x.2))
+        .collect();
+    lines.push(format!(
+        "**FNO is the most accurate vanilla operator for the narrow-band responses (heave, pitch, \
+         tension)**: {}: FNO has the lowest mean MSE of DeepONet, FNO, WNO and GRU in {hits} of {} case × \
+         response cells{}.",
+        verdict(hits, cells.len()),
+        cells.len(),
+        if misses.is_empty() {
+            String::new()
+        } else {
+            format!(" (elsewhere the best is {})", misses.join("; "))
+        }
+    ));
+    // (2) DeepONet with history best for surge
+    let all: Vec<&str> = NEURAL_OPERATORS.iter().copied().chain(["gru"]).collect();
+    let surge: Vec<(u8, String)> = if names.contains(&"surge") {
+        cases
+            .iter()
+            .filter_map(|&c| best_kind(g, c, "surge", &all).map(|b| (c, b)))
+            .collect()
+    } else {
+        vec![]
+    };
+    let hits = surge.iter().filter(|x| x.1 == "deeponet-history").count();
+    lines.push(format!(
+        "**DeepONet with history is the most accurate for surge**: {}: it is the best of all kinds in {hits} \
+         of {} cases{}.",
+        verdict(hits, surge.len()),
+        surge.len(),
+        if surge.is_empty() {
+            String::new()
+        } else {
+            format!(
+                " (best per case: {})",
+                surge
+                    .iter()
+                    .map(|x| format!("case {}: {}", x.0, x.1))
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        }
+    ));
+    // (3) neural operators ahead of GRU outside case 1 (and 6)
+    let mut cells = Vec::new();
+    for &c in cases.iter().filter(|c| **c != 1 && **c != 6) {
+        for r in &names {
+            let best_no = best_kind(g, c, r, &NEURAL_OPERATORS);
+            let no = best_no.as_ref().and_then(|k| stat(g, c, r, k, |x| x.mse));
+            let gru = stat(g, c, r, "gru", |x| x.mse);
+            if let (Some(no), Some(gru)) = (no, gru) {
+                cells.push((c, *r, no.0 < gru.0));
+            }
+        }
+    }
+    let hits = cells.iter().filter(|x| x.2).count();
+    lines.push(format!(
+        "**Neural operators beat the GRU outside case 1**: {}: the best neural operator has a lower mean \
+         MSE than the GRU in {hits} of {} case × response cells (cases other than 1 and 6).",
+        verdict(hits, cells.len()),
+        cells.len()
+    ));
+    // (4) accuracy rises from case 3 to case 5 (more data), and 8 to 10
+    let mut cells = Vec::new();
+    for (a, b, c) in [(3u8, 4u8, 5u8), (8, 9, 10)] {
+        if ![a, b, c].iter().all(|x| cases.contains(x)) {
+            continue;
+        }
+        for r in &names {
+            for k in &all {
+                let m = |case| stat(g, case, r, k, |x| x.mse).map(|v| v.0);
+                if let (Some(x), Some(y), Some(z)) = (m(a), m(b), m(c)) {
+                    cells.push(x > y && y > z);
+                }
+            }
+        }
+    }
+    let hits = cells.iter().filter(|x| **x).count();
+    lines.push(format!(
+        "**Accuracy rises from case 3 to case 5 (and 8 to 10) as the training data grow**: {}{}.",
+        verdict(hits, cells.len()),
+        if cells.is_empty() {
+            " (needs cases 3, 4 and 5 or 8, 9 and 10: run the full command)".to_string()
+        } else {
+            format!(
+                ": MSE falls case by case for {hits} of {} kind × response pairs",
+                cells.len()
+            )
+        }
+    ));
+    lines
+}
+
+fn machine() -> String {
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("model name"))
+                .and_then(|l| l.split(':').nth(1))
+                .map(|s| s.trim().to_string())
+        })
+        .unwrap_or_else(|| "unknown CPU".into());
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(0);
+    let mem = std::fs::read_to_string("/proc/meminfo")
+        .ok()
+        .and_then(|t| {
+            t.lines()
+                .find(|l| l.starts_with("MemTotal"))
+                .and_then(|l| l.split_whitespace().nth(1))
+                .and_then(|kb| kb.parse::<f64>().ok())
+        })
+        .map(|kb| format!(", {:.0} GiB", kb / 1048576.0))
+        .unwrap_or_default();
+    format!("{cpu}, {cores} cores{mem}, {}", std::env::consts::OS)
+}
+
+fn write_csvs(out: &Path, rows: &[TrialRow]) -> anyhow::Result<()> {
+    let mut csv = String::from(
+        "case,response,kind,trial,seed,params,n_train,n_test,paper_budget,epochs,iterations,capped,best_epoch,\
+         train_s,records_per_s,projected_full_s,mse,rel_l2,trivial_mse,predict_1000_s,note,error\n",
+    );
+    for r in rows {
+        let _ = writeln!(
+            csv,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{:.1},{:.0},{:e},{:e},{:e},{},{},{}",
+            r.case,
+            r.response,
+            r.kind,
+            r.trial,
+            r.seed,
+            r.params,
+            r.n_train,
+            r.n_test,
+            r.paper_budget,
+            r.epochs,
+            r.iterations,
+            r.capped,
+            r.best_epoch,
+            r.train_s,
+            r.records_per_s,
+            r.projected_full_s,
+            r.mse,
+            r.rel_l2,
+            r.trivial_mse,
+            r.predict_1000_s
+                .map(|s| format!("{s:.3}"))
+                .unwrap_or_default(),
+            r.note.as_deref().unwrap_or("").replace([',', '\n'], ";"),
+            r.error.as_deref().unwrap_or("").replace([',', '\n'], ";"),
+        );
+    }
+    std::fs::write(out.join("results.csv"), csv)?;
+    let mut sum = String::from(
+        "case,response,kind,trials,failed,mse_mean,mse_std,rel_l2_mean,rel_l2_std,train_s_mean,epochs_mean,\
+         iterations_mean,capped_trials,projected_full_s,predict_1000_s,paper_mse_mean,paper_mse_std,paper_train_s\n",
+    );
+    for ((case, response, kind), group) in grouped(rows) {
+        let ok: Vec<&&TrialRow> = group.iter().filter(|r| r.error.is_none()).collect();
+        let ms = |f: fn(&TrialRow) -> f64| mean_std(&ok.iter().map(|r| f(r)).collect::<Vec<_>>());
+        let (mm, msd) = ms(|r| r.mse).unwrap_or((f64::NAN, f64::NAN));
+        let (rm, rsd) = ms(|r| r.rel_l2).unwrap_or((f64::NAN, f64::NAN));
+        let mean = |f: fn(&TrialRow) -> f64| ms(f).map(|v| v.0).unwrap_or(f64::NAN);
+        let paper = (response == "surge")
+            .then(|| surge_mse(&kind, case))
+            .flatten();
+        let paper_t = (response == "surge")
+            .then(|| surge_train_s(&kind, case))
+            .flatten();
+        let _ = writeln!(
+            sum,
+            "{case},{response},{kind},{},{},{mm:e},{msd:e},{rm:e},{rsd:e},{:.3},{:.1},{:.1},{},{:.0},{},{},{},{}",
+            group.len(),
+            group.len() - ok.len(),
+            mean(|r| r.train_s),
+            mean(|r| r.epochs as f64),
+            mean(|r| r.iterations as f64),
+            ok.iter().filter(|r| r.capped).count(),
+            mean(|r| r.projected_full_s),
+            group
+                .first()
+                .and_then(|r| r.predict_1000_s)
+                .map(|s| format!("{s:.3}"))
+                .unwrap_or_default(),
+            paper.map(|p| format!("{:e}", p.0)).unwrap_or_default(),
+            paper.map(|p| format!("{:e}", p.1)).unwrap_or_default(),
+            paper_t.map(|p| format!("{p}")).unwrap_or_default(),
+        );
+    }
+    std::fs::write(out.join("summary.csv"), sum)?;
+    Ok(())
+}
