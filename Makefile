@@ -12,9 +12,16 @@ DATA_DIR   ?= ./var
 serve: build
 	./target/release/seakeep serve --bind $(BIND) --data-dir $(DATA_DIR)
 
-## test: every test (unit, integration over HTTP, physics and training checks)
+## test: every test (unit, integration over HTTP, physics and training checks), then the dashboard in a
+## real headless Chromium (installed once by scripts/browser-setup.sh)
 test:
 	$(WITH_TORCH) $(CARGO) test --release --locked
+	$(MAKE) test-browser
+
+## test-browser: the dashboard's browser tests against a release server (screenshots in target/browser-artifacts)
+.PHONY: test-browser
+test-browser: build
+	tests/browser/run.sh target/release/seakeep
 
 build:
 	$(WITH_TORCH) $(CARGO) build --release --locked
