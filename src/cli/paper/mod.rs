@@ -393,6 +393,10 @@ fn train_one(
                 s.modes, d.sizes[0]
             ));
             s.modes = d.sizes[0];
+            // the branch's last layer gives one coefficient per mode
+            if let Some(last) = s.branch.last_mut() {
+                *last = s.modes;
+            }
         }
     }
     let mut o = p.options.clone();
