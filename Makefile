@@ -42,8 +42,11 @@ clean:
 ## bench: the reduced paper study (all nine kinds, cases 1, 2, 3 and 8, four responses, three trials, the
 ## PyTorch peer), under an hour on 2 cores; report and figures in bench/results/paper. The full-scale study
 ## is `seakeep bench paper --cases 1,2,3,4,5,6,7,8,9,10` (see the README).
+## BENCH_THREADS=1 on a shared machine: libgomp's spinning threads slow down many times over when another
+## process holds a core.
+BENCH_THREADS ?= 2
 BENCH_ARGS ?= --cases 1,2,3,8 --responses heave,pitch,tension,surge --models all --scale 0.05 --min-eval 10 \
-	--trials 3 --max-train-s 5 --threads 2 --peers
+	--trials 3 --max-train-s 5 --threads $(BENCH_THREADS) --peers
 .PHONY: bench
 bench: build
 	bench/peers/setup.sh > /dev/null

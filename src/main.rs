@@ -30,8 +30,10 @@ enum Command {
     Predict(cli::predict::PredictArgs),
     /// Train several operator kinds on one dataset file and print the comparison.
     Study(cli::study::StudyArgs),
-    /// Measure the simulator's or the operators' speed on this machine.
+    /// Measure the simulator's or the operators' speed on this machine, or run the paper's study.
     Bench(cli::bench::BenchArgs),
+    /// Write the dashboard's figures (loss curves, prediction against truth) as SVG files.
+    Plot(cli::plot::PlotArgs),
 }
 
 fn main() -> std::process::ExitCode {
@@ -44,6 +46,7 @@ fn main() -> std::process::ExitCode {
         Command::Predict(args) => cli::predict::run(args),
         Command::Study(args) => cli::study::run(args),
         Command::Bench(args) => cli::bench::run(args),
+        Command::Plot(args) => cli::plot::run(args),
     };
     match result {
         Ok(()) => std::process::ExitCode::SUCCESS,

@@ -3,6 +3,7 @@
 
 pub mod bench;
 pub mod paper;
+pub mod plot;
 pub mod predict;
 pub mod progress;
 pub mod simulate;

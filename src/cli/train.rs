@@ -140,6 +140,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     bar.finish();
     operators::save_checkpoint(&outcome.model, &args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;
+    // The loss curve beside the weights, for `seakeep plot loss --history`.
+    let history = args.out.join(super::plot::HISTORY_FILE);
+    seakeep::dataset::atomic::write_atomic(&history, &serde_json::to_vec(&outcome.history)?)
+        .with_context(|| format!("writing {}", history.display()))?;
     let line = json!({
         "kind": resolved.spec.kind(),
         "response": response.name(),

@@ -76,6 +76,24 @@ impl Store {
         })
     }
 
+    /// Opens an existing store for reading only (no migrations, no writes): for tools such as
+    /// `seakeep plot` that read a live server's data directory beside it.
+    pub async fn open_read_only(data_dir: &Path) -> Result<Store, StoreError> {
+        let db_path = data_dir.join(DATABASE_FILE);
+        let url = format!("sqlite://{}", db_path.display());
+        let options = SqliteConnectOptions::from_str(&url)?
+            .read_only(true)
+            .busy_timeout(Duration::from_secs(5));
+        let pool = SqlitePoolOptions::new()
+            .max_connections(1)
+            .connect_with(options)
+            .await?;
+        Ok(Store {
+            pool,
+            data_dir: data_dir.to_path_buf(),
+        })
+    }
+
     pub fn pool(&self) -> &SqlitePool {
         &self.pool
     }
