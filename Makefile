@@ -46,7 +46,7 @@ clean:
 ## process holds a core.
 BENCH_THREADS ?= 2
 BENCH_ARGS ?= --cases 1,2,3,8 --responses heave,pitch,tension,surge --models all --scale 0.05 --min-eval 10 \
-	--trials 3 --max-train-s 5 --threads $(BENCH_THREADS) --peers
+	--trials 3 --max-train-s 4 --threads $(BENCH_THREADS) --peers
 .PHONY: bench
 bench: build
 	bench/peers/setup.sh > /dev/null

@@ -38,7 +38,7 @@ pub enum Bench {
         threads: usize,
     },
     /// The paper's study: every kind on the paper's cases, accuracy, time, figures and a report.
-    Paper(super::paper::PaperArgs),
+    Paper(Box<super::paper::PaperArgs>),
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
@@ -48,7 +48,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             operators(kinds, threads as i32);
             Ok(())
         }
-        Bench::Paper(args) => super::paper::run(args),
+        Bench::Paper(args) => super::paper::run(*args),
     }
 }
 

@@ -333,7 +333,7 @@ pub fn train_resumable(
     let mut last_save = Instant::now();
     // At least one step always runs, so a spent cap still yields a (barely) trained model.
     let mut stepped = false;
-    while !done(epoch, iteration) && !(stepped && out_of_time()) {
+    while !(done(epoch, iteration) || stepped && out_of_time()) {
         order.shuffle(&mut rng);
         let perm = Tensor::from_slice(&order);
         let mut loss_sum = Tensor::zeros([], (Kind::Float, tch::Device::Cpu));

@@ -192,6 +192,8 @@ pub fn run(args: PaperArgs) -> anyhow::Result<()> {
 
     let cancel = AtomicBool::new(false);
     let mut rows = Vec::new();
+    // Prediction time depends on the network, not on the weights or the case: timed once per spec.
+    let mut predict_times = std::collections::HashMap::new();
     let total = data.len() * kinds.len() * args.trials;
     for d in &data {
         let mut curves = Vec::new();
@@ -199,7 +201,15 @@ pub fn run(args: PaperArgs) -> anyhow::Result<()> {
         for kind in &kinds {
             for trial in 0..args.trials {
                 let done = rows.len();
-                let (row, model) = train_one(&args, d, kind, trial, budget_scale, &cancel);
+                let (row, model) = train_one(
+                    &args,
+                    d,
+                    kind,
+                    trial,
+                    budget_scale,
+                    &cancel,
+                    &mut predict_times,
+                );
                 eprintln!(
                     "[{}/{total}] case {} {} {kind} trial {trial}: {}",
                     done + 1,
@@ -359,6 +369,7 @@ fn train_one(
     trial: usize,
     budget_scale: f64,
     cancel: &AtomicBool,
+    predict_times: &mut std::collections::HashMap<String, Option<f64>>,
 ) -> (TrialRow, Option<(operators::TrainedModel, Curve)>) {
     let mut row = TrialRow {
         case: d.case,
@@ -437,7 +448,10 @@ fn train_one(
     row.rel_l2 = out.test.rel_l2;
     row.trivial_mse = out.trivial_test.mse;
     if trial == 0 {
-        row.predict_1000_s = predict_1000(&out.model, &d.ds, varying);
+        let key = serde_json::to_string(out.model.spec()).unwrap_or_default();
+        row.predict_1000_s = *predict_times
+            .entry(key)
+            .or_insert_with(|| predict_1000(&out.model, &d.ds, varying));
     }
     let curve = out
         .history

@@ -6,8 +6,11 @@
 //! (a kind not run for cases 6-10) is `None`. Heave, pitch and tension appear only as bar charts in the
 //! paper (its Fig. 5 and 7), so there are no published numbers for them.
 
+/// (mean, std) per case 1..=10; `None` where the paper has a dash.
+type PerCase<T> = [Option<T>; 10];
+
 /// (kind, [(mean, std); cases 1..=10]) surge test MSE.
-pub const SURGE_MSE: [(&str, [Option<(f64, f64)>; 10]); 9] = [
+pub const SURGE_MSE: [(&str, PerCase<(f64, f64)>); 9] = [
     (
         "deeponet",
         [
@@ -146,7 +149,7 @@ pub const SURGE_MSE: [(&str, [Option<(f64, f64)>; 10]); 9] = [
 ];
 
 /// (kind, seconds for cases 1..=10) surge training time as published (their hardware, full budgets).
-pub const SURGE_TRAIN_S: [(&str, [Option<f64>; 10]); 9] = [
+pub const SURGE_TRAIN_S: [(&str, PerCase<f64>); 9] = [
     (
         "deeponet",
         [
