@@ -17,6 +17,13 @@ serve: build
 test:
 	$(WITH_TORCH) $(CARGO) test --release --locked
 	$(MAKE) test-browser
+	scripts/fuzz.sh --quick
+
+## soak: the long reliability suites: crash (200 SIGKILLs), load (64 clients, 60 s), decoder properties
+## (5000 cases), HTTP fuzz (100 examples per operation); prints their figures
+.PHONY: soak
+soak:
+	scripts/soak.sh
 
 ## test-browser: the dashboard's browser tests against a release server (screenshots in target/browser-artifacts)
 .PHONY: test-browser

@@ -64,6 +64,34 @@ pub struct ServeConfig {
     /// Seconds given to in-flight requests after SIGINT/SIGTERM before the server exits anyway.
     #[arg(long, env = "SEAKEEP_SHUTDOWN_GRACE_S", default_value_t = 10)]
     pub shutdown_grace_s: u64,
+
+    /// Most jobs waiting in the queue; a submission beyond it (a job, a generation, a whole study) is
+    /// refused with 429 and Retry-After, never half-enqueued. 1,000 holds the largest study (nine kinds,
+    /// four responses, ten trials: 360 jobs) twice over while keeping a runaway client from filling the
+    /// database with work the single worker would need months for.
+    #[arg(long, env = "SEAKEEP_MAX_QUEUED_JOBS", default_value_t = 1000)]
+    pub max_queued_jobs: u64,
+
+    /// A job running longer than this many seconds, counted from its first start (restarts included),
+    /// is stopped and failed with the reason, and its partial files are removed. 0 (the default) means
+    /// no limit: the paper's presets legitimately train for days on a 2-core CPU (GRU 2x200, 500
+    /// epochs of 10,000 records at ~21 records/s), so any fixed default would kill real work.
+    #[arg(long, env = "SEAKEEP_JOB_TIMEOUT_S", default_value_t = 0)]
+    pub job_timeout_s: u64,
+
+    /// Finished jobs (succeeded, failed, cancelled) older than this many days are deleted by a sweep that
+    /// runs at start-up and hourly, with their events, runs, metric history, resume state and the files
+    /// of failed generations. Jobs whose runs produced a registered model are kept with their history:
+    /// models are deleted only on request (DELETE /v1/models/{id}). 0 keeps everything. 30 days keeps
+    /// a month of history for dashboards and audits.
+    #[arg(long, env = "SEAKEEP_RETENTION_DAYS", default_value_t = 30.0)]
+    pub retention_days: f64,
+
+    /// Most records one generation job may simulate. 100,000 is the simulator's own ceiling and about
+    /// five times the paper's largest case (21,600 records); lower it on a shared server, where a single
+    /// request for 100,000 600-s records holds the worker for hours.
+    #[arg(long, env = "SEAKEEP_MAX_GENERATE_RECORDS", default_value_t = 100_000)]
+    pub max_generate_records: usize,
 }
 
 impl ServeConfig {
@@ -82,6 +110,10 @@ impl ServeConfig {
             predict_queue_wait_ms: 2000,
             shutdown_grace_s: 10,
             checkpoint_interval_s: 30,
+            max_queued_jobs: 1000,
+            job_timeout_s: 0,
+            retention_days: 30.0,
+            max_generate_records: 100_000,
         }
     }
 

@@ -37,6 +37,19 @@ pub async fn require_token(
         .map(str::trim);
     match presented {
         Some(token) if tokens_equal(token, expected) => next.run(request).await,
+        // The Open Inference Protocol's routes answer in its error shape, `{"error": "..."}`.
+        _ if request.uri().path().starts_with("/v2/") => {
+            let mut r = (
+                ApiError::Unauthorized.status(),
+                axum::Json(serde_json::json!({"error": ApiError::Unauthorized.to_string()})),
+            )
+                .into_response();
+            r.headers_mut().insert(
+                header::WWW_AUTHENTICATE,
+                axum::http::HeaderValue::from_static("Bearer"),
+            );
+            r
+        }
         _ => ApiError::Unauthorized.into_response(),
     }
 }

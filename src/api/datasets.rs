@@ -276,18 +276,25 @@ struct UploadQuery {
 
 pub const MAX_NAME_CHARS: usize = 200;
 
-/// A user-given name: printable, bounded. Names are labels only, never paths.
+/// A user-given name: printable, bounded. Names are labels only, never paths; they still may not
+/// look like one (a separator, or `.`/`..`), so that no tool downstream ever mistakes one for a path.
 pub fn check_name(name: &str) -> Result<String, ApiError> {
     let name = name.trim();
-    if name.is_empty() || name.chars().count() > MAX_NAME_CHARS {
+    let chars = name.chars().count();
+    if name.is_empty() || chars > MAX_NAME_CHARS {
         return Err(ApiError::BadRequest(format!(
-            "name must be 1 to {MAX_NAME_CHARS} characters"
+            "name must be 1 to {MAX_NAME_CHARS} characters, got {chars}"
         )));
     }
     if name.chars().any(char::is_control) {
         return Err(ApiError::BadRequest(
             "name must not contain control characters".into(),
         ));
+    }
+    if name.contains(['/', '\\']) || name == "." || name == ".." {
+        return Err(ApiError::BadRequest(format!(
+            "name must not contain '/' or '\\\\' nor be '.' or '..' (it is a label, not a path), got '{name}'"
+        )));
     }
     Ok(name.to_string())
 }
@@ -403,6 +410,13 @@ async fn generate_dataset(
         .map_err(|e| ApiError::Unprocessable(format!("invalid simulation request: {e}")))?;
     let records = crate::sea::planned_records(&simulation)
         .map_err(|e| ApiError::Unprocessable(e.to_string()))?;
+    let max_records = state.config.max_generate_records;
+    if records > max_records {
+        return Err(ApiError::Unprocessable(format!(
+            "{records} records requested; this server generates at most {max_records} per job \
+             (--max-generate-records)"
+        )));
+    }
     let dataset_id = uuid::Uuid::now_v7().to_string();
     let name = name.unwrap_or_else(|| format!("generated-{}", &dataset_id[..8]));
     let job = GenerateJob {

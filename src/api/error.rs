@@ -27,8 +27,9 @@ pub enum ApiError {
     /// Well-formed but invalid content: wrong record length, NaN, unknown model kind.
     #[error("{0}")]
     Unprocessable(String),
-    #[error("server is busy; retry after {retry_after_s} s")]
-    Overloaded { retry_after_s: u64 },
+    /// Busy: every prediction slot taken, or the job queue full. `reason` says which.
+    #[error("{reason}; retry after {retry_after_s} s")]
+    Overloaded { reason: String, retry_after_s: u64 },
     #[error("{0}")]
     NotReady(String),
     #[error("internal error")]
@@ -90,7 +91,7 @@ impl IntoResponse for ApiError {
         }
         let mut response = error_body(status, &self.to_string());
         match &self {
-            ApiError::Overloaded { retry_after_s } => {
+            ApiError::Overloaded { retry_after_s, .. } => {
                 if let Ok(v) = HeaderValue::from_str(&retry_after_s.to_string()) {
                     response.headers_mut().insert(header::RETRY_AFTER, v);
                 }
@@ -105,6 +106,21 @@ impl IntoResponse for ApiError {
         response
     }
 }
+
+impl From<crate::store::jobs::QueueFull> for ApiError {
+    fn from(full: crate::store::jobs::QueueFull) -> Self {
+        ApiError::Overloaded {
+            reason: format!(
+                "the job queue is full ({} jobs queued, limit {} set by --max-queued-jobs)",
+                full.queued, full.limit
+            ),
+            retry_after_s: QUEUE_RETRY_AFTER_S,
+        }
+    }
+}
+
+/// What a client refused for a full queue is told to wait: about one short job's time.
+pub const QUEUE_RETRY_AFTER_S: u64 = 30;
 
 impl From<crate::store::StoreError> for ApiError {
     fn from(err: crate::store::StoreError) -> Self {

@@ -134,7 +134,12 @@ async fn cancel_job(
     Path(id): Path<String>,
 ) -> Result<Json<JobView>, ApiError> {
     match state.store.cancel_job(&id).await? {
-        CancelOutcome::Cancelled(job) | CancelOutcome::Requested(job) => Ok(Json(job.into())),
+        CancelOutcome::Cancelled(job) => Ok(Json(job.into())),
+        CancelOutcome::Requested(job) => {
+            // Recorded in the store; a job running in this process stops at its next batch.
+            state.workers.stop_running(&id);
+            Ok(Json(job.into()))
+        }
         CancelOutcome::AlreadyFinished(job) => Err(ApiError::Conflict(format!(
             "job {id} has already finished (state '{}'); only queued or running jobs can be cancelled",
             job.state
@@ -242,15 +247,17 @@ pub async fn submit(
     // serde_json's maps are ordered, so equal bodies serialise to equal text.
     let digest = crate::dataset::summary::sha256_hex(client_body.to_string().as_bytes());
     let idempotency = key.map(|k| (k, digest.as_str()));
+    let max_queued = i64::try_from(state.config.max_queued_jobs).unwrap_or(i64::MAX);
     match state
         .store
-        .enqueue_job(
+        .enqueue_job_within(
             kind,
             request,
             idempotency,
             MAX_ATTEMPTS,
             dataset_id,
             generates,
+            Some(max_queued),
         )
         .await?
     {
@@ -263,6 +270,7 @@ pub async fn submit(
             "Idempotency-Key was already used for job {} with a different request",
             job.id
         ))),
+        Enqueued::QueueFull(full) => Err(full.into()),
     }
 }
 

@@ -158,8 +158,6 @@ impl Application {
             .await
             .with_context(|| format!("opening the store in {}", config.data_dir.display()))?;
         store.record_start().await?;
-        crate::jobs::ingest::clean_tmp(&config.data_dir);
-        crate::jobs::train::clean_partial_checkpoints(&config.data_dir);
         let reaped = store.reap_leases_expiring_before(i64::MAX).await?;
         if reaped != Default::default() {
             tracing::warn!(
@@ -168,12 +166,25 @@ impl Application {
                 "jobs of a previous server run recovered"
             );
         }
+        // After the reaper (which settles the runs of jobs it fails), before any writer starts.
+        let orphans =
+            crate::jobs::retention::clean_orphans(&config.data_dir, &store.file_owners().await?);
+        if orphans.total() > 0 {
+            tracing::warn!(?orphans, "files a previous server run left behind removed");
+        }
+        if let Some(keep) = crate::jobs::retention::retention(config.retention_days) {
+            crate::jobs::retention::sweep(&store, keep).await?;
+        }
         let threads = config.torch_threads();
         tch::set_num_threads(threads as i32);
         let workers = Workers::start(
             config.workers,
-            threads,
-            Duration::from_secs(config.checkpoint_interval_s),
+            crate::jobs::WorkerSettings {
+                threads,
+                resume_interval: Duration::from_secs(config.checkpoint_interval_s),
+                job_timeout: (config.job_timeout_s > 0)
+                    .then(|| Duration::from_secs(config.job_timeout_s)),
+            },
             store.clone(),
             tokio::runtime::Handle::current(),
             Arc::new(crate::jobs::execute),
@@ -211,6 +222,20 @@ impl Application {
     ) -> anyhow::Result<()> {
         let grace = Duration::from_secs(self.state.config.shutdown_grace_s);
         let store = self.state.store.clone();
+        let sweeper =
+            crate::jobs::retention::retention(self.state.config.retention_days).map(|keep| {
+                let store = store.clone();
+                tokio::spawn(async move {
+                    let mut every = tokio::time::interval(crate::jobs::retention::SWEEP_EVERY);
+                    every.tick().await; // the first tick is immediate; start-up already swept
+                    loop {
+                        every.tick().await;
+                        if let Err(e) = crate::jobs::retention::sweep(&store, keep).await {
+                            tracing::warn!("retention sweep failed: {e}");
+                        }
+                    }
+                })
+            });
         let app = router(self.state);
         let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
         let server = axum::serve(self.listener, app).with_graceful_shutdown(async move {
@@ -230,6 +255,9 @@ impl Application {
         // Worker threads block on the store through the runtime: join them off the runtime's threads.
         let workers = self.workers;
         let _ = tokio::task::spawn_blocking(move || workers.shutdown()).await;
+        if let Some(s) = sweeper {
+            s.abort();
+        }
         store.close().await;
         drop(self._lock);
         served

@@ -10,8 +10,29 @@ pub const MAX_LIMIT: i64 = 500;
 
 #[derive(Debug, Deserialize)]
 pub struct PageQuery {
+    /// Parsed from text: a list query that flattens `PageQuery` into its own struct hands serde every
+    /// value as a string, and a plain `Option<i64>` would refuse `?limit=10` there.
+    #[serde(default, deserialize_with = "integer_text")]
     pub limit: Option<i64>,
     pub before: Option<String>,
+}
+
+fn integer_text<'de, D: serde::Deserializer<'de>>(d: D) -> Result<Option<i64>, D::Error> {
+    #[derive(Deserialize)]
+    #[serde(untagged)]
+    enum Text {
+        Number(i64),
+        Text(String),
+    }
+    match Option::<Text>::deserialize(d)? {
+        None => Ok(None),
+        Some(Text::Number(n)) => Ok(Some(n)),
+        Some(Text::Text(t)) => {
+            t.trim().parse().map(Some).map_err(|_| {
+                serde::de::Error::custom(format!("limit must be an integer, got '{t}'"))
+            })
+        }
+    }
 }
 
 impl PageQuery {

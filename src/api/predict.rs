@@ -76,7 +76,10 @@ struct PredictRequest {
 
 fn inference_error(e: InferenceError) -> ApiError {
     match e {
-        InferenceError::Overloaded(_) => ApiError::Overloaded { retry_after_s: 1 },
+        InferenceError::Overloaded(slots) => ApiError::Overloaded {
+            reason: format!("all {slots} prediction slots are busy (--max-concurrent-predictions)"),
+            retry_after_s: 1,
+        },
         InferenceError::Invalid(m) => ApiError::Unprocessable(m),
         InferenceError::Internal(m) => ApiError::Internal(anyhow::anyhow!(m)),
     }
@@ -132,7 +135,7 @@ impl IntoResponse for OipError {
             tracing::error!(error = format!("{e:#}"), "internal error");
         }
         let mut r = (status, Json(json!({"error": self.0.to_string()}))).into_response();
-        if let ApiError::Overloaded { retry_after_s } = self.0 {
+        if let ApiError::Overloaded { retry_after_s, .. } = self.0 {
             if let Ok(v) = retry_after_s.to_string().parse() {
                 r.headers_mut().insert(axum::http::header::RETRY_AFTER, v);
             }
@@ -255,8 +258,11 @@ fn oip_values(t: &OipTensor) -> Result<Vec<f32>, ApiError> {
 async fn oip_infer(
     State(state): State<AppState>,
     Path(name): Path<String>,
-    ApiJson(body): ApiJson<Value>,
+    body: Result<ApiJson<Value>, ApiError>,
 ) -> Result<Json<Value>, OipError> {
+    // A body refused before parsing (wrong content type, malformed, too large) answers in the
+    // protocol's error shape too.
+    let ApiJson(body) = body?;
     let request: OipRequest = serde_json::from_value(body).map_err(|e| {
         OipError(ApiError::BadRequest(format!(
             "invalid inference request: {e}"

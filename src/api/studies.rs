@@ -50,10 +50,18 @@ async fn create_study(
         .map(serde_json::to_value)
         .collect::<Result<_, _>>()
         .map_err(|e| ApiError::Internal(e.into()))?;
+    let max_queued = i64::try_from(state.config.max_queued_jobs).unwrap_or(i64::MAX);
     let (study, _) = state
         .store
-        .create_study(&name, &dataset.id, &stored, &job_bodies, MAX_ATTEMPTS)
-        .await?;
+        .create_study(
+            &name,
+            &dataset.id,
+            &stored,
+            &job_bodies,
+            MAX_ATTEMPTS,
+            Some(max_queued),
+        )
+        .await??;
     state.workers.wake();
     Ok((
         StatusCode::ACCEPTED,
@@ -166,7 +174,10 @@ async fn cancel_study(
     for job in state.store.jobs_of_study(&id).await? {
         match state.store.cancel_job(&job.id).await? {
             CancelOutcome::Cancelled(_) => cancelled += 1,
-            CancelOutcome::Requested(_) => stopping += 1,
+            CancelOutcome::Requested(_) => {
+                state.workers.stop_running(&job.id);
+                stopping += 1
+            }
             CancelOutcome::AlreadyFinished(_) | CancelOutcome::NotFound => {}
         }
     }

@@ -30,18 +30,6 @@ pub fn dataset_rel_path(id: &str) -> String {
     format!("{DATASETS_DIR}/{id}.npz")
 }
 
-/// Removes the temporary files of uploads a previous process did not finish.
-pub fn clean_tmp(data_dir: &Path) {
-    let tmp = data_dir.join(TMP_DIR);
-    if let Ok(entries) = std::fs::read_dir(&tmp) {
-        for e in entries.flatten() {
-            let _ = std::fs::remove_file(e.path());
-        }
-    }
-    let _ = std::fs::create_dir_all(&tmp);
-    let _ = std::fs::create_dir_all(data_dir.join(DATASETS_DIR));
-}
-
 /// Writes `ds` as the canonical NPZ of dataset `id` (atomically) and returns what the store records.
 /// `source_format` is the format the user sent.
 pub fn write_canonical(

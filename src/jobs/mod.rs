@@ -5,11 +5,12 @@
 pub mod generate;
 pub mod inference;
 pub mod ingest;
+pub mod retention;
 pub mod study;
 pub mod train;
 pub mod worker;
 
-pub use worker::{JobContext, JobOutcome, StopReason, WorkerWaker, Workers};
+pub use worker::{JobContext, JobOutcome, StopReason, WorkerSettings, WorkerWaker, Workers};
 
 /// Runs a claimed job according to its kind.
 pub fn execute(ctx: &JobContext) -> JobOutcome {

@@ -193,17 +193,6 @@ pub fn save_checkpoint_atomically(
     result
 }
 
-/// Removes checkpoint directories a killed process left half-written.
-pub fn clean_partial_checkpoints(data_dir: &Path) {
-    if let Ok(rd) = std::fs::read_dir(data_dir.join(MODELS_DIR)) {
-        for e in rd.flatten() {
-            if e.file_name().to_string_lossy().starts_with(".tmp-") {
-                let _ = std::fs::remove_dir_all(e.path());
-            }
-        }
-    }
-}
-
 fn record_epoch(
     ctx: &JobContext,
     run_id: &str,
@@ -339,9 +328,14 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             &ctx.stop,
             Some(&resume),
         );
-        // Keep the saved state only for a run that will be resumed (stopped by shutdown or a lost lease).
-        let resumable = matches!(trained, Err(OperatorError::Cancelled))
-            && ctx.stop_reason() != Some(super::StopReason::Cancelled);
+        // Keep the saved state only for a run that will be resumed (stopped by shutdown or a lost
+        // lease), and for a finished one until its model is registered: a crash in between resumes at
+        // the last epoch instead of training the trial again.
+        let resumable = match &trained {
+            Ok(_) => true,
+            Err(OperatorError::Cancelled) => ctx.stop_reason().is_some_and(|r| r.resumes()),
+            Err(_) => false,
+        };
         if !resumable {
             let _ = std::fs::remove_dir_all(&resume.dir);
         }
@@ -373,6 +367,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
         );
         let model_id = uuid::Uuid::now_v7().to_string();
         if let Err(e) = save_checkpoint_atomically(&data_dir, &outcome.model, &model_id) {
+            let _ = std::fs::remove_dir_all(&resume.dir);
             return JobOutcome::Failed(format!("saving the checkpoint failed: {e}"));
         }
         let test = json!({
@@ -409,18 +404,11 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             metrics: &test,
             checkpoint_path: &rel,
         };
-        if let Err(e) = ctx.block_on(ctx.store.insert_model(&new_model)) {
+        if let Err(e) = ctx.block_on(ctx.store.register_trial(&new_model, &test, train_seconds)) {
             let _ = std::fs::remove_dir_all(data_dir.join(&rel));
             return JobOutcome::Failed(format!("registering the model failed: {e}"));
         }
-        if let Err(e) = ctx.block_on(ctx.store.finish_run(
-            &run.id,
-            "succeeded",
-            Some(&test),
-            Some(train_seconds),
-        )) {
-            return JobOutcome::Failed(format!("recording the run failed: {e}"));
-        }
+        let _ = std::fs::remove_dir_all(&resume.dir);
         summaries.push(json!({
             "trial": trial, "run_id": run.id, "model_id": model_id, "test": test, "train_seconds": train_seconds,
         }));

@@ -34,6 +34,7 @@ pub struct JobContext {
     /// server shutting down. `stop_reason` says which.
     pub stop: Arc<AtomicBool>,
     stop_reason: Arc<Mutex<Option<StopReason>>>,
+    job_timeout: Option<Duration>,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -41,6 +42,26 @@ pub enum StopReason {
     Cancelled,
     LeaseLost,
     Shutdown,
+    /// The job ran past `--job-timeout-s`: it fails, and its partial files go.
+    TimedOut,
+}
+
+impl StopReason {
+    /// Whether the job will run again (so its resumable state must be kept).
+    pub fn resumes(self) -> bool {
+        matches!(self, StopReason::Shutdown | StopReason::LeaseLost)
+    }
+}
+
+/// How every worker of the pool runs its jobs.
+#[derive(Debug, Clone, Copy)]
+pub struct WorkerSettings {
+    /// libtorch threads per worker.
+    pub threads: usize,
+    /// How often a training job saves its resumable state.
+    pub resume_interval: Duration,
+    /// Wall-clock limit of a job from its first start; `None` for no limit.
+    pub job_timeout: Option<Duration>,
 }
 
 impl JobContext {
@@ -91,8 +112,8 @@ pub enum JobOutcome {
 /// Runs one job to its end. The jobs of each kind live in their own module.
 pub type Executor = dyn Fn(&JobContext) -> JobOutcome + Send + Sync;
 
-/// A running job's stop flag and the reason it was raised.
-type StopSlot = (Arc<AtomicBool>, Arc<Mutex<Option<StopReason>>>);
+/// A running job's id, its stop flag and the reason it was raised.
+type StopSlot = (String, Arc<AtomicBool>, Arc<Mutex<Option<StopReason>>>);
 
 #[derive(Default)]
 struct Wake {
@@ -108,22 +129,39 @@ pub struct Workers {
     handles: Vec<JoinHandle<()>>,
 }
 
+/// What the HTTP layer holds of the pool: wake idle workers, stop a job running here.
 #[derive(Clone)]
-pub struct WorkerWaker(Arc<Wake>);
+pub struct WorkerWaker {
+    wake: Arc<Wake>,
+    running: Arc<Mutex<Vec<StopSlot>>>,
+}
 
 impl WorkerWaker {
     pub fn wake(&self) {
-        let mut pending = self.0.pending.lock().unwrap_or_else(|e| e.into_inner());
+        let mut pending = self.wake.pending.lock().unwrap_or_else(|e| e.into_inner());
         *pending = true;
-        self.0.cond.notify_all();
+        self.wake.cond.notify_all();
+    }
+
+    /// Raises the stop flag of job `id` if a worker of this server runs it, so a cancel takes effect at
+    /// the job's next batch instead of at its next lease renewal. The store's `cancel_requested` stays the
+    /// record (and reaches a job another process runs at its heartbeat). Returns whether it was running here.
+    pub fn stop_running(&self, id: &str) -> bool {
+        let running = self.running.lock().unwrap_or_else(|e| e.into_inner());
+        let mut found = false;
+        for (job, stop, reason) in running.iter().filter(|(job, _, _)| job == id) {
+            tracing::info!(job = %job, "cancel: stopping the running job at its next batch");
+            request_stop(stop, reason, StopReason::Cancelled);
+            found = true;
+        }
+        found
     }
 }
 
 impl Workers {
     pub fn start(
         count: usize,
-        threads: usize,
-        resume_interval: Duration,
+        settings: WorkerSettings,
         store: Store,
         runtime: Handle,
         executor: Arc<Executor>,
@@ -141,15 +179,9 @@ impl Workers {
                     .name(format!("seakeep-worker-{i}"))
                     .spawn(move || {
                         // libtorch's intra-op thread count is per OS thread (OpenMP): set it here.
-                        tch::set_num_threads(threads as i32);
+                        tch::set_num_threads(settings.threads as i32);
                         worker_loop(
-                            &owner,
-                            (threads, resume_interval),
-                            &store,
-                            &runtime,
-                            &*executor,
-                            &shutdown,
-                            &wake,
+                            &owner, settings, &store, &runtime, &*executor, &shutdown, &wake,
                             &running,
                         )
                     })
@@ -166,14 +198,17 @@ impl Workers {
     }
 
     pub fn waker(&self) -> WorkerWaker {
-        WorkerWaker(self.wake.clone())
+        WorkerWaker {
+            wake: self.wake.clone(),
+            running: self.running.clone(),
+        }
     }
 
     /// Asks running jobs to stop at their next batch and waits for the threads; stopped jobs go back to
     /// the queue and resume at the next start.
     pub fn shutdown(self) {
         self.shutdown.store(true, Ordering::SeqCst);
-        for (stop, reason) in self
+        for (_, stop, reason) in self
             .running
             .lock()
             .unwrap_or_else(|e| e.into_inner())
@@ -191,7 +226,7 @@ impl Workers {
 #[allow(clippy::too_many_arguments)]
 fn worker_loop(
     owner: &str,
-    (threads, resume_interval): (usize, Duration),
+    settings: WorkerSettings,
     store: &Store,
     runtime: &Handle,
     executor: &Executor,
@@ -220,10 +255,11 @@ fn worker_loop(
         };
         let stop = Arc::new(AtomicBool::new(false));
         let stop_reason = Arc::new(Mutex::new(None));
-        running
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
-            .push((stop.clone(), stop_reason.clone()));
+        running.lock().unwrap_or_else(|e| e.into_inner()).push((
+            job.id.clone(),
+            stop.clone(),
+            stop_reason.clone(),
+        ));
         if shutdown.load(Ordering::SeqCst) {
             request_stop(&stop, &stop_reason, StopReason::Shutdown);
         }
@@ -232,16 +268,17 @@ fn worker_loop(
             store: store.clone(),
             owner: owner.to_string(),
             runtime: runtime.clone(),
-            threads,
-            resume_interval,
+            threads: settings.threads,
+            resume_interval: settings.resume_interval,
             stop: stop.clone(),
             stop_reason: stop_reason.clone(),
+            job_timeout: settings.job_timeout,
         };
         run_one(&ctx, executor);
         running
             .lock()
             .unwrap_or_else(|e| e.into_inner())
-            .retain(|(s, _)| !Arc::ptr_eq(s, &stop));
+            .retain(|(_, s, _)| !Arc::ptr_eq(s, &stop));
     }
 }
 
@@ -268,6 +305,25 @@ fn run_one(ctx: &JobContext, executor: &Executor) {
             }
         })
     };
+    // The time-out counts from the job's first start, so a crash loop or restart does not reset it.
+    let deadline = ctx.job_timeout.map(|limit| {
+        let first_start = ctx
+            .job
+            .started_at
+            .as_deref()
+            .and_then(|t| chrono::DateTime::parse_from_rfc3339(t).ok())
+            .map(|t| t.with_timezone(&chrono::Utc))
+            .unwrap_or_else(chrono::Utc::now);
+        let ran = (chrono::Utc::now() - first_start)
+            .to_std()
+            .unwrap_or_default();
+        let (stop, reason) = (ctx.stop.clone(), ctx.stop_reason.clone());
+        let left = limit.saturating_sub(ran);
+        ctx.runtime.spawn(async move {
+            tokio::time::sleep(left).await;
+            request_stop(&stop, &reason, StopReason::TimedOut);
+        })
+    });
     // A cancel asked for before the claim is honoured before any work.
     if let Ok(Lease::Held {
         cancel_requested: true,
@@ -289,6 +345,9 @@ fn run_one(ctx: &JobContext, executor: &Executor) {
         }
     };
     heartbeat.abort();
+    if let Some(d) = deadline {
+        d.abort();
+    }
     let store = &ctx.store;
     let written = match outcome {
         JobOutcome::Succeeded(result) => {
@@ -300,6 +359,13 @@ fn run_one(ctx: &JobContext, executor: &Executor) {
         JobOutcome::Stopped => match ctx.stop_reason() {
             Some(StopReason::Shutdown) => ctx.block_on(store.release_job(&job_id, &ctx.owner)),
             Some(StopReason::LeaseLost) => Ok(false),
+            Some(StopReason::TimedOut) => {
+                let limit = ctx.job_timeout.map(|d| d.as_secs()).unwrap_or_default();
+                let error = format!(
+                    "the job ran longer than the server's limit of {limit} s (--job-timeout-s) and was stopped"
+                );
+                ctx.block_on(store.finish_job(&job_id, &ctx.owner, FAILED, None, Some(&error)))
+            }
             _ => ctx.block_on(store.finish_job(&job_id, &ctx.owner, CANCELLED, None, None)),
         },
     };

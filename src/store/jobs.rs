@@ -55,6 +55,26 @@ pub enum Enqueued {
     Existing(JobRow),
     /// The key was used before for a different request.
     KeyReused(JobRow),
+    /// No room in the queue for this submission.
+    QueueFull(QueueFull),
+}
+
+/// The queue holds `queued` jobs and may hold `limit`: a submission that would pass it is refused whole.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct QueueFull {
+    pub queued: i64,
+    pub limit: i64,
+}
+
+/// What the retention sweep removed from the store; the caller removes the files named here.
+#[derive(Debug, Clone, Default, Serialize, PartialEq, Eq)]
+pub struct Swept {
+    pub jobs: u64,
+    /// Runs deleted with their jobs: their resume directories go too.
+    pub run_ids: Vec<String>,
+    /// Failed generated datasets deleted with their jobs, with the file each may have left.
+    pub datasets: Vec<(String, Option<String>)>,
+    pub studies: u64,
 }
 
 /// What a cancel request did.
@@ -110,6 +130,31 @@ impl Store {
         dataset_id: Option<&str>,
         generates: Option<&GeneratedDataset<'_>>,
     ) -> Result<Enqueued, StoreError> {
+        self.enqueue_job_within(
+            kind,
+            request,
+            idempotency,
+            max_attempts,
+            dataset_id,
+            generates,
+            None,
+        )
+        .await
+    }
+
+    /// As `enqueue_job`, refusing (`Enqueued::QueueFull`) when `max_queued` jobs are already queued. The
+    /// count and the insert share one write transaction, so concurrent submissions cannot overshoot.
+    #[allow(clippy::too_many_arguments)]
+    pub async fn enqueue_job_within(
+        &self,
+        kind: &str,
+        request: &Value,
+        idempotency: Option<(&str, &str)>,
+        max_attempts: i64,
+        dataset_id: Option<&str>,
+        generates: Option<&GeneratedDataset<'_>>,
+        max_queued: Option<i64>,
+    ) -> Result<Enqueued, StoreError> {
         let request_text = request.to_string();
         let mut tx = self.write_tx().await?;
         if let Some((key, digest)) = idempotency {
@@ -131,6 +176,9 @@ impl Store {
                     Enqueued::KeyReused(job)
                 });
             }
+        }
+        if let Some(full) = queue_full(&mut tx, 1, max_queued).await? {
+            return Ok(Enqueued::QueueFull(full));
         }
         let id = uuid::Uuid::now_v7().to_string();
         let now = now_rfc3339();
@@ -199,6 +247,15 @@ impl Store {
         Ok(
             sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state")
                 .fetch_all(self.pool())
+                .await?,
+        )
+    }
+
+    /// Jobs waiting in the queue.
+    pub async fn queued_jobs(&self) -> Result<i64, StoreError> {
+        Ok(
+            sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE state = 'queued'")
+                .fetch_one(self.pool())
                 .await?,
         )
     }
@@ -326,6 +383,7 @@ impl Store {
             data["error"] = Value::from(e);
         }
         append_event(&mut tx, id, "state", &data).await?;
+        settle_dependents(&mut tx, id, state, error).await?;
         tx.commit().await?;
         Ok(true)
     }
@@ -383,6 +441,7 @@ impl Store {
                     &serde_json::json!({"state": CANCELLED}),
                 )
                 .await?;
+                settle_dependents(&mut tx, id, CANCELLED, None).await?;
                 true
             }
             RUNNING => {
@@ -460,6 +519,9 @@ impl Store {
                 data["error"] = Value::from(e.as_str());
             }
             append_event(&mut tx, &id, "state", &data).await?;
+            if terminal {
+                settle_dependents(&mut tx, &id, state, error.as_deref()).await?;
+            }
         }
         tx.commit().await?;
         Ok(reaped)
@@ -481,6 +543,170 @@ impl Store {
         .fetch_all(self.pool())
         .await?)
     }
+}
+
+impl Store {
+    /// Deletes finished jobs that ended before `cutoff` (RFC 3339), with their events, runs and metric
+    /// history, and the failed generated datasets they leave. Jobs whose runs registered a model are
+    /// kept: a model's training history lives as long as the model. Studies left with no job go too.
+    pub async fn sweep_finished_jobs(&self, cutoff: &str) -> Result<Swept, StoreError> {
+        let mut tx = self.write_tx().await?;
+        let doomed: Vec<(String,)> = sqlx::query_as(
+            "SELECT id FROM jobs WHERE state IN ('succeeded', 'failed', 'cancelled')              AND COALESCE(finished_at, updated_at) < ?1              AND NOT EXISTS (SELECT 1 FROM runs r JOIN models m ON m.run_id = r.id WHERE r.job_id = jobs.id)",
+        )
+        .bind(cutoff)
+        .fetch_all(&mut *tx)
+        .await?;
+        let mut swept = Swept::default();
+        for (id,) in doomed {
+            let runs: Vec<(String,)> = sqlx::query_as("SELECT id FROM runs WHERE job_id = ?")
+                .bind(&id)
+                .fetch_all(&mut *tx)
+                .await?;
+            swept.run_ids.extend(runs.into_iter().map(|(r,)| r));
+            let datasets: Vec<(String, Option<String>)> = sqlx::query_as(
+                "DELETE FROM datasets WHERE job_id = ? AND status = 'failed' RETURNING id, path",
+            )
+            .bind(&id)
+            .fetch_all(&mut *tx)
+            .await?;
+            swept.datasets.extend(datasets);
+            // Events, runs and metrics go by ON DELETE CASCADE.
+            swept.jobs += sqlx::query("DELETE FROM jobs WHERE id = ?")
+                .bind(&id)
+                .execute(&mut *tx)
+                .await?
+                .rows_affected();
+        }
+        swept.studies = sqlx::query(
+            "DELETE FROM studies WHERE created_at < ? AND NOT EXISTS (SELECT 1 FROM jobs WHERE study_id = studies.id)",
+        )
+        .bind(cutoff)
+        .execute(&mut *tx)
+        .await?
+        .rows_affected();
+        tx.commit().await?;
+        Ok(swept)
+    }
+
+    /// What the files under the data directory may belong to: runs still training (their resume state),
+    /// registered models' checkpoint directories, and every dataset id.
+    pub async fn file_owners(&self) -> Result<FileOwners, StoreError> {
+        let live_runs: Vec<String> =
+            sqlx::query_scalar("SELECT id FROM runs WHERE state = 'running'")
+                .fetch_all(self.pool())
+                .await?;
+        let checkpoints: Vec<String> = sqlx::query_scalar("SELECT checkpoint_path FROM models")
+            .fetch_all(self.pool())
+            .await?;
+        let datasets: Vec<String> = sqlx::query_scalar("SELECT id FROM datasets")
+            .fetch_all(self.pool())
+            .await?;
+        Ok(FileOwners {
+            live_runs: live_runs.into_iter().collect(),
+            checkpoints: checkpoints.into_iter().collect(),
+            datasets: datasets.into_iter().collect(),
+        })
+    }
+
+    /// Registers a trained trial's model and marks its run succeeded in one transaction, so a crash
+    /// leaves either both (the resumed job skips the trial) or neither (it trains the trial again).
+    pub async fn register_trial(
+        &self,
+        model: &super::models::NewModel<'_>,
+        test_metrics: &Value,
+        train_seconds: f64,
+    ) -> Result<(), StoreError> {
+        let now = now_rfc3339();
+        let mut tx = self.write_tx().await?;
+        sqlx::query(
+            "INSERT INTO models (id, name, run_id, kind, response, dataset_id, varying_ic, nt, dt, metrics,              checkpoint_path, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        )
+        .bind(model.id)
+        .bind(model.name)
+        .bind(model.run_id)
+        .bind(model.kind)
+        .bind(model.response)
+        .bind(model.dataset_id)
+        .bind(model.varying_ic)
+        .bind(model.nt)
+        .bind(model.dt)
+        .bind(model.metrics.to_string())
+        .bind(model.checkpoint_path)
+        .bind(&now)
+        .execute(&mut *tx)
+        .await?;
+        if let Some(run_id) = model.run_id {
+            sqlx::query(
+                "UPDATE runs SET state = 'succeeded', test_metrics = ?, train_seconds = ?, finished_at = ? WHERE id = ?",
+            )
+            .bind(test_metrics.to_string())
+            .bind(train_seconds)
+            .bind(&now)
+            .bind(run_id)
+            .execute(&mut *tx)
+            .await?;
+        }
+        tx.commit().await?;
+        Ok(())
+    }
+}
+
+/// Owners of files under the data directory (see `Store::file_owners`).
+#[derive(Debug, Default)]
+pub struct FileOwners {
+    pub live_runs: std::collections::HashSet<String>,
+    pub checkpoints: std::collections::HashSet<String>,
+    pub datasets: std::collections::HashSet<String>,
+}
+
+/// `Some` when `wanted` more jobs would take the queue past `max_queued`.
+pub(crate) async fn queue_full(
+    tx: &mut sqlx::SqliteConnection,
+    wanted: i64,
+    max_queued: Option<i64>,
+) -> Result<Option<QueueFull>, StoreError> {
+    let Some(limit) = max_queued else {
+        return Ok(None);
+    };
+    let queued: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE state = 'queued'")
+        .fetch_one(&mut *tx)
+        .await?;
+    Ok((queued + wanted > limit).then_some(QueueFull { queued, limit }))
+}
+
+/// A job that ended without success takes what it was making with it: its runs still marked running
+/// end in the same state, and the dataset it was generating is marked failed with the reason.
+async fn settle_dependents(
+    tx: &mut sqlx::SqliteConnection,
+    job_id: &str,
+    state: &str,
+    error: Option<&str>,
+) -> Result<(), StoreError> {
+    if state == SUCCEEDED {
+        return Ok(());
+    }
+    let now = now_rfc3339();
+    sqlx::query(
+        "UPDATE runs SET state = ?, finished_at = ? WHERE job_id = ? AND state = 'running'",
+    )
+    .bind(state)
+    .bind(&now)
+    .bind(job_id)
+    .execute(&mut *tx)
+    .await?;
+    let reason = match (state, error) {
+        (_, Some(e)) => format!("generation {state}: {e}"),
+        (_, None) => format!("generation {state}"),
+    };
+    sqlx::query(
+        "UPDATE datasets SET status = 'failed', error = ? WHERE job_id = ? AND status = 'generating'",
+    )
+    .bind(reason)
+    .bind(job_id)
+    .execute(&mut *tx)
+    .await?;
+    Ok(())
 }
 
 pub(crate) async fn append_event(

@@ -4,7 +4,7 @@
 use serde_json::Value;
 use sqlx::FromRow;
 
-use super::jobs::{append_event, JobRow, JOB_COLUMNS};
+use super::jobs::{append_event, queue_full, JobRow, QueueFull, JOB_COLUMNS};
 use super::{now_rfc3339, Store, StoreError};
 
 #[derive(Debug, Clone, FromRow)]
@@ -19,7 +19,8 @@ pub struct StudyRow {
 const STUDY_COLUMNS: &str = "id, name, dataset_id, request, created_at";
 
 impl Store {
-    /// Inserts the study and one queued training job per request in `jobs`, atomically.
+    /// Inserts the study and one queued training job per request in `jobs`, atomically; or nothing,
+    /// when they would take the queue past `max_queued` jobs.
     pub async fn create_study(
         &self,
         name: &str,
@@ -27,10 +28,14 @@ impl Store {
         request: &Value,
         jobs: &[Value],
         max_attempts: i64,
-    ) -> Result<(StudyRow, Vec<JobRow>), StoreError> {
+        max_queued: Option<i64>,
+    ) -> Result<Result<(StudyRow, Vec<JobRow>), QueueFull>, StoreError> {
         let id = uuid::Uuid::now_v7().to_string();
         let now = now_rfc3339();
         let mut tx = self.write_tx().await?;
+        if let Some(full) = queue_full(&mut tx, jobs.len() as i64, max_queued).await? {
+            return Ok(Err(full));
+        }
         let study: StudyRow = sqlx::query_as(&format!(
             "INSERT INTO studies (id, name, dataset_id, request, created_at) VALUES (?, ?, ?, ?, ?) \
              RETURNING {STUDY_COLUMNS}"
@@ -68,7 +73,7 @@ impl Store {
             rows.push(row);
         }
         tx.commit().await?;
-        Ok((study, rows))
+        Ok(Ok((study, rows)))
     }
 
     pub async fn study(&self, id: &str) -> Result<Option<StudyRow>, StoreError> {

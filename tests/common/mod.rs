@@ -114,3 +114,69 @@ impl TestApp {
             .expect("POST")
     }
 }
+
+/// A valid NPZ dataset of `n` zero-IC records of `nt` steps at dt = 0.2 s holding heave, with a
+/// 60/20/20 split; values are seeded noise (enough to train on, not physics).
+pub fn sample_npz(n: usize, nt: usize, seed: u64) -> Vec<u8> {
+    use rand::{Rng, SeedableRng};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut rec =
+        |scale: f32| -> Vec<f32> { (0..n * nt).map(|_| rng.gen_range(-scale..scale)).collect() };
+    let eta = rec(3.0);
+    let heave = rec(1.0);
+    let ds = seakeep::dataset::Dataset {
+        t: (0..nt).map(|i| i as f64 * 0.2).collect(),
+        eta,
+        responses: [(seakeep::dataset::Response::Heave, heave)]
+            .into_iter()
+            .collect(),
+        ic: vec![0.0; n * 6],
+        hs: vec![3.5; n],
+        tz: vec![8.5; n],
+        seed: (0..n as i64).collect(),
+        split: Some((0..n).map(|i| [0u8, 0, 0, 1, 2][i % 5]).collect()),
+    };
+    seakeep::dataset::to_bytes(&ds, seakeep::dataset::Format::Npz).expect("sample dataset")
+}
+
+impl TestApp {
+    /// Uploads `bytes` as a dataset named `name`; returns its id.
+    pub async fn upload(&self, bytes: Vec<u8>, name: &str) -> String {
+        let r = self
+            .client
+            .post(self.url(&format!("/v1/datasets?name={name}")))
+            .body(bytes)
+            .send()
+            .await
+            .expect("upload");
+        assert_eq!(r.status(), 201, "upload refused");
+        let v: serde_json::Value = r.json().await.expect("dataset");
+        v["id"].as_str().expect("dataset id").to_string()
+    }
+
+    /// Files (not directories) anywhere under the data directory, relative to it, sorted.
+    pub fn files(&self) -> Vec<String> {
+        files_under(self.dir.path())
+    }
+}
+
+/// Files anywhere under `root`, relative to it, sorted; the SQLite files and the lock excluded.
+pub fn files_under(root: &std::path::Path) -> Vec<String> {
+    fn walk(root: &std::path::Path, dir: &std::path::Path, out: &mut Vec<String>) {
+        for e in std::fs::read_dir(dir).into_iter().flatten().flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(root, &p, out);
+            } else {
+                let rel = p.strip_prefix(root).unwrap().to_string_lossy().into_owned();
+                if !rel.starts_with("seakeep.") {
+                    out.push(rel);
+                }
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(root, root, &mut out);
+    out.sort();
+    out
+}

@@ -438,7 +438,7 @@ pub fn write(
          (scaled data and budget), the budget reached (epochs / iterations; * = stopped by the time cap), \
          the training throughput, the time the paper's full budget on the full case would take on this \
          machine at that throughput (a projection: throughput changes with batch size), the paper's \
-         published training time (its hardware, not stated beyond 40 threads for OrcaFlex), and the \
+         published training time (its table S10; its hardware, not stated beyond 40 threads for OrcaFlex), and the \
          wall time to predict 1,000 records.\n"
     );
     let time_response = if responses.contains(&Response::Surge) {
