@@ -6,7 +6,6 @@
 //! `SEAKEEP_LOAD_CLIENTS` (default 16) clients for `SEAKEEP_LOAD_SECONDS` (default 8) seconds;
 //! `make soak` runs 64 clients for 60 s.
 use std::collections::BTreeMap;
-use std::process::{Child, Command, Stdio};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
@@ -14,24 +13,7 @@ use serde_json::{json, Value};
 
 mod common;
 
-struct Server {
-    child: Child,
-    base: String,
-}
-
-impl Drop for Server {
-    fn drop(&mut self) {
-        let _ = self.child.kill();
-        let _ = self.child.wait();
-    }
-}
-
-fn env_or(name: &str, default: u64) -> u64 {
-    std::env::var(name)
-        .ok()
-        .and_then(|v| v.parse().ok())
-        .unwrap_or(default)
-}
+use common::child::{env_or, start_child};
 
 /// Prediction slots of the server under test; requests beyond wait `QUEUE_WAIT_MS`, then get 429.
 const SLOTS: u64 = 2;
@@ -101,49 +83,19 @@ async fn concurrent_predictions_during_training_answer_200_or_429_within_bounded
     let clients = env_or("SEAKEEP_LOAD_CLIENTS", 16);
     let seconds = env_or("SEAKEEP_LOAD_SECONDS", 8);
     let dir = tempfile::tempdir().unwrap();
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let child = Command::new(env!("CARGO_BIN_EXE_seakeep"))
-        .args([
-            "serve",
-            "--bind",
-            &format!("127.0.0.1:{port}"),
-            "--data-dir",
-        ])
-        .arg(dir.path())
-        .args([
-            "--threads",
-            "1",
+    let server = start_child(
+        dir.path(),
+        &[
             "--max-concurrent-predictions",
             &SLOTS.to_string(),
-        ])
-        .args(["--predict-queue-wait-ms", &QUEUE_WAIT_MS.to_string()])
-        .env("RUST_LOG", "error")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .unwrap();
-    let server = Server {
-        child,
-        base: format!("http://127.0.0.1:{port}"),
-    };
+            "--predict-queue-wait-ms",
+            &QUEUE_WAIT_MS.to_string(),
+        ],
+    )
+    .await;
     let base = server.base.clone();
     let pid = server.child.id();
     let c = reqwest::Client::new();
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while c
-        .get(format!("{base}/readyz"))
-        .send()
-        .await
-        .map(|r| r.status() != 200)
-        .unwrap_or(true)
-    {
-        assert!(Instant::now() < deadline, "server did not become ready");
-        tokio::time::sleep(Duration::from_millis(25)).await;
-    }
 
     // A model to serve, and a long training job to compete with.
     let r = c

@@ -1,6 +1,8 @@
 //! Test harness: each test gets its own server on port 0 over its own temporary data directory.
 #![allow(dead_code)]
 
+pub mod child;
+
 use std::net::SocketAddr;
 
 use seakeep::api::Application;

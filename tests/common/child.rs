@@ -1,0 +1,65 @@
+//! The server as a child process (`seakeep serve` on a free loopback port over a given data directory),
+//! for the tests that kill it with SIGKILL or read its memory. Dropping the handle kills the child, so a
+//! failing assertion never leaves a server running.
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+pub struct ChildServer {
+    pub child: Child,
+    pub base: String,
+    pub port: u16,
+}
+
+impl Drop for ChildServer {
+    fn drop(&mut self) {
+        let _ = self.child.kill();
+        let _ = self.child.wait();
+    }
+}
+
+pub fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// A numeric knob from the environment (suite lengths), or `default`.
+pub fn env_or(name: &str, default: u64) -> u64 {
+    std::env::var(name)
+        .ok()
+        .and_then(|v| v.parse().ok())
+        .unwrap_or(default)
+}
+
+/// Starts `seakeep serve --threads 1 <extra>` on `dir` and waits (up to 60 s) until `/readyz` answers.
+pub async fn start_child(dir: &std::path::Path, extra: &[&str]) -> ChildServer {
+    let port = free_port();
+    let child = Command::new(env!("CARGO_BIN_EXE_seakeep"))
+        .args([
+            "serve",
+            "--bind",
+            &format!("127.0.0.1:{port}"),
+            "--data-dir",
+        ])
+        .arg(dir)
+        .args(["--threads", "1"])
+        .args(extra)
+        .env("RUST_LOG", "error")
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("spawn seakeep serve");
+    let base = format!("http://127.0.0.1:{port}");
+    let deadline = Instant::now() + Duration::from_secs(60);
+    while reqwest::get(format!("{base}/readyz"))
+        .await
+        .map(|r| r.status() != 200)
+        .unwrap_or(true)
+    {
+        assert!(Instant::now() < deadline, "server did not become ready");
+        tokio::time::sleep(Duration::from_millis(25)).await;
+    }
+    ChildServer { child, base, port }
+}
