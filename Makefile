@@ -13,11 +13,12 @@ serve: build
 	./target/release/seakeep serve --bind $(BIND) --data-dir $(DATA_DIR)
 
 ## test: every test (unit, integration over HTTP, physics and training checks), then the dashboard in a
-## real headless Chromium (installed once by scripts/browser-setup.sh)
+## real headless Chromium (installed once by scripts/browser-setup.sh) and a short HTTP fuzz, both against
+## the server binary the tests built
 test:
 	$(WITH_TORCH) $(CARGO) test --release --locked
-	$(MAKE) test-browser
-	scripts/fuzz.sh --quick
+	tests/browser/run.sh target/release/seakeep
+	SEAKEEP_BIN=target/release/seakeep scripts/fuzz.sh --quick
 
 ## soak: the long reliability suites: crash (200 SIGKILLs), load (64 clients, 60 s), decoder properties
 ## (5000 cases), HTTP fuzz (100 examples per operation); prints their figures

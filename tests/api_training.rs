@@ -94,6 +94,31 @@ async fn generate_train_two_kinds_list_and_predict() {
             .starts_with(env!("CARGO_PKG_VERSION")));
         models.push(trial["model_id"].as_str().unwrap().to_string());
     }
+    // The runs list: newest first, filtered, paged, each with the model it registered.
+    let runs: Value = app.get_json("/v1/runs?response=heave").await;
+    let items = runs["items"].as_array().unwrap();
+    assert_eq!(items.len(), 2, "{runs}");
+    assert_eq!(items[0]["kind"], "gru", "newest first");
+    assert_eq!(items[0]["model_ids"], json!([models[1]]));
+    assert_eq!(items[1]["model_ids"], json!([models[0]]));
+    let fno: Value = app.get_json("/v1/runs?kind=fno&state=succeeded").await;
+    assert_eq!(fno["items"].as_array().unwrap().len(), 1);
+    let page: Value = app.get_json("/v1/runs?limit=1").await;
+    let cursor = page["next_cursor"].as_str().unwrap();
+    let rest: Value = app
+        .get_json(&format!("/v1/runs?limit=1&before={cursor}"))
+        .await;
+    assert_eq!(rest["items"][0]["kind"], "fno");
+    let none: Value = app.get_json("/v1/runs?dataset_id=nope").await;
+    assert!(none["items"].as_array().unwrap().is_empty());
+    let bad = app
+        .client
+        .get(app.url("/v1/runs?limit=0"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(bad.status(), 400);
+
     let listed: Value = app.get_json("/v1/models?response=heave").await;
     let items = listed["items"].as_array().unwrap();
     assert_eq!(items.len(), 2);

@@ -67,10 +67,27 @@ async fn list_runs(
         state: q.state.as_deref(),
     };
     let rows = state.store.runs(&filter, limit).await?;
-    let items = rows.into_iter().map(run_view).collect();
+    let mut items = Vec::with_capacity(rows.len());
+    for run in rows {
+        let models = model_ids(&state, &run.id).await?;
+        let mut view = run_view(run);
+        view["model_ids"] = json!(models);
+        items.push(view);
+    }
     Ok(Json(Page::new(items, limit, |r: &Value| {
         r["id"].as_str().unwrap_or_default().to_string()
     })))
+}
+
+/// The models registered from a run (one, or none while it trains or when it failed).
+async fn model_ids(state: &AppState, run_id: &str) -> Result<Vec<String>, ApiError> {
+    Ok(state
+        .store
+        .models_of_run(run_id)
+        .await?
+        .into_iter()
+        .map(|m| m.id)
+        .collect())
 }
 
 async fn find_run(state: &AppState, id: &str) -> Result<RunRow, ApiError> {
@@ -86,13 +103,7 @@ async fn get_run(
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
     let run = find_run(&state, &id).await?;
-    let models: Vec<String> = state
-        .store
-        .models_of_run(&id)
-        .await?
-        .into_iter()
-        .map(|m| m.id)
-        .collect();
+    let models = model_ids(&state, &id).await?;
     let mut view = run_view(run);
     view["model_ids"] = json!(models);
     Ok(Json(view))
