@@ -80,11 +80,17 @@ const sleep = (ms) => new Promise((r) => setTimeout(r, ms));
 // The page.
 
 /** Navigates by hash in the same document and waits until the view has rendered. */
-async function show(hash) {
+/** Marks the current view stale, so that waiting for data-ready="true" waits for the next render (the
+ * hashchange that a click causes fires after the click returns). */
+async function markStale() {
   await page.evaluate(() => {
     const v = document.getElementById('view');
     if (v) v.dataset.ready = 'stale';
   });
+}
+
+async function show(hash) {
+  await markStale();
   await page.evaluate((h) => {
     location.hash = h;
   }, hash);
@@ -211,6 +217,7 @@ test('datasets: the form generates (401 until the token is saved); table and sca
   assert.equal((await get('/v1/datasets')).items.length, before401, 'a refused request left a dataset behind');
 
   await saveToken(TOKEN);
+  await markStale();
   await page.click('#generate-form button[type=submit]');
   await page.waitForFunction(() => /^#\/datasets\/./.test(location.hash));
   const id = (await page.evaluate(() => location.hash)).split('/')[2];
@@ -451,6 +458,7 @@ test('compare: two runs\' validation curves, test metrics table and bars', async
   // The runs list's filters are the API's.
   await show('#/runs');
   await page.selectOption('#f-state', 'cancelled');
+  await markStale();
   await page.click('#runs-filter button[type=submit]');
   await page.waitForFunction(() => location.hash.includes('state=cancelled'));
   await page.waitForSelector('#view[data-ready="true"]');
@@ -461,6 +469,7 @@ test('compare: two runs\' validation curves, test metrics table and bars', async
   await show('#/runs');
   for (const r of [ctx.run1, ctx.run2]) await page.check(`#runs-table input[type=checkbox][value="${r.id}"]`);
   await screenshot('runs-selected');
+  await markStale();
   await page.click('#compare-selected');
   await page.waitForFunction(() => location.hash.startsWith('#/compare?'));
   await page.waitForSelector('#view[data-ready="true"]');
