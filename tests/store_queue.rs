@@ -230,3 +230,78 @@ async fn metric_steps_are_replaced_not_duplicated() {
     let since = s.metric_history(&run.id, None, Some(2), 100).await.unwrap();
     assert_eq!(since.len(), 1);
 }
+
+/// A cancel reaches a job running in this process through its stop flag at once, not at the worker's
+/// next lease renewal (every 5 s): the job here waits on nothing but that flag, with the heartbeat's
+/// path out of reach (its executor gives up after 60 s and fails the job).
+#[test]
+fn a_cancel_stops_a_job_running_in_this_process_through_its_flag() {
+    use std::sync::atomic::Ordering;
+    use std::sync::{mpsc, Arc, Mutex};
+    use std::time::{Duration, Instant};
+
+    let rt = tokio::runtime::Builder::new_multi_thread()
+        .worker_threads(1)
+        .enable_all()
+        .build()
+        .unwrap();
+    let dir = tempfile::tempdir().unwrap();
+    let s = rt.block_on(Store::open(dir.path())).unwrap();
+    let (started_tx, started_rx) = mpsc::channel::<String>();
+    let started_tx = Mutex::new(started_tx);
+    let executor: Arc<seakeep::jobs::worker::Executor> =
+        Arc::new(move |ctx: &seakeep::jobs::JobContext| {
+            let _ = started_tx.lock().unwrap().send(ctx.job.id.clone());
+            let t0 = Instant::now();
+            while !ctx.stop.load(Ordering::SeqCst) {
+                if t0.elapsed() > Duration::from_secs(60) {
+                    return seakeep::jobs::JobOutcome::Failed("never asked to stop".into());
+                }
+                std::thread::sleep(Duration::from_millis(5));
+            }
+            seakeep::jobs::JobOutcome::Stopped
+        });
+    let workers = seakeep::jobs::Workers::start(
+        1,
+        seakeep::jobs::WorkerSettings {
+            threads: 1,
+            resume_interval: Duration::from_secs(30),
+            job_timeout: None,
+        },
+        s.clone(),
+        rt.handle().clone(),
+        executor,
+    );
+    let waker = workers.waker();
+    let job = created(
+        rt.block_on(s.enqueue_job("train", &json!({"n": 1}), None, 3, None, None))
+            .unwrap(),
+    );
+    waker.wake();
+    let running = started_rx.recv_timeout(Duration::from_secs(30)).unwrap();
+    assert_eq!(running, job.id);
+    assert!(
+        !waker.stop_running("some-other-job"),
+        "only the named job is stopped"
+    );
+    match rt.block_on(s.cancel_job(&job.id)).unwrap() {
+        CancelOutcome::Requested(_) => {}
+        other => panic!("a running job's cancel is a request, got {other:?}"),
+    }
+    assert!(waker.stop_running(&job.id), "the job runs in this process");
+    let deadline = Instant::now() + Duration::from_secs(30);
+    let done = loop {
+        let j = rt.block_on(s.job(&job.id)).unwrap().unwrap();
+        if j.state != "running" {
+            break j;
+        }
+        assert!(Instant::now() < deadline, "the job did not end");
+        std::thread::sleep(Duration::from_millis(10));
+    };
+    assert_eq!(done.state, "cancelled", "{done:?}");
+    assert!(
+        !waker.stop_running(&job.id),
+        "a finished job is no longer running here"
+    );
+    workers.shutdown();
+}
