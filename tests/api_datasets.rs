@@ -248,3 +248,85 @@ async fn unknown_dataset_ids_are_404() {
         .unwrap();
     expect_error(r, 404, "not_found").await;
 }
+
+#[tokio::test]
+async fn records_of_a_dataset_list_by_split_and_return_their_arrays() {
+    let app = spawn_app().await;
+    let mut ds = tiny_dataset(6, 20);
+    ds.split = Some(vec![0, 0, 0, 1, 2, 2]);
+    let r = app
+        .client
+        .post(app.url("/v1/datasets?name=split"))
+        .body(dataset::npz_bytes(&ds, dataset::Compression::Stored).unwrap())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201);
+    let id = r.json::<Value>().await.unwrap()["id"]
+        .as_str()
+        .unwrap()
+        .to_string();
+    let test: Value = app
+        .get_json(&format!("/v1/datasets/{id}/records?split=test"))
+        .await;
+    assert_eq!(test["total"], 2);
+    assert_eq!(test["split_source"], "dataset");
+    let idx: Vec<u64> = test["items"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|i| i["index"].as_u64().unwrap())
+        .collect();
+    assert_eq!(idx, vec![4, 5]);
+    let paged: Value = app
+        .get_json(&format!("/v1/datasets/{id}/records?offset=2&limit=3"))
+        .await;
+    assert_eq!(paged["total"], 6);
+    assert_eq!(paged["items"][0]["index"], 2);
+    assert_eq!(paged["items"].as_array().unwrap().len(), 3);
+
+    let rec: Value = app.get_json(&format!("/v1/datasets/{id}/records/5")).await;
+    assert_eq!(rec["split"], "test");
+    let eta: Vec<f32> = rec["eta"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_f64().unwrap() as f32)
+        .collect();
+    assert_eq!(eta, ds.row(&ds.eta, 5));
+    assert_eq!(rec["t"].as_array().unwrap().len(), 20);
+    assert_eq!(rec["ic"].as_array().unwrap().len(), 6);
+    for name in ds.responses.keys().map(|r| r.name()) {
+        assert_eq!(
+            rec["responses"][name].as_array().unwrap().len(),
+            20,
+            "{name}"
+        );
+    }
+
+    for (path, status, code, says) in [
+        (
+            "records?split=holdout",
+            400,
+            "bad_request",
+            "split must be train, validation or test",
+        ),
+        (
+            "records?limit=0",
+            400,
+            "bad_request",
+            "limit must be between 1 and 1000",
+        ),
+        ("records/x", 400, "bad_request", "non-negative integer"),
+        ("records/6", 404, "not_found", "has 6 records; no record 6"),
+    ] {
+        let r = app
+            .client
+            .get(app.url(&format!("/v1/datasets/{id}/{path}")))
+            .send()
+            .await
+            .unwrap();
+        let msg = expect_error(r, status, code).await;
+        assert!(msg.contains(says), "{path}: {msg}");
+    }
+}

@@ -5,6 +5,7 @@
 
 use std::path::{Component, Path, PathBuf};
 
+use axum::body::Body;
 use axum::extract::Path as UrlPath;
 use axum::http::{header, HeaderValue};
 use axum::response::{IntoResponse, Response};
@@ -56,17 +57,19 @@ fn safe_relative(path: &str) -> Option<PathBuf> {
 async fn serve(path: &str) -> Result<Response, ApiError> {
     let missing = || ApiError::NotFound(format!("no dashboard file '{path}'"));
     let rel = safe_relative(path).ok_or_else(missing)?;
-    let bytes: Vec<u8> = match std::env::var_os("SEAKEEP_DASHBOARD_DIR") {
+    // Embedded files are served from the binary's static data, without a copy per request.
+    let body: Body = match std::env::var_os("SEAKEEP_DASHBOARD_DIR") {
         Some(dir) => tokio::fs::read(Path::new(&dir).join(&rel))
             .await
-            .map_err(|_| missing())?,
+            .map_err(|_| missing())?
+            .into(),
         None => ASSETS
             .iter()
             .find(|(p, _)| *p == path)
-            .map(|(_, b)| b.to_vec())
+            .map(|(_, b)| Body::from(*b))
             .ok_or_else(missing)?,
     };
-    let mut response = bytes.into_response();
+    let mut response = body.into_response();
     let headers = response.headers_mut();
     headers.insert(
         header::CONTENT_TYPE,

@@ -67,13 +67,20 @@ async fn list_runs(
         state: q.state.as_deref(),
     };
     let rows = state.store.runs(&filter, limit).await?;
-    let mut items = Vec::with_capacity(rows.len());
-    for run in rows {
-        let models = model_ids(&state, &run.id).await?;
-        let mut view = run_view(run);
-        view["model_ids"] = json!(models);
-        items.push(view);
+    let ids: Vec<String> = rows.iter().map(|r| r.id.clone()).collect();
+    let mut models: std::collections::HashMap<String, Vec<String>> = Default::default();
+    for (run, model) in state.store.models_of_runs(&ids).await? {
+        models.entry(run).or_default().push(model);
     }
+    let items = rows
+        .into_iter()
+        .map(|run| {
+            let ids = models.remove(&run.id).unwrap_or_default();
+            let mut view = run_view(run);
+            view["model_ids"] = json!(ids);
+            view
+        })
+        .collect();
     Ok(Json(Page::new(items, limit, |r: &Value| {
         r["id"].as_str().unwrap_or_default().to_string()
     })))

@@ -177,8 +177,16 @@ pub struct TrialResult {
 
 /// Mean and sample standard deviation of `xs` as `{mean, std, n}` (null when empty).
 pub fn mean_std(xs: &[f64]) -> Value {
+    match mean_sample_std(xs) {
+        None => Value::Null,
+        Some((mean, std)) => json!({"mean": mean, "std": std, "n": xs.len()}),
+    }
+}
+
+/// Mean and sample standard deviation (0 for a single value); `None` for no values.
+pub fn mean_sample_std(xs: &[f64]) -> Option<(f64, f64)> {
     if xs.is_empty() {
-        return Value::Null;
+        return None;
     }
     let n = xs.len() as f64;
     let mean = xs.iter().sum::<f64>() / n;
@@ -187,7 +195,7 @@ pub fn mean_std(xs: &[f64]) -> Value {
     } else {
         0.0
     };
-    json!({"mean": mean, "std": std, "n": xs.len()})
+    Some((mean, std))
 }
 
 /// The metric the paper ranks a response by: MSE for the motions, relative L2 for the tension.

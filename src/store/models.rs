@@ -97,6 +97,20 @@ impl Store {
         .await?)
     }
 
+    /// (run id, model id) of the models registered from any of `run_ids`, in one query.
+    pub async fn models_of_runs(
+        &self,
+        run_ids: &[String],
+    ) -> Result<Vec<(String, String)>, StoreError> {
+        let ids = serde_json::to_string(run_ids).unwrap_or_else(|_| "[]".into());
+        Ok(sqlx::query_as(
+            "SELECT run_id, id FROM models WHERE run_id IN (SELECT value FROM json_each(?)) ORDER BY id",
+        )
+        .bind(ids)
+        .fetch_all(self.pool())
+        .await?)
+    }
+
     pub async fn models_of_run(&self, run_id: &str) -> Result<Vec<ModelRow>, StoreError> {
         Ok(sqlx::query_as(&format!(
             "SELECT {MODEL_COLUMNS} FROM models WHERE run_id = ?"

@@ -485,20 +485,10 @@ pub fn test_records(ds: &Dataset) -> Vec<usize> {
         .unwrap_or_default()
 }
 
-/// Mean and sample standard deviation (0 for one value), of the finite values.
+/// Mean and sample standard deviation of the finite values (failed or diverged trials give none).
 pub fn mean_std(xs: &[f64]) -> Option<(f64, f64)> {
-    let v: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
-    if v.is_empty() {
-        return None;
-    }
-    let n = v.len() as f64;
-    let mean = v.iter().sum::<f64>() / n;
-    let std = if v.len() > 1 {
-        (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / (n - 1.0)).sqrt()
-    } else {
-        0.0
-    };
-    Some((mean, std))
+    let finite: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
+    seakeep::jobs::study::mean_sample_std(&finite)
 }
 
 /// Rows grouped by (case, response, kind), in first-seen order of kinds.

@@ -9,6 +9,7 @@ use std::sync::atomic::AtomicBool;
 use anyhow::Context;
 
 use super::{CaseData, PaperArgs};
+use crate::cli::bench::median;
 use seakeep::dataset::Response;
 use seakeep::operators::{self, preset, Budget};
 
@@ -35,15 +36,6 @@ pub struct PeerReport {
     pub n_test: usize,
     pub threads: usize,
     pub rows: Vec<PeerRow>,
-}
-
-pub fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    match v.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => v[n / 2],
-        n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
-    }
 }
 
 /// Epoch times without the first (warm-up: first allocations, lazy set-up) when there are three or more.

@@ -15,6 +15,7 @@ use super::published::{surge_mse, surge_train_s};
 use super::{grouped, mean_std, test_records, CaseData, Curve, PaperArgs, TrialRow};
 use seakeep::dataset::Response;
 use seakeep::figures::{self, Panel, Series};
+use seakeep::jobs::study::ranking_metric;
 use seakeep::operators::{self, TrainedModel};
 
 pub struct Meta {
@@ -310,7 +311,8 @@ pub fn write(
         "Test MSE in physical units (m² for surge and heave, deg² for pitch, kN² for tension), mean ± \
          sample standard deviation over the trials, and in brackets the mean relative L2 error. \
          `trivial` is the training split's mean response at each time point, the floor any model must \
-         beat. Bold: the lowest MSE of the column.\n"
+         beat. Bold: the best of the column by the paper's metric (MSE; relative L2 for tension), which the \
+         reading below uses too.\n"
     );
     for r in &responses {
         let rn = r.name();
@@ -539,10 +541,21 @@ pub fn write(
     Ok(())
 }
 
+/// The metric the paper ranks `response` by: MSE, relative L2 for tension.
+fn paper_metric(response: &str) -> fn(&TrialRow) -> f64 {
+    if ranking_metric(response) == "test_rel_l2" {
+        |r| r.rel_l2
+    } else {
+        |r| r.mse
+    }
+}
+
+/// The kind with the lowest mean of the paper's metric for `response`.
 fn best_kind(g: &Groups, case: u8, response: &str, among: &[&str]) -> Option<String> {
+    let metric = paper_metric(response);
     among
         .iter()
-        .filter_map(|k| stat(g, case, response, k, |r| r.mse).map(|m| (m.0, k.to_string())))
+        .filter_map(|k| stat(g, case, response, k, metric).map(|m| (m.0, k.to_string())))
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map(|m| m.1)
 }
@@ -582,7 +595,7 @@ fn reading(g: &Groups, cases: &[u8], responses: &[Response]) -> Vec<String> {
         .collect();
     lines.push(format!(
         "**FNO is the most accurate vanilla operator for the narrow-band responses (heave, pitch, \
-         tension)**: {}: FNO has the lowest mean MSE of DeepONet, FNO, WNO and GRU in {hits} of {} case × \
+         tension)**: {}: FNO is the best of DeepONet, FNO, WNO and GRU by the paper's metric in {hits} of {} case × \
          response cells{}.",
         verdict(hits, cells.len()),
         cells.len(),
@@ -626,8 +639,10 @@ fn reading(g: &Groups, cases: &[u8], responses: &[Response]) -> Vec<String> {
     for &c in cases.iter().filter(|c| **c != 1 && **c != 6) {
         for r in &names {
             let best_no = best_kind(g, c, r, &NEURAL_OPERATORS);
-            let no = best_no.as_ref().and_then(|k| stat(g, c, r, k, |x| x.mse));
-            let gru = stat(g, c, r, "gru", |x| x.mse);
+            let no = best_no
+                .as_ref()
+                .and_then(|k| stat(g, c, r, k, paper_metric(r)));
+            let gru = stat(g, c, r, "gru", paper_metric(r));
             if let (Some(no), Some(gru)) = (no, gru) {
                 cells.push((c, *r, no.0 < gru.0));
             }
@@ -635,8 +650,8 @@ fn reading(g: &Groups, cases: &[u8], responses: &[Response]) -> Vec<String> {
     }
     let hits = cells.iter().filter(|x| x.2).count();
     lines.push(format!(
-        "**Neural operators beat the GRU outside case 1**: {}: the best neural operator has a lower mean \
-         MSE than the GRU in {hits} of {} case × response cells (cases other than 1 and 6).",
+        "**Neural operators beat the GRU outside case 1**: {}: the best neural operator is ahead of the GRU \
+         by the paper's metric in {hits} of {} case × response cells (cases other than 1 and 6).",
         verdict(hits, cells.len()),
         cells.len()
     ));
@@ -648,7 +663,7 @@ fn reading(g: &Groups, cases: &[u8], responses: &[Response]) -> Vec<String> {
         }
         for r in &names {
             for k in &all {
-                let m = |case| stat(g, case, r, k, |x| x.mse).map(|v| v.0);
+                let m = |case| stat(g, case, r, k, paper_metric(r)).map(|v| v.0);
                 if let (Some(x), Some(y), Some(z)) = (m(a), m(b), m(c)) {
                     cells.push(x > y && y > z);
                 }
@@ -663,7 +678,7 @@ fn reading(g: &Groups, cases: &[u8], responses: &[Response]) -> Vec<String> {
             " (needs cases 3, 4 and 5 or 8, 9 and 10: run the full command)".to_string()
         } else {
             format!(
-                ": MSE falls case by case for {hits} of {} kind × response pairs",
+                ": the paper's metric falls case by case for {hits} of {} kind × response pairs",
                 cells.len()
             )
         }
