@@ -26,7 +26,12 @@ pub struct CheckpointMeta {
     pub format: String,
     pub format_version: u32,
     pub spec: ModelSpec,
+    /// The response (the first one of a multi-response model).
     pub response: Response,
+    /// Every response of a multi-response model, in its output order (`spec.io().outputs` of them);
+    /// empty for a single-response model, whose response is `response`.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub responses: Vec<Response>,
     pub normalizer: Normalizer,
     /// SHA-256 of the training dataset's arrays (see `trainer::dataset_fingerprint`).
     pub dataset_fingerprint: String,
@@ -73,6 +78,7 @@ impl TrainedModel {
             format_version: FORMAT_VERSION,
             spec: spec.clone(),
             response,
+            responses: vec![],
             normalizer,
             dataset_fingerprint,
             prefix_mean: vec![],
@@ -84,6 +90,15 @@ impl TrainedModel {
 
     pub fn spec(&self) -> &ModelSpec {
         &self.meta.spec
+    }
+
+    /// The responses this model predicts, in the order of its output blocks.
+    pub fn responses(&self) -> Vec<Response> {
+        if self.meta.responses.is_empty() {
+            vec![self.meta.response]
+        } else {
+            self.meta.responses.clone()
+        }
     }
 
     pub fn var_store(&self) -> &nn::VarStore {
@@ -110,7 +125,9 @@ impl TrainedModel {
 
     /// Physical units in and out, under no-grad. `eta`: `[n, nt]`; `ic`: `[n, 6]`, required exactly for
     /// the varying-IC form; `prefix`: `[n, prefix_len]` first response values of autoregressive kinds
-    /// (default: x0 + v0 t from the ICs for surge/heave/pitch, else the training mean). Returns `[n, nt]`.
+    /// (default: x0 + v0 t from the ICs for surge/heave/pitch, else the training mean). Returns `[n, nt]`,
+    /// or `[n, outputs * nt]` (one block of nt per response, in `responses()` order) for a
+    /// multi-response model.
     pub fn predict_tensor(
         &self,
         eta: &Tensor,
@@ -171,12 +188,12 @@ impl TrainedModel {
                 start += len;
             }
             if parts.is_empty() {
-                Tensor::zeros([0, io.nt as i64], (Kind::Float, Device::Cpu))
+                Tensor::zeros([0, (io.outputs * io.nt) as i64], (Kind::Float, Device::Cpu))
             } else {
                 Tensor::cat(&parts, 0)
             }
         });
-        Ok(norm.response.decode(&out.unsqueeze(2)).squeeze_dim(2))
+        Ok(norm.decode_response(&out))
     }
 
     fn default_prefix(&self, n: i64, k: i64, ic: Option<&Tensor>) -> Tensor {
@@ -268,6 +285,14 @@ pub fn load_checkpoint(dir: &Path) -> Result<TrainedModel> {
             ),
         ));
     }
+    let outputs = meta.spec.io().outputs;
+    let named = meta.responses.len().max(1);
+    if named != outputs {
+        return Err(ckpt_err(
+            &meta_path,
+            format!("the network predicts {outputs} responses but {named} are named"),
+        ));
+    }
     let mut model = TrainedModel::new(
         &meta.spec,
         meta.response,
@@ -322,7 +347,8 @@ pub fn load_checkpoint(dir: &Path) -> Result<TrainedModel> {
 }
 
 /// `eta`: `[n * nt]` row-major physical records; `ic`: `[n * 6]` for the varying-IC form.
-/// Returns the `[n * nt]` predicted response in physical units.
+/// Returns the `[n * nt]` predicted response in physical units (`[n * outputs * nt]`, record by record
+/// and response-major within a record, for a multi-response model).
 pub fn predict(
     model: &TrainedModel,
     eta: &[f32],

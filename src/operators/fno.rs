@@ -5,7 +5,9 @@ use tch::{nn, Tensor};
 
 use super::spec::{Activation, FnoSpec};
 use super::spectral_conv::SpectralConv1d;
-use super::{activate, grid_channels, Inputs, NeuralOperator, OperatorError, Result};
+use super::{
+    activate, grid_channels, stack_outputs, Inputs, NeuralOperator, OperatorError, Result,
+};
 
 pub struct Fno {
     lift: nn::Linear,
@@ -73,7 +75,12 @@ impl Fno {
             ));
         }
         let head = nn::linear(root / "head", w, spec.head_width as i64, Default::default());
-        let out = nn::linear(root / "out", spec.head_width as i64, 1, Default::default());
+        let out = nn::linear(
+            root / "out",
+            spec.head_width as i64,
+            spec.io.outputs as i64,
+            Default::default(),
+        );
         Ok(Fno {
             lift,
             spectral,
@@ -108,6 +115,6 @@ impl NeuralOperator for Fno {
             h = h.narrow(2, self.pad, nt);
         }
         let h = activate(&h.permute([0, 2, 1]).apply(&self.head), self.activation);
-        h.apply(&self.out).squeeze_dim(2)
+        stack_outputs(&h.apply(&self.out))
     }
 }

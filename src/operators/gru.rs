@@ -4,7 +4,7 @@ use tch::nn::{self, RNN};
 use tch::Tensor;
 
 use super::spec::GruSpec;
-use super::{Inputs, NeuralOperator, OperatorError, Result};
+use super::{stack_outputs, Inputs, NeuralOperator, OperatorError, Result};
 
 pub struct Gru {
     gru: nn::GRU,
@@ -25,7 +25,12 @@ impl Gru {
             ..Default::default()
         };
         let gru = nn::gru(root / "gru", input, spec.hidden as i64, cfg);
-        let head = nn::linear(root / "head", spec.hidden as i64, 1, Default::default());
+        let head = nn::linear(
+            root / "head",
+            spec.hidden as i64,
+            spec.io.outputs as i64,
+            Default::default(),
+        );
         Ok(Gru { gru, head })
     }
 }
@@ -38,6 +43,6 @@ impl NeuralOperator for Gru {
             x = Tensor::cat(&[x, ic.unsqueeze(1).expand([b, nt, 6], false)], 2);
         }
         let (out, _) = self.gru.seq(&x);
-        out.apply(&self.head).squeeze_dim(2)
+        stack_outputs(&out.apply(&self.head))
     }
 }

@@ -30,8 +30,8 @@ pub use presets::{preset, Preset};
 pub use spec::*;
 pub use split::dataset_fingerprint;
 pub use trainer::{
-    train, train_resumable, Budget, CancelFlag, EpochProgress, Loss, LrSchedule, TrainOptions,
-    TrainOutcome,
+    process_cpu_seconds, train, train_multi, train_resumable, Budget, CancelFlag, EpochProgress,
+    Loss, LrSchedule, ResponseMetrics, TrainOptions, TrainOutcome,
 };
 
 use tch::{nn, Tensor};
@@ -139,6 +139,18 @@ fn validate(spec: &ModelSpec) -> Result<()> {
             io.nt
         )));
     }
+    if io.outputs == 0 {
+        return Err(OperatorError::InvalidSpec(
+            "outputs must be at least 1 response".into(),
+        ));
+    }
+    if io.outputs > 1 && !MULTI_RESPONSE_KINDS.contains(&spec.kind()) {
+        return Err(OperatorError::InvalidSpec(format!(
+            "{} predicts one response per network; the multi-response form (outputs = {}) is available for {MULTI_RESPONSE_KINDS:?}",
+            spec.kind(),
+            io.outputs
+        )));
+    }
     Ok(())
 }
 
@@ -165,6 +177,13 @@ pub fn check_shape(what: &str, t: &Tensor, expected: &[i64]) -> Result<()> {
         });
     }
     Ok(())
+}
+
+/// `[batch, nt, outputs]` per-step outputs of a network's last layer -> the response-major
+/// `[batch, outputs * nt]` layout the trainer and the checkpoint work with (`[batch, nt]` for one response).
+pub fn stack_outputs(y: &Tensor) -> Tensor {
+    let b = y.size()[0];
+    y.permute([0, 2, 1]).reshape([b, -1])
 }
 
 /// `[batch, channels, time]` input of the grid-based kinds (FNO, WNO): the record, a time coordinate in

@@ -60,7 +60,7 @@ impl ChannelStats {
 pub struct Normalizer {
     /// One channel: the wave record.
     pub eta: ChannelStats,
-    /// One channel: the response.
+    /// The response: one channel, or one per response of a multi-response model (in its order).
     pub response: ChannelStats,
     /// Six channels: the initial conditions.
     pub ic: ChannelStats,
@@ -75,4 +75,46 @@ impl Normalizer {
             ic: ChannelStats::fit(ic, Some(1)),
         }
     }
+
+    /// As `fit`, for `responses` stacked response-major in `response`: `[n_train, responses * nt]`,
+    /// one mean and standard deviation per response.
+    pub fn fit_stacked(
+        eta: &Tensor,
+        response: &Tensor,
+        responses: usize,
+        ic: &Tensor,
+    ) -> Normalizer {
+        if responses <= 1 {
+            return Normalizer::fit(eta, response, ic);
+        }
+        let columns = channels_last(response, responses as i64).reshape([-1, responses as i64]);
+        Normalizer {
+            eta: ChannelStats::fit(eta, None),
+            response: ChannelStats::fit(&columns, Some(1)),
+            ic: ChannelStats::fit(ic, Some(1)),
+        }
+    }
+
+    /// Responses in physical units, `[n, responses * nt]` response-major -> normalised, same layout.
+    pub fn encode_response(&self, y: &Tensor) -> Tensor {
+        self.map_response(y, |c, x| c.encode(x))
+    }
+
+    /// The inverse of `encode_response`.
+    pub fn decode_response(&self, y: &Tensor) -> Tensor {
+        self.map_response(y, |c, x| c.decode(x))
+    }
+
+    fn map_response(&self, y: &Tensor, f: impl Fn(&ChannelStats, &Tensor) -> Tensor) -> Tensor {
+        let r = self.response.mean.len().max(1) as i64;
+        let n = y.size()[0];
+        let out = f(&self.response, &channels_last(y, r));
+        out.permute([0, 2, 1]).reshape([n, -1])
+    }
+}
+
+/// `[n, r * nt]` response-major -> `[n, nt, r]`.
+fn channels_last(y: &Tensor, r: i64) -> Tensor {
+    let n = y.size()[0];
+    y.reshape([n, r, -1]).permute([0, 2, 1])
 }

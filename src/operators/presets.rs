@@ -32,10 +32,7 @@ pub fn preset(
             "unknown model kind {kind:?}; expected one of {KINDS:?}"
         )));
     }
-    let io = IoSpec {
-        nt,
-        initial_conditions,
-    };
+    let io = IoSpec::new(nt, initial_conditions);
     match name {
         "small" => Ok(small(kind, io)),
         "paper" => paper(kind, response, if initial_conditions { 6 } else { 1 }, nt),
@@ -214,10 +211,7 @@ const DON_BATCH: usize = 1200;
 
 fn paper(kind: &str, response: Response, case: u8, nt: usize) -> Result<Preset> {
     let ic = case >= 6;
-    let io = IoSpec {
-        nt,
-        initial_conditions: ic,
-    };
+    let io = IoSpec::new(nt, ic);
     let surge = response == Response::Surge;
     let step = |lr: f64, epochs: usize, batch: usize, wd: f64| {
         opts(

@@ -15,6 +15,33 @@ pub struct IoSpec {
     /// input features per step (GRU).
     #[serde(default)]
     pub initial_conditions: bool,
+    /// Responses predicted by one network (multi-response form of FNO, WNO, SA-WNO and GRU: one output
+    /// channel each), laid out response-major: `[batch, outputs * nt]`. 1, the paper's form, is not
+    /// written out, so single-response specs and checkpoints read as before.
+    #[serde(default = "one_output", skip_serializing_if = "is_one_output")]
+    pub outputs: usize,
+}
+
+impl IoSpec {
+    /// One response per network (the paper's form).
+    pub fn new(nt: usize, initial_conditions: bool) -> IoSpec {
+        IoSpec {
+            nt,
+            initial_conditions,
+            outputs: 1,
+        }
+    }
+}
+
+/// Kinds that take the multi-response form (`IoSpec::outputs` > 1): those whose last layer maps a
+/// per-time-step feature vector to the response, so more responses are more output channels.
+pub const MULTI_RESPONSE_KINDS: [&str; 4] = ["fno", "wno", "sa-wno", "gru"];
+
+fn one_output() -> usize {
+    1
+}
+fn is_one_output(n: &usize) -> bool {
+    *n == 1
 }
 
 /// Pointwise nonlinearity.

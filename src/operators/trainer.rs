@@ -117,6 +117,10 @@ pub struct TrainOptions {
     /// equal-time comparisons such as the reduced paper study; `None` for no cap.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub max_seconds: Option<f64>,
+    /// As `max_seconds`, in CPU seconds of this process (user + system, all threads): a budget that
+    /// another process's load on the machine does not shrink, for benchmarks on shared machines.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub max_cpu_seconds: Option<f64>,
     /// Training objective (default MSE; presets choose, see docs/operators.md).
     #[serde(default)]
     pub loss: Loss,
@@ -139,6 +143,7 @@ impl Default for TrainOptions {
             threads: None,
             split_fractions: default_fractions(),
             max_seconds: None,
+            max_cpu_seconds: None,
             loss: Loss::Mse,
         }
     }
@@ -156,6 +161,26 @@ pub struct EpochProgress {
     pub lr: f64,
     pub seconds: f64,
     pub best_epoch: usize,
+    /// CPU seconds of this process since training started (user + system, all threads).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub cpu_seconds: Option<f64>,
+    /// Mean relative L2 error per validation record, physical units, one entry per response (the
+    /// paper's test metric on the validation split); empty when there is no validation split.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub val_rel_l2: Vec<f64>,
+}
+
+/// CPU seconds (user + system, all threads) this process has used, from /proc/self/stat; `None`
+/// where it cannot be read (not Linux).
+pub fn process_cpu_seconds() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // Fields after the parenthesised command name (which may hold spaces): state is field 3, utime
+    // and stime fields 14 and 15, in clock ticks (proc(5)). USER_HZ is 100 on every Linux ABI that
+    // exposes it to user space (sysconf(_SC_CLK_TCK)).
+    let rest = &stat[stat.rfind(')')? + 2..];
+    let fields: Vec<&str> = rest.split_whitespace().collect();
+    let ticks = |i: usize| fields.get(i - 3)?.parse::<f64>().ok();
+    Some((ticks(14)? + ticks(15)?) / 100.0)
 }
 
 /// Set to true from any thread to stop training between batches.
@@ -185,6 +210,25 @@ pub struct TrainOutcome {
     pub split_sizes: (usize, usize, usize),
     /// Final self-adaptive loss weights sin^2(2 pi lam) per point, in [0, 1] (`sa-*` kinds only).
     pub point_weights: Option<Vec<f64>>,
+    /// Test and trivial-predictor metrics of each response, in the model's output order (one entry,
+    /// equal to `test` and `trivial_test`, for a single-response model).
+    pub per_response: Vec<ResponseMetrics>,
+    /// CPU seconds of this process the training took (user + system, all threads), where readable.
+    pub cpu_seconds: Option<f64>,
+}
+
+/// One response's test metrics in a (multi-response) training outcome.
+#[derive(Debug, Clone)]
+pub struct ResponseMetrics {
+    pub response: Response,
+    pub test: Metrics,
+    pub trivial_test: Metrics,
+}
+
+impl ResponseMetrics {
+    pub fn skill(&self) -> f64 {
+        super::metrics::skill(self.test.mse, self.trivial_test.mse)
+    }
 }
 
 impl TrainOutcome {
@@ -219,6 +263,20 @@ pub fn train(
     train_resumable(dataset, response, spec, options, progress, cancel, None)
 }
 
+/// Trains one network for several responses at once (the multi-response form: `spec.io().outputs`
+/// must equal `responses.len()`), each response normalised by its own statistics. The outcome's
+/// `test` is the first response's; `per_response` has them all.
+pub fn train_multi(
+    dataset: &Dataset,
+    responses: &[Response],
+    spec: &ModelSpec,
+    options: &TrainOptions,
+    progress: &mut dyn FnMut(&EpochProgress),
+    cancel: &CancelFlag,
+) -> Result<TrainOutcome> {
+    train_stacked(dataset, responses, spec, options, progress, cancel, None)
+}
+
 /// As `train`, saving its state in `resume.dir` at epoch boundaries (at most every `resume.interval`)
 /// and, when that directory holds the state of this same training, continuing from it. `progress` is
 /// called only for the epochs run in this call.
@@ -231,19 +289,80 @@ pub fn train_resumable(
     cancel: &CancelFlag,
     resume: Option<&ResumeConfig>,
 ) -> Result<TrainOutcome> {
+    train_stacked(
+        dataset,
+        &[response],
+        spec,
+        options,
+        progress,
+        cancel,
+        resume,
+    )
+}
+
+fn train_stacked(
+    dataset: &Dataset,
+    responses: &[Response],
+    spec: &ModelSpec,
+    options: &TrainOptions,
+    progress: &mut dyn FnMut(&EpochProgress),
+    cancel: &CancelFlag,
+    resume: Option<&ResumeConfig>,
+) -> Result<TrainOutcome> {
+    let Some(&response) = responses.first() else {
+        return Err(OperatorError::InvalidOptions(
+            "name at least one response to train on".into(),
+        ));
+    };
+    if responses.len() != spec.io().outputs {
+        return Err(OperatorError::InvalidSpec(format!(
+            "the {} spec predicts {} response(s) (outputs) but {} were named: {:?}",
+            spec.kind(),
+            spec.io().outputs,
+            responses.len(),
+            responses.iter().map(|r| r.name()).collect::<Vec<_>>()
+        )));
+    }
+    for (i, r) in responses.iter().enumerate() {
+        if responses[..i].contains(r) {
+            return Err(OperatorError::InvalidOptions(format!(
+                "response {} is named twice",
+                r.name()
+            )));
+        }
+    }
+    for (what, cap) in [
+        ("max_seconds", options.max_seconds),
+        ("max_cpu_seconds", options.max_cpu_seconds),
+    ] {
+        if cap.is_some_and(|c| !(c.is_finite() && c > 0.0)) {
+            return Err(OperatorError::InvalidOptions(format!(
+                "{what} must be a positive number of seconds, got {}",
+                cap.unwrap_or_default()
+            )));
+        }
+    }
     if options.batch_size == 0 {
         return Err(OperatorError::InvalidOptions(
             "batch_size must be at least 1".into(),
         ));
     }
-    check_dataset(dataset, response, spec)?;
+    for &r in responses {
+        check_dataset(dataset, r, spec)?;
+    }
     if let Some(t) = options.threads {
         tch::set_num_threads(t.max(1) as i32);
     }
     let started = Instant::now();
+    let cpu0 = process_cpu_seconds();
+    let cpu_used = || Some(process_cpu_seconds()? - cpu0?);
     let (n, nt) = (dataset.len() as i64, dataset.nt() as i64);
     let eta_all = Tensor::from_slice(&dataset.eta).view([n, nt]);
-    let y_all = Tensor::from_slice(&dataset.responses[&response]).view([n, nt]);
+    let blocks: Vec<Tensor> = responses
+        .iter()
+        .map(|r| Tensor::from_slice(&dataset.responses[r]).view([n, nt]))
+        .collect();
+    let y_all = Tensor::cat(&blocks, 1);
     let ic_all = Tensor::from_slice(&dataset.ic).view([n, 6]);
     let idx = split_indices(dataset, options.split_fractions, options.seed)?;
     let take = |i: &Vec<i64>| {
@@ -255,10 +374,11 @@ pub fn train_resumable(
         }
     };
     let (raw_train, raw_val, raw_test) = (take(&idx[0]), take(&idx[1]), take(&idx[2]));
-    let norm = Normalizer::fit(&raw_train.eta, &raw_train.y, &raw_train.ic);
+    let norm =
+        Normalizer::fit_stacked(&raw_train.eta, &raw_train.y, responses.len(), &raw_train.ic);
     let encode = |s: &Split| Split {
         eta: norm.eta.encode(&s.eta.unsqueeze(2)).squeeze_dim(2),
-        y: norm.response.encode(&s.y.unsqueeze(2)).squeeze_dim(2),
+        y: norm.encode_response(&s.y),
         ic: norm.ic.encode(&s.ic),
     };
     let (train_s, val_s) = (encode(&raw_train), encode(&raw_val));
@@ -272,6 +392,9 @@ pub fn train_resumable(
     tch::manual_seed(options.seed as i64);
     let fingerprint = dataset_fingerprint(dataset);
     let mut model = TrainedModel::new(spec, response, norm.clone(), fingerprint.clone())?;
+    if responses.len() > 1 {
+        model.meta.responses = responses.to_vec();
+    }
     model.meta.dt_s = if dataset.nt() > 1 {
         dataset.t[1] - dataset.t[0]
     } else {
@@ -312,17 +435,21 @@ pub fn train_resumable(
                 lr: ridge,
                 seconds,
                 best_epoch: kept + 1,
+                cpu_seconds: cpu_used(),
+                val_rel_l2: vec![],
             })
             .collect();
         for p in &history {
             progress(p);
         }
-        let (test, trivial_test) = test_metrics(&model, &raw_train, &raw_test, with_ic, k)?;
+        let per_response = test_metrics(&model, &raw_train, &raw_test, with_ic, k)?;
         return Ok(TrainOutcome {
             point_weights: None,
             model,
-            test,
-            trivial_test,
+            test: per_response[0].test.clone(),
+            trivial_test: per_response[0].trivial_test.clone(),
+            per_response,
+            cpu_seconds: cpu_used(),
             best_epoch: kept + 1,
             epochs: history.len(),
             iterations: history.len(),
@@ -402,6 +529,9 @@ pub fn train_resumable(
         options
             .max_seconds
             .is_some_and(|s| started.elapsed().as_secs_f64() >= s)
+            || options
+                .max_cpu_seconds
+                .is_some_and(|s| cpu_used().is_none_or(|used| used >= s))
     };
     let mut last_save = Instant::now();
     // At least one step always runs, so a spent cap still yields a (barely) trained model.
@@ -472,10 +602,10 @@ pub fn train_resumable(
         }
         epoch += 1;
         let train_loss = loss_sum.double_value(&[]) / batches.max(1) as f64;
-        let val_loss = if val_s.len() > 0 {
+        let (val_loss, val_rel_l2) = if val_s.len() > 0 {
             eval_loss(&model, &val_s, with_ic, k)
         } else {
-            f64::NAN
+            (f64::NAN, vec![])
         };
         if !train_loss.is_finite() {
             return Err(OperatorError::Diverged(train_loss, epoch));
@@ -496,6 +626,8 @@ pub fn train_resumable(
             lr,
             seconds: started.elapsed().as_secs_f64(),
             best_epoch: best.1,
+            cpu_seconds: cpu_used(),
+            val_rel_l2,
         };
         progress(&p);
         history.push(p);
@@ -531,7 +663,7 @@ pub fn train_resumable(
     model.restore(&best.2)?;
     let train_seconds = started.elapsed().as_secs_f64();
 
-    let (test, trivial_test) = test_metrics(&model, &raw_train, &raw_test, with_ic, k)?;
+    let per_response = test_metrics(&model, &raw_train, &raw_test, with_ic, k)?;
     let point_weights = match &sa {
         Some((_, lambda, _, _)) => Some(Vec::<f64>::try_from(
             sa_weight(lambda).to_kind(Kind::Double),
@@ -541,8 +673,10 @@ pub fn train_resumable(
     Ok(TrainOutcome {
         point_weights,
         model,
-        test,
-        trivial_test,
+        test: per_response[0].test.clone(),
+        trivial_test: per_response[0].trivial_test.clone(),
+        per_response,
+        cpu_seconds: cpu_used(),
         best_epoch: best.1,
         epochs: epoch,
         iterations: iteration,
@@ -552,15 +686,15 @@ pub fn train_resumable(
     })
 }
 
-/// The model's and the trivial predictor's (the training mean at each time step) test metrics,
-/// physical units.
+/// The model's and the trivial predictor's (the training mean at each time step) test metrics of each
+/// response, physical units.
 fn test_metrics(
     model: &TrainedModel,
     raw_train: &Split,
     raw_test: &Split,
     with_ic: bool,
     k: i64,
-) -> Result<(Metrics, Metrics)> {
+) -> Result<Vec<ResponseMetrics>> {
     let prefix = (k > 0).then(|| raw_test.y.narrow(1, 0, k));
     let pred = model.predict_tensor(
         &raw_test.eta,
@@ -571,19 +705,34 @@ fn test_metrics(
         .y
         .mean_dim(0, true, Kind::Float)
         .expand_as(&raw_test.y);
-    Ok((
-        evaluate(&pred, &raw_test.y),
-        evaluate(&mean_curve, &raw_test.y),
-    ))
+    let nt = model.spec().io().nt as i64;
+    Ok(model
+        .responses()
+        .into_iter()
+        .enumerate()
+        .map(|(i, response)| {
+            let block = |t: &Tensor| t.narrow(1, i as i64 * nt, nt);
+            let truth = block(&raw_test.y);
+            ResponseMetrics {
+                response,
+                test: evaluate(&block(&pred), &truth),
+                trivial_test: evaluate(&block(&mean_curve), &truth),
+            }
+        })
+        .collect())
 }
 
 /// Unweighted mean squared error on a split, normalised units: of the training objective, except for
 /// autoregressive kinds (`prefix_len` k > 0), whose best epoch is chosen on the error of the rollout
-/// they are used with (from the first k true values), not on the teacher-forced objective.
-fn eval_loss(model: &TrainedModel, s: &Split, with_ic: bool, k: i64) -> f64 {
+/// they are used with (from the first k true values), not on the teacher-forced objective. Also the
+/// mean relative L2 error per record of each response, physical units.
+fn eval_loss(model: &TrainedModel, s: &Split, with_ic: bool, k: i64) -> (f64, Vec<f64>) {
+    let norm = &model.meta.normalizer;
+    let r = model.spec().io().outputs as i64;
     tch::no_grad(|| {
         let n = s.len();
         let mut total = 0f64;
+        let mut rel = Tensor::zeros([r], (Kind::Double, tch::Device::Cpu));
         let mut start = 0;
         while start < n {
             let len = 256.min(n - start);
@@ -595,9 +744,9 @@ fn eval_loss(model: &TrainedModel, s: &Split, with_ic: bool, k: i64) -> f64 {
                 ic: c.as_ref(),
                 prefix: p.as_ref(),
             };
+            let out = model.net().forward(&inputs, false);
             let mse = if k > 0 {
-                let out = model.net().forward(&inputs, false);
-                (out - &y)
+                (&out - &y)
                     .narrow(1, k, y.size()[1] - k)
                     .square()
                     .mean(Kind::Float)
@@ -608,8 +757,24 @@ fn eval_loss(model: &TrainedModel, s: &Split, with_ic: bool, k: i64) -> f64 {
                     .mean(Kind::Float)
             };
             total += mse.double_value(&[]) * len as f64;
+            let blocks = |t: &Tensor| {
+                norm.decode_response(t)
+                    .to_kind(Kind::Double)
+                    .reshape([len, r, -1])
+            };
+            let (pred, truth) = (blocks(&out), blocks(&y));
+            let per_record = ((pred - &truth)
+                .square()
+                .sum_dim_intlist(2, false, Kind::Double)
+                / truth
+                    .square()
+                    .sum_dim_intlist(2, false, Kind::Double)
+                    .clamp_min(1e-30))
+            .sqrt();
+            rel += per_record.sum_dim_intlist(0, false, Kind::Double);
             start += len;
         }
-        total / n as f64
+        let rel = Vec::<f64>::try_from(rel / n as f64).unwrap_or_default();
+        (total / n as f64, rel)
     })
 }

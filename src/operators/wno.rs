@@ -9,7 +9,9 @@ use tch::{nn, Kind, Tensor};
 use super::fno::grid_in_channels;
 use super::spec::{Activation, FineDetails, WnoSpec};
 use super::wavelet::{CoarseBands, Dwt1d, Wavelet};
-use super::{activate, grid_channels, Inputs, NeuralOperator, OperatorError, Result};
+use super::{
+    activate, grid_channels, stack_outputs, Inputs, NeuralOperator, OperatorError, Result,
+};
 
 /// The wavelet integral layer: `[batch, c, n]` -> `[batch, c, n]`. Only the approximation and the coarsest
 /// detail band(s) are learned on, so the layer uses the transform's dense coarse-band maps (see
@@ -125,7 +127,12 @@ impl Wno {
             ));
         }
         let head = nn::linear(root / "head", w, spec.head_width as i64, Default::default());
-        let out = nn::linear(root / "out", spec.head_width as i64, 1, Default::default());
+        let out = nn::linear(
+            root / "out",
+            spec.head_width as i64,
+            spec.io.outputs as i64,
+            Default::default(),
+        );
         Ok(Wno {
             lift,
             wavelet: layers,
@@ -151,6 +158,6 @@ impl NeuralOperator for Wno {
             }
         }
         let h = activate(&h.permute([0, 2, 1]).apply(&self.head), self.activation);
-        h.apply(&self.out).squeeze_dim(2).to_kind(Kind::Float)
+        stack_outputs(&h.apply(&self.out)).to_kind(Kind::Float)
     }
 }
