@@ -54,12 +54,23 @@ clean:
 ## process holds a core.
 BENCH_THREADS ?= 2
 BENCH_ARGS ?= --cases 1,2,3,8 --responses heave,pitch,tension,surge --models all --scale 0.05 --min-eval 10 \
-	--trials 3 --max-train-s 4 --threads $(BENCH_THREADS) --peers
+	--trials 3 --max-train-cpu-s 4 --threads $(BENCH_THREADS) --peers
 .PHONY: bench
 bench: build
 	bench/peers/setup.sh > /dev/null
 	./target/release/seakeep bench paper $(BENCH_ARGS) --out bench/results/paper \
 		--command-line "make bench (seakeep bench paper $(strip $(BENCH_ARGS)))"
+
+## bench-accuracy: accuracy at a fixed training budget (src/cli/paper/accuracy.rs): cases 2 and 7 at scale 0.25,
+## four responses, linear and six neural kinds, 10 minutes on 2 cores (1,200 CPU seconds) per training,
+## 2 trials, multi-response networks and neuraloperator's FNO beside them; report in bench/results/accuracy.
+## At the full budget this is about 19 hours on 2 cores: ACCURACY_ARGS sets a smaller one.
+ACCURACY_ARGS ?= --cases 2,7 --scale 0.25 --budget-s 600 --clock cpu --trials 2 --threads 2 --multi --peers
+.PHONY: bench-accuracy
+bench-accuracy: build
+	bench/peers/setup.sh > /dev/null
+	./target/release/seakeep bench accuracy $(ACCURACY_ARGS) --out bench/results/accuracy \
+		--command-line "make bench-accuracy (seakeep bench accuracy $(strip $(ACCURACY_ARGS)))"
 
 ## bench-peers: seakeep vs PyTorch (FNO, GRU paper presets) side by side on this machine; makes bench/peers/.venv once (~2.6 GB download)
 .PHONY: bench-peers

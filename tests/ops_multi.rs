@@ -208,8 +208,8 @@ fn the_cpu_time_cap_stops_training_and_is_reported() {
     let last = out.history.last().unwrap();
     assert!(last.cpu_seconds.unwrap() >= 1.5);
     assert_eq!(last.val_rel_l2.len(), 1);
-    // a cap that is not a positive number is refused
-    options.max_cpu_seconds = Some(0.0);
+    // a cap that is not a non-negative number is refused
+    options.max_cpu_seconds = Some(-1.0);
     let e = train(&ds, Response::Heave, &spec, &options, &mut |_| {}, &cancel).unwrap_err();
     assert!(e.to_string().contains("max_cpu_seconds"), "{e}");
 }

@@ -39,6 +39,9 @@ pub enum Bench {
     },
     /// The paper's study: every kind on the paper's cases, accuracy, time, figures and a report.
     Paper(Box<super::paper::PaperArgs>),
+    /// Accuracy at a fixed training budget: every kind against the linear floor and the data's
+    /// predictability, time to accuracy, multi-response networks, the neuraloperator peer.
+    Accuracy(Box<super::paper::accuracy::AccuracyArgs>),
 }
 
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
@@ -49,6 +52,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
             Ok(())
         }
         Bench::Paper(args) => super::paper::run(*args),
+        Bench::Accuracy(args) => super::paper::accuracy::run(*args),
     }
 }
 

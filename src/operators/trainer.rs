@@ -168,6 +168,9 @@ pub struct EpochProgress {
     /// paper's test metric on the validation split); empty when there is no validation split.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub val_rel_l2: Vec<f64>,
+    /// As `val_rel_l2`, of each record's fluctuation about its own mean (the tension metric).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub val_fluct_rel_l2: Vec<f64>,
 }
 
 /// CPU seconds (user + system, all threads) this process has used, from /proc/self/stat; `None`
@@ -335,9 +338,10 @@ fn train_stacked(
         ("max_seconds", options.max_seconds),
         ("max_cpu_seconds", options.max_cpu_seconds),
     ] {
-        if cap.is_some_and(|c| !(c.is_finite() && c > 0.0)) {
+        // 0 is a spent cap: one optimiser step runs, then training finishes.
+        if cap.is_some_and(|c| !(c.is_finite() && c >= 0.0)) {
             return Err(OperatorError::InvalidOptions(format!(
-                "{what} must be a positive number of seconds, got {}",
+                "{what} must be a non-negative number of seconds, got {}",
                 cap.unwrap_or_default()
             )));
         }
@@ -437,6 +441,7 @@ fn train_stacked(
                 best_epoch: kept + 1,
                 cpu_seconds: cpu_used(),
                 val_rel_l2: vec![],
+                val_fluct_rel_l2: vec![],
             })
             .collect();
         for p in &history {
@@ -602,10 +607,10 @@ fn train_stacked(
         }
         epoch += 1;
         let train_loss = loss_sum.double_value(&[]) / batches.max(1) as f64;
-        let (val_loss, val_rel_l2) = if val_s.len() > 0 {
+        let (val_loss, val_rel_l2, val_fluct_rel_l2) = if val_s.len() > 0 {
             eval_loss(&model, &val_s, with_ic, k)
         } else {
-            (f64::NAN, vec![])
+            (f64::NAN, vec![], vec![])
         };
         if !train_loss.is_finite() {
             return Err(OperatorError::Diverged(train_loss, epoch));
@@ -628,6 +633,7 @@ fn train_stacked(
             best_epoch: best.1,
             cpu_seconds: cpu_used(),
             val_rel_l2,
+            val_fluct_rel_l2,
         };
         progress(&p);
         history.push(p);
@@ -725,14 +731,16 @@ fn test_metrics(
 /// Unweighted mean squared error on a split, normalised units: of the training objective, except for
 /// autoregressive kinds (`prefix_len` k > 0), whose best epoch is chosen on the error of the rollout
 /// they are used with (from the first k true values), not on the teacher-forced objective. Also the
-/// mean relative L2 error per record of each response, physical units.
-fn eval_loss(model: &TrainedModel, s: &Split, with_ic: bool, k: i64) -> (f64, Vec<f64>) {
+/// mean relative L2 error per record of each response, physical units, of the record and of its
+/// fluctuation about its own mean.
+fn eval_loss(model: &TrainedModel, s: &Split, with_ic: bool, k: i64) -> (f64, Vec<f64>, Vec<f64>) {
     let norm = &model.meta.normalizer;
     let r = model.spec().io().outputs as i64;
     tch::no_grad(|| {
         let n = s.len();
         let mut total = 0f64;
         let mut rel = Tensor::zeros([r], (Kind::Double, tch::Device::Cpu));
+        let mut fluct = Tensor::zeros([r], (Kind::Double, tch::Device::Cpu));
         let mut start = 0;
         while start < n {
             let len = 256.min(n - start);
@@ -763,18 +771,20 @@ fn eval_loss(model: &TrainedModel, s: &Split, with_ic: bool, k: i64) -> (f64, Ve
                     .reshape([len, r, -1])
             };
             let (pred, truth) = (blocks(&out), blocks(&y));
-            let per_record = ((pred - &truth)
-                .square()
-                .sum_dim_intlist(2, false, Kind::Double)
-                / truth
-                    .square()
-                    .sum_dim_intlist(2, false, Kind::Double)
-                    .clamp_min(1e-30))
-            .sqrt();
-            rel += per_record.sum_dim_intlist(0, false, Kind::Double);
+            let rel_sum = |p: &Tensor, t: &Tensor| {
+                ((p - t).square().sum_dim_intlist(2, false, Kind::Double)
+                    / t.square()
+                        .sum_dim_intlist(2, false, Kind::Double)
+                        .clamp_min(1e-30))
+                .sqrt()
+                .sum_dim_intlist(0, false, Kind::Double)
+            };
+            let centred = |t: &Tensor| t - t.mean_dim(2, true, Kind::Double);
+            rel += rel_sum(&pred, &truth);
+            fluct += rel_sum(&centred(&pred), &centred(&truth));
             start += len;
         }
-        let rel = Vec::<f64>::try_from(rel / n as f64).unwrap_or_default();
-        (total / n as f64, rel)
+        let per = |t: Tensor| Vec::<f64>::try_from(t / n as f64).unwrap_or_default();
+        (total / n as f64, per(rel), per(fluct))
     })
 }

@@ -8,6 +8,7 @@
 //! (`--budget-scale`) and caps each training's wall time (`--max-train-s`): an equal-time comparison,
 //! not the paper's budgets. The report says which budget each run reached.
 
+pub mod accuracy;
 mod peers;
 mod published;
 mod report;
@@ -42,6 +43,9 @@ pub struct PaperArgs {
     /// Wall-clock cap per training in seconds (none by default).
     #[arg(long)]
     pub max_train_s: Option<f64>,
+    /// As --max-train-s, in CPU seconds of this process: a cap other processes' load does not shrink.
+    #[arg(long)]
+    pub max_train_cpu_s: Option<f64>,
     /// At least this many validation and test records per case, whatever the scale.
     #[arg(long, default_value_t = 0)]
     pub min_eval: usize,
@@ -183,7 +187,18 @@ pub fn run(args: PaperArgs) -> anyhow::Result<()> {
     let mut data = Vec::new();
     for &case in &cases {
         for &response in &responses {
-            let d = pool.install(|| case_data(&args, &cache, case, response))?;
+            let d = pool.install(|| {
+                case_data(
+                    &cache,
+                    CaseAt {
+                        case,
+                        response,
+                        scale: args.scale,
+                        min_eval: args.min_eval,
+                        seed: args.seed,
+                    },
+                )
+            })?;
             eprintln!(
                 "case {case} {}: {} / {} / {} records ({} sea states), simulated in {:.1} s{}",
                 response.name(),
@@ -281,21 +296,28 @@ fn default_cache() -> PathBuf {
         .join(".cache/seakeep/paper-data")
 }
 
+/// Which case dataset to simulate: the case, the response whose record counts it takes (they differ
+/// in cases 1 and 6 only; every dataset holds all four responses), the scale and the seed.
+#[derive(Debug, Clone, Copy)]
+pub struct CaseAt {
+    pub case: u8,
+    pub response: Response,
+    pub scale: f64,
+    pub min_eval: usize,
+    pub seed: u64,
+}
+
 /// The case's dataset, from the cache when the same request was simulated by the same code revision.
-fn case_data(
-    args: &PaperArgs,
-    cache: &Path,
-    case: u8,
-    response: Response,
-) -> anyhow::Result<CaseData> {
+fn case_data(cache: &Path, at: CaseAt) -> anyhow::Result<CaseData> {
+    let CaseAt { case, response, .. } = at;
     let req = SimulateRequest {
         case: Some(CaseRequest {
             case,
             response,
-            scale: args.scale,
-            min_eval: args.min_eval,
+            scale: at.scale,
+            min_eval: at.min_eval,
         }),
-        seed: args.seed,
+        seed: at.seed,
         ..Default::default()
     };
     // the request carries the model's options; the simulator and code revisions keep data of different
@@ -441,6 +463,7 @@ fn train_one(
     o.seed = row.seed;
     o.threads = Some(args.threads);
     o.max_seconds = args.max_train_s;
+    o.max_cpu_seconds = args.max_train_cpu_s;
     let t = Instant::now();
     let out = match operators::train(&d.ds, d.response, &spec, &o, &mut |_| {}, cancel) {
         Ok(out) => out,

@@ -260,15 +260,24 @@ pub fn write(
         a.min_eval,
         a.min_eval,
         meta.budget_scale,
-        a.max_train_s
-            .map(|s| format!(", and at most {s} s of training each"))
-            .unwrap_or_default(),
+        match (a.max_train_s, a.max_train_cpu_s) {
+            (Some(s), _) => format!(", and at most {s} s of training each"),
+            (None, Some(s)) => format!(
+                ", and at most {s} CPU seconds of training each (user + system time of the process, \
+                 which other processes' load does not shrink)"
+            ),
+            (None, None) => String::new(),
+        },
         a.trials,
         a.seed,
         a.seed + a.trials as u64 - 1,
         a.threads
     );
-    if a.max_train_s.is_some() || a.scale < 1.0 || meta.budget_scale < 1.0 {
+    if a.max_train_s.is_some()
+        || a.max_train_cpu_s.is_some()
+        || a.scale < 1.0
+        || meta.budget_scale < 1.0
+    {
         let _ = writeln!(
             md,
             "**This is a reduced study.** With fewer records and a capped training budget the models are \

@@ -1,0 +1,961 @@
+//! `seakeep bench accuracy`: how accurate each kind gets under one fixed training budget, shown beside
+//! its floor (the trivial predictor and the `linear` kind) and the data's predictability (what a linear
+//! filter explains of the held-out records, `operators::predictability`).
+//!
+//! For each case (default 2 and 7 at scale 0.25, from the simulator's defaults) and response, every
+//! kind trains with its `paper-caseN` preset for `--trials` seeds, with the preset's epoch or iteration
+//! count lifted so that only the budget stops it: `--budget-s` seconds of wall time, or, by default,
+//! `--budget-s` x `--threads` CPU seconds of this process, a budget that other processes on a shared
+//! machine do not shrink. Early stopping (a preset's patience) may end a training sooner. Each
+//! training reports the test relative L2, skill and tension fluctuation error, and the time at which
+//! its validation relative L2 first reached 0.1 and 0.05. With `--multi`, the kinds that take the
+//! multi-response form also train one network for all the responses at once under one budget. With
+//! `--peers`, neuraloperator's FNO (bench/peers/accuracy_peer.py) trains on the same exported records
+//! under the same budget. Output: `report.md`, `results.csv`, `summary.csv` and loss-curve figures.
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::sync::atomic::AtomicBool;
+use std::time::Instant;
+
+use anyhow::Context;
+
+use seakeep::dataset::Response;
+use seakeep::figures::{self, Panel, Series};
+use seakeep::operators::{self, preset, Budget, EpochProgress, KINDS, MULTI_RESPONSE_KINDS};
+
+use super::{
+    case_data, default_cache, list, mean_std, parse_response, predict_1000, CaseAt, CaseData,
+};
+
+/// The kinds of the accuracy issue: the floor and one of each family.
+const DEFAULT_KINDS: &str = "linear,fno,pod-deeponet,deeponet-history,w-deeponet,sa-wno,gru";
+/// Validation relative L2 levels whose time to reach is reported.
+const LEVELS: [f64; 2] = [0.1, 0.05];
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Clock {
+    /// CPU seconds of this process: `--budget-s` x `--threads`.
+    Cpu,
+    /// Wall-clock seconds: `--budget-s`.
+    Wall,
+}
+
+#[derive(Debug, Clone, clap::Args)]
+pub struct AccuracyArgs {
+    #[arg(long, default_value = "2,7")]
+    pub cases: String,
+    #[arg(long, default_value = "heave,pitch,tension,surge")]
+    pub responses: String,
+    #[arg(long, default_value = DEFAULT_KINDS)]
+    pub kinds: String,
+    /// Fraction of each case's records (0.25: 3,500 training records in cases 2 and 7).
+    #[arg(long, default_value_t = 0.25)]
+    pub scale: f64,
+    #[arg(long, default_value_t = 0)]
+    pub min_eval: usize,
+    /// Training budget per training, seconds on `--threads` threads (see `--clock`).
+    #[arg(long, default_value_t = 600.0)]
+    pub budget_s: f64,
+    #[arg(long, value_enum, default_value_t = Clock::Cpu)]
+    pub clock: Clock,
+    #[arg(long, default_value_t = 2)]
+    pub trials: usize,
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+    #[arg(long, default_value_t = 2)]
+    pub threads: usize,
+    /// Also train one multi-response network per kind that takes the form (all responses, one budget).
+    #[arg(long)]
+    pub multi: bool,
+    /// Also train neuraloperator's FNO (bench/peers/accuracy_peer.py) under the same budget.
+    #[arg(long)]
+    pub peers: bool,
+    /// Python with torch and neuraloperator (bench/peers/setup.sh makes it).
+    #[arg(long, default_value = "bench/peers/.venv/bin/python")]
+    pub peer_python: PathBuf,
+    #[arg(long, default_value = "bench/results/accuracy")]
+    pub out: PathBuf,
+    #[arg(long)]
+    pub cache_dir: Option<PathBuf>,
+    /// The command line to print in the report (make bench-accuracy passes its own).
+    #[arg(long)]
+    pub command_line: Option<String>,
+}
+
+/// One response of one training.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct Row {
+    pub case: u8,
+    pub response: String,
+    /// The kind; "fno (multi)" for one network predicting every response, "neuraloperator fno" for the peer.
+    pub model: String,
+    pub trial: usize,
+    pub seed: u64,
+    pub params: i64,
+    pub epochs: usize,
+    pub iterations: usize,
+    pub best_epoch: usize,
+    /// Wall seconds and CPU seconds of the training (one multi-response training: the same for each response).
+    pub train_s: f64,
+    pub cpu_s: f64,
+    pub rel_l2: f64,
+    pub skill: f64,
+    pub fluct_rel_l2: f64,
+    pub mse: f64,
+    pub trivial_rel_l2: f64,
+    /// Seconds of the budget's clock at the end of the first epoch whose validation relative L2 was at
+    /// most 0.1 / 0.05 (empty: never within the budget).
+    pub reach_0_1_s: Option<f64>,
+    pub reach_0_05_s: Option<f64>,
+    /// Wall time to predict 1,000 records (trial 0).
+    pub predict_1000_s: Option<f64>,
+    pub error: Option<String>,
+}
+
+/// Validation relative L2 of one response against the budget's clock (trial 0, for the figures).
+type Curve = Vec<(f64, f64)>;
+
+pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let cases = list(&args.cases, |c| {
+        let n: u8 = c.parse().with_context(|| format!("bad case '{c}'"))?;
+        anyhow::ensure!((1..=10).contains(&n), "case {n} is not one of 1..10");
+        Ok(n)
+    })?;
+    let responses = list(&args.responses, parse_response)?;
+    let kinds = list(&args.kinds, |k| {
+        anyhow::ensure!(
+            KINDS.contains(&k),
+            "unknown model kind '{k}'; expected {KINDS:?}"
+        );
+        Ok(k.to_string())
+    })?;
+    anyhow::ensure!(
+        args.budget_s.is_finite() && args.budget_s > 0.0,
+        "--budget-s must be a positive number of seconds"
+    );
+    anyhow::ensure!(args.trials >= 1, "--trials must be at least 1");
+    anyhow::ensure!(args.threads >= 1, "--threads must be at least 1");
+    if args.clock == Clock::Cpu {
+        anyhow::ensure!(
+            operators::process_cpu_seconds().is_some(),
+            "this system does not expose the process's CPU time (/proc/self/stat): use --clock wall"
+        );
+    }
+    let cache = args.cache_dir.clone().unwrap_or_else(default_cache);
+    std::fs::create_dir_all(args.out.join("figures"))
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    let load_before = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    tch::set_num_threads(args.threads as i32);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build()?;
+
+    let cancel = AtomicBool::new(false);
+    let mut rows: Vec<Row> = Vec::new();
+    let mut data = Vec::new();
+    let mut curves: BTreeMap<(u8, String), Vec<(String, Curve)>> = BTreeMap::new();
+    for &case in &cases {
+        // Every case dataset holds all four responses; its record counts are heave's (the same for
+        // all responses outside cases 1 and 6).
+        let d = pool.install(|| {
+            case_data(
+                &cache,
+                CaseAt {
+                    case,
+                    response: responses[0],
+                    scale: args.scale,
+                    min_eval: args.min_eval,
+                    seed: args.seed,
+                },
+            )
+        })?;
+        eprintln!(
+            "case {case}: {} / {} / {} records ({} sea states), simulated in {:.1} s{}",
+            d.sizes[0],
+            d.sizes[1],
+            d.sizes[2],
+            d.sea_states,
+            d.sim_seconds,
+            if d.cached { " (cached)" } else { "" }
+        );
+        let predictability: Vec<_> = responses
+            .iter()
+            .map(|&r| {
+                (
+                    r,
+                    operators::predictability(&d.ds, r).map_err(|e| e.to_string()),
+                )
+            })
+            .collect();
+        for &response in &responses {
+            for kind in &kinds {
+                for trial in 0..args.trials {
+                    let (row, curve) = train_cell(&args, &d, &[response], kind, trial, &cancel);
+                    log_rows(&row);
+                    if let (0, Some(c)) = (trial, curve.into_iter().next()) {
+                        curves
+                            .entry((case, response.name().to_string()))
+                            .or_default()
+                            .push((kind.clone(), c));
+                    }
+                    rows.extend(row);
+                }
+            }
+        }
+        if args.multi && responses.len() > 1 {
+            for kind in kinds
+                .iter()
+                .filter(|k| MULTI_RESPONSE_KINDS.contains(&k.as_str()))
+            {
+                for trial in 0..args.trials {
+                    let (row, curve) = train_cell(&args, &d, &responses, kind, trial, &cancel);
+                    log_rows(&row);
+                    if trial == 0 {
+                        for (r, c) in responses.iter().zip(curve) {
+                            curves
+                                .entry((case, r.name().to_string()))
+                                .or_default()
+                                .push((format!("{kind} (multi)"), c));
+                        }
+                    }
+                    rows.extend(row);
+                }
+            }
+        }
+        if args.peers {
+            for &response in &responses {
+                for trial in 0..args.trials {
+                    let row = peer(&args, &d, response, trial);
+                    log_rows(std::slice::from_ref(&row.0));
+                    if let (0, Some(c)) = (trial, row.1) {
+                        curves
+                            .entry((case, response.name().to_string()))
+                            .or_default()
+                            .push(("neuraloperator fno".into(), c));
+                    }
+                    rows.push(row.0);
+                }
+            }
+        }
+        data.push((d, predictability));
+    }
+    write_figures(&args, &curves)?;
+    let meta = Meta {
+        command: args
+            .command_line
+            .clone()
+            .unwrap_or_else(|| std::env::args().collect::<Vec<_>>().join(" ")),
+        seconds: started.elapsed().as_secs_f64(),
+        load_before,
+        load_after: std::fs::read_to_string("/proc/loadavg").unwrap_or_default(),
+    };
+    write_csv(&args.out.join("results.csv"), &rows)?;
+    let summary = summarise(&rows);
+    write_summary_csv(&args.out.join("summary.csv"), &summary)?;
+    let report = report(&args, &meta, &data, &summary, &curves);
+    std::fs::write(args.out.join("report.md"), report)?;
+    eprintln!(
+        "wrote {} ({} rows in {:.0} s)",
+        args.out.join("report.md").display(),
+        rows.len(),
+        meta.seconds
+    );
+    Ok(())
+}
+
+fn log_rows(rows: &[Row]) {
+    for r in rows {
+        eprintln!(
+            "case {} {} {} trial {}: {}",
+            r.case,
+            r.response,
+            r.model,
+            r.trial,
+            match &r.error {
+                Some(e) => format!("failed: {e}"),
+                None => format!(
+                    "rel_l2 {:.4} skill {:.4} fluct_l2 {:.4} ({} epochs, {:.0} s wall, {:.0} s CPU)",
+                    r.rel_l2, r.skill, r.fluct_rel_l2, r.epochs, r.train_s, r.cpu_s
+                ),
+            }
+        );
+    }
+}
+
+/// The budget's clock at the end of an epoch.
+fn clock_of(args: &AccuracyArgs, p: &EpochProgress) -> f64 {
+    match args.clock {
+        Clock::Wall => p.seconds,
+        Clock::Cpu => p.cpu_seconds.unwrap_or(f64::NAN),
+    }
+}
+
+/// The validation error a response is judged by: relative L2, or for tension that of its fluctuation
+/// (the pretension alone keeps tension's plain relative L2 below 0.05).
+fn val_score(p: &EpochProgress, response: Response, i: usize) -> Option<f64> {
+    if response == Response::Tension {
+        p.val_fluct_rel_l2.get(i).copied()
+    } else {
+        p.val_rel_l2.get(i).copied()
+    }
+}
+
+/// Seconds of the budget's clock at which the validation error of response `i` first reached `level`.
+fn reach(
+    args: &AccuracyArgs,
+    history: &[EpochProgress],
+    response: Response,
+    i: usize,
+    level: f64,
+) -> Option<f64> {
+    history
+        .iter()
+        .find(|p| val_score(p, response, i).is_some_and(|v| v <= level))
+        .map(|p| clock_of(args, p))
+}
+
+/// Trains `kind` for `responses` (one network; several responses = the multi-response form) and
+/// returns one row per response and the validation curves.
+fn train_cell(
+    args: &AccuracyArgs,
+    d: &CaseData,
+    responses: &[Response],
+    kind: &str,
+    trial: usize,
+    cancel: &AtomicBool,
+) -> (Vec<Row>, Vec<Curve>) {
+    let multi = responses.len() > 1;
+    let seed = args.seed + trial as u64;
+    let base = |response: Response| Row {
+        case: d.case,
+        response: response.name().to_string(),
+        model: if multi {
+            format!("{kind} (multi)")
+        } else {
+            kind.to_string()
+        },
+        trial,
+        seed,
+        ..Default::default()
+    };
+    let failed = |e: String| -> (Vec<Row>, Vec<Curve>) {
+        let rows = responses
+            .iter()
+            .map(|&r| Row {
+                error: Some(e.clone()),
+                ..base(r)
+            })
+            .collect();
+        (rows, vec![])
+    };
+    let varying = d.case >= 6;
+    let p = match preset(
+        kind,
+        &format!("paper-case{}", d.case),
+        responses[0],
+        d.ds.nt(),
+        varying,
+    ) {
+        Ok(p) => p,
+        Err(e) => return failed(e.to_string()),
+    };
+    let mut spec = p.spec.clone();
+    spec.io_mut().outputs = responses.len();
+    let mut o = p.options.clone();
+    // Only the budget (or the preset's early stopping) ends the training.
+    o.budget = match o.budget {
+        Budget::Epochs(_) => Budget::Epochs(usize::MAX / 2),
+        Budget::Iterations(_) => Budget::Iterations(usize::MAX / 2),
+    };
+    o.seed = seed;
+    o.threads = Some(args.threads);
+    match args.clock {
+        Clock::Wall => o.max_seconds = Some(args.budget_s),
+        Clock::Cpu => o.max_cpu_seconds = Some(args.budget_s * args.threads as f64),
+    }
+    let out = match operators::train_multi(&d.ds, responses, &spec, &o, &mut |_| {}, cancel) {
+        Ok(out) => out,
+        Err(e) => return failed(e.to_string()),
+    };
+    let predict_1000_s = (trial == 0)
+        .then(|| predict_1000(&out.model, &d.ds, varying))
+        .flatten();
+    let rows = out
+        .per_response
+        .iter()
+        .enumerate()
+        .map(|(i, m)| Row {
+            params: out.model.parameters(),
+            epochs: out.epochs,
+            iterations: out.iterations,
+            best_epoch: out.best_epoch,
+            train_s: out.train_seconds,
+            cpu_s: out.cpu_seconds.unwrap_or(f64::NAN),
+            rel_l2: m.test.rel_l2,
+            skill: m.skill(),
+            fluct_rel_l2: m.test.fluct_rel_l2,
+            mse: m.test.mse,
+            trivial_rel_l2: m.trivial_test.rel_l2,
+            reach_0_1_s: reach(args, &out.history, m.response, i, LEVELS[0]),
+            reach_0_05_s: reach(args, &out.history, m.response, i, LEVELS[1]),
+            predict_1000_s,
+            ..base(m.response)
+        })
+        .collect();
+    let curves = responses
+        .iter()
+        .enumerate()
+        .map(|(i, &r)| {
+            out.history
+                .iter()
+                .filter_map(|p| Some((clock_of(args, p), val_score(p, r, i)?)))
+                .collect()
+        })
+        .collect();
+    (rows, curves)
+}
+
+/// neuraloperator's FNO on the same exported records under the same budget.
+fn peer(
+    args: &AccuracyArgs,
+    d: &CaseData,
+    response: Response,
+    trial: usize,
+) -> (Row, Option<Curve>) {
+    let mut row = Row {
+        case: d.case,
+        response: response.name().to_string(),
+        model: "neuraloperator fno".into(),
+        trial,
+        seed: args.seed + trial as u64,
+        ..Default::default()
+    };
+    let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/peers/accuracy_peer.py");
+    let (clock, budget) = match args.clock {
+        Clock::Wall => ("wall", args.budget_s),
+        Clock::Cpu => ("cpu", args.budget_s * args.threads as f64),
+    };
+    let out = Command::new(&args.peer_python)
+        .arg(&script)
+        .arg(&d.path)
+        .args(["--response", response.name(), "--case", &d.case.to_string()])
+        .args(["--budget-s", &budget.to_string(), "--clock", clock])
+        .args(["--threads", &args.threads.to_string()])
+        .args(["--seed", &row.seed.to_string()])
+        .output();
+    let v: serde_json::Value = match out {
+        Err(e) => {
+            row.error = Some(format!("{}: {e}", args.peer_python.display()));
+            return (row, None);
+        }
+        Ok(o) if !o.status.success() => {
+            let err = String::from_utf8_lossy(&o.stderr);
+            row.error = Some(err.lines().last().unwrap_or("failed").to_string());
+            return (row, None);
+        }
+        Ok(o) => match String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .last()
+            .map(serde_json::from_str)
+        {
+            Some(Ok(v)) => v,
+            _ => {
+                row.error = Some("the peer printed no JSON line".into());
+                return (row, None);
+            }
+        },
+    };
+    let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
+    let u = |k: &str| v[k].as_u64().unwrap_or(0) as usize;
+    row.params = v["params"].as_i64().unwrap_or(0);
+    row.epochs = u("epochs");
+    row.iterations = u("iterations");
+    row.best_epoch = u("best_epoch");
+    row.train_s = f("train_s");
+    row.cpu_s = f("cpu_s");
+    row.rel_l2 = f("test_rel_l2");
+    row.mse = f("test_mse");
+    row.trivial_rel_l2 = f("trivial_rel_l2");
+    row.skill = operators::skill(row.mse, f("trivial_mse"));
+    row.fluct_rel_l2 = f("test_fluct_rel_l2");
+    let curve: Curve = v["curve"]
+        .as_array()
+        .map(|a| {
+            a.iter()
+                .filter_map(|p| Some((p[0].as_f64()?, p[1].as_f64()?)))
+                .collect()
+        })
+        .unwrap_or_default();
+    let at = |level: f64| curve.iter().find(|(_, v)| *v <= level).map(|(t, _)| *t);
+    row.reach_0_1_s = at(LEVELS[0]);
+    row.reach_0_05_s = at(LEVELS[1]);
+    (row, Some(curve))
+}
+
+/// Mean and spread over trials of one (case, response, model) cell.
+#[derive(Debug, Clone, Default)]
+pub struct Cell {
+    pub case: u8,
+    pub response: String,
+    pub model: String,
+    pub trials: usize,
+    pub failed: usize,
+    pub rel_l2: Option<(f64, f64)>,
+    pub skill: Option<(f64, f64)>,
+    pub fluct_rel_l2: Option<(f64, f64)>,
+    /// Median over trials that reached it, and how many did.
+    pub reach: [(Option<f64>, usize); 2],
+    pub epochs: f64,
+    pub cpu_s: f64,
+    pub params: i64,
+    pub predict_1000_s: Option<f64>,
+    pub error: Option<String>,
+}
+
+fn summarise(rows: &[Row]) -> Vec<Cell> {
+    let mut groups: Vec<((u8, String, String), Vec<&Row>)> = Vec::new();
+    for r in rows {
+        let key = (r.case, r.response.clone(), r.model.clone());
+        match groups.iter_mut().find(|(k, _)| *k == key) {
+            Some((_, v)) => v.push(r),
+            None => groups.push((key, vec![r])),
+        }
+    }
+    groups
+        .into_iter()
+        .map(|((case, response, model), rs)| {
+            let ok: Vec<&&Row> = rs.iter().filter(|r| r.error.is_none()).collect();
+            let of = |f: fn(&Row) -> f64| mean_std(&ok.iter().map(|r| f(r)).collect::<Vec<_>>());
+            let reach = |f: fn(&Row) -> Option<f64>| {
+                let hit: Vec<f64> = ok.iter().filter_map(|r| f(r)).collect();
+                let n = hit.len();
+                ((n > 0).then(|| super::super::bench::median(hit)), n)
+            };
+            let mean = |f: fn(&Row) -> f64| of(f).map_or(f64::NAN, |m| m.0);
+            Cell {
+                case,
+                response,
+                model,
+                trials: rs.len(),
+                failed: rs.len() - ok.len(),
+                rel_l2: of(|r| r.rel_l2),
+                skill: of(|r| r.skill),
+                fluct_rel_l2: of(|r| r.fluct_rel_l2),
+                reach: [reach(|r| r.reach_0_1_s), reach(|r| r.reach_0_05_s)],
+                epochs: mean(|r| r.epochs as f64),
+                cpu_s: mean(|r| r.cpu_s),
+                params: ok.first().map_or(0, |r| r.params),
+                predict_1000_s: rs.iter().find_map(|r| r.predict_1000_s),
+                error: rs.iter().find_map(|r| r.error.clone()),
+            }
+        })
+        .collect()
+}
+
+fn write_csv(path: &Path, rows: &[Row]) -> anyhow::Result<()> {
+    let mut s = String::from(
+        "case,response,model,trial,seed,params,epochs,iterations,best_epoch,train_s,cpu_s,rel_l2,skill,fluct_rel_l2,mse,trivial_rel_l2,reach_0_1_s,reach_0_05_s,predict_1000_s,error\n",
+    );
+    let opt = |v: Option<f64>| v.map(|x| format!("{x:.3}")).unwrap_or_default();
+    for r in rows {
+        writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{:.2},{:.2},{:.6},{:.6},{:.6},{:.6e},{:.6},{},{},{},{}",
+            r.case,
+            r.response,
+            r.model,
+            r.trial,
+            r.seed,
+            r.params,
+            r.epochs,
+            r.iterations,
+            r.best_epoch,
+            r.train_s,
+            r.cpu_s,
+            r.rel_l2,
+            r.skill,
+            r.fluct_rel_l2,
+            r.mse,
+            r.trivial_rel_l2,
+            opt(r.reach_0_1_s),
+            opt(r.reach_0_05_s),
+            opt(r.predict_1000_s),
+            r.error.as_deref().unwrap_or("").replace([',', '\n'], ";")
+        )?;
+    }
+    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
+}
+
+fn write_summary_csv(path: &Path, cells: &[Cell]) -> anyhow::Result<()> {
+    let mut s = String::from(
+        "case,response,model,trials,failed,rel_l2_mean,rel_l2_std,skill_mean,fluct_rel_l2_mean,reach_0_1_s_median,reach_0_1_trials,reach_0_05_s_median,reach_0_05_trials,epochs_mean,cpu_s_mean,params,predict_1000_s\n",
+    );
+    let m = |v: Option<(f64, f64)>, i: usize| {
+        v.map(|x| format!("{:.6}", if i == 0 { x.0 } else { x.1 }))
+            .unwrap_or_default()
+    };
+    let opt = |v: Option<f64>| v.map(|x| format!("{x:.3}")).unwrap_or_default();
+    for c in cells {
+        writeln!(
+            s,
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{:.1},{:.1},{},{}",
+            c.case,
+            c.response,
+            c.model,
+            c.trials,
+            c.failed,
+            m(c.rel_l2, 0),
+            m(c.rel_l2, 1),
+            m(c.skill, 0),
+            m(c.fluct_rel_l2, 0),
+            opt(c.reach[0].0),
+            c.reach[0].1,
+            opt(c.reach[1].0),
+            c.reach[1].1,
+            c.epochs,
+            c.cpu_s,
+            c.params,
+            opt(c.predict_1000_s)
+        )?;
+    }
+    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
+}
+
+fn figure_name(case: u8, response: &str) -> String {
+    format!("case{case}-{response}-validation.svg")
+}
+
+fn write_figures(
+    args: &AccuracyArgs,
+    curves: &BTreeMap<(u8, String), Vec<(String, Curve)>>,
+) -> anyhow::Result<()> {
+    let clock = match args.clock {
+        Clock::Cpu => "CPU seconds",
+        Clock::Wall => "seconds",
+    };
+    for ((case, response), series) in curves {
+        let panel = Panel {
+            title: format!(
+                "Case {case}, {response}: validation {} while training, trial 0",
+                if response == "tension" {
+                    "fluctuation relative L2"
+                } else {
+                    "relative L2"
+                }
+            ),
+            x_label: clock.to_string(),
+            y_label: "relative L2".into(),
+            series: series
+                .iter()
+                .enumerate()
+                .map(|(k, (name, c))| {
+                    let s = Series::new(
+                        name.clone(),
+                        c.iter().map(|p| p.0).collect(),
+                        c.iter().map(|p| p.1).collect(),
+                    )
+                    .color(figures::PALETTE[k % figures::PALETTE.len()]);
+                    if name.contains("multi") || name.contains("neuraloperator") {
+                        s.dashed()
+                    } else {
+                        s
+                    }
+                })
+                .collect(),
+            log_y: true,
+        };
+        std::fs::write(
+            args.out.join("figures").join(figure_name(*case, response)),
+            figures::svg(&[panel], 1100.0, 420.0),
+        )?;
+    }
+    Ok(())
+}
+
+struct Meta {
+    command: String,
+    seconds: f64,
+    load_before: String,
+    load_after: String,
+}
+
+/// The targets of the accuracy issue on case 2 (zero initial conditions): relative L2 of heave,
+/// pitch and surge, the fluctuation relative L2 of tension.
+fn target(response: &str) -> Option<(f64, &'static str)> {
+    match response {
+        "heave" | "pitch" => Some((0.05, "relative L2")),
+        "tension" => Some((0.15, "fluctuation relative L2")),
+        "surge" => Some((0.25, "relative L2")),
+        _ => None,
+    }
+}
+
+fn target_value(c: &Cell) -> Option<f64> {
+    if c.response == "tension" {
+        c.fluct_rel_l2.map(|m| m.0)
+    } else {
+        c.rel_l2.map(|m| m.0)
+    }
+}
+
+fn report(
+    args: &AccuracyArgs,
+    meta: &Meta,
+    data: &[(
+        CaseData,
+        Vec<(Response, Result<operators::Predictability, String>)>,
+    )],
+    cells: &[Cell],
+    curves: &BTreeMap<(u8, String), Vec<(String, Curve)>>,
+) -> String {
+    let mut s = String::new();
+    let (clock, budget) = match args.clock {
+        Clock::Cpu => (
+            "CPU seconds of the process",
+            format!(
+                "{:.0} CPU s ({:.0} s on {} threads)",
+                args.budget_s * args.threads as f64,
+                args.budget_s,
+                args.threads
+            ),
+        ),
+        Clock::Wall => ("wall-clock seconds", format!("{:.0} s", args.budget_s)),
+    };
+    let _ = writeln!(s, "# Accuracy at a fixed training budget\n");
+    let _ = writeln!(
+        s,
+        "`{}` ({}, revision {}), {:.0} s in all. Budget per training: {budget}, counted in {clock}; \
+         {} trial(s) per cell; {} libtorch threads. Load average before: {}; after: {}.\n",
+        meta.command,
+        seakeep::build_info::VERSION,
+        seakeep::build_info::GIT_REVISION,
+        meta.seconds,
+        args.trials,
+        args.threads,
+        meta.load_before.trim(),
+        meta.load_after.trim()
+    );
+    let _ = writeln!(
+        s,
+        "Every kind trains with its `paper-caseN` preset, its epoch or iteration count lifted so that \
+         only the budget (or the preset's early stopping) ends it; the weights of the best validation \
+         epoch are tested on the held-out sea state. **Floor**: the trivial predictor (the training \
+         records' mean response at each time step) and `linear` (a ridge least-squares FIR of the \
+         whole record, fitted in closed form). **Ceiling**: the share of the held-out variance a linear \
+         filter explains (`operators::predictability`); what it leaves is nonlinear or not explained \
+         by the wave record at all. Skill = 1 - MSE / MSE of the trivial predictor. Tension is also \
+         scored by the relative L2 of its fluctuation about each record's mean, since the 1,000 kN \
+         pretension makes its plain relative L2 small whatever the model. \"reach\" is the median \
+         time ({clock}) at which the validation relative L2 (tension: fluctuation relative L2) first fell to 0.1 / 0.05, over the trials \
+         that got there (their count in brackets).\n"
+    );
+    for (d, pred) in data {
+        let _ = writeln!(
+            s,
+            "## Case {}: {} / {} / {} records, {} sea states{}\n",
+            d.case,
+            d.sizes[0],
+            d.sizes[1],
+            d.sizes[2],
+            d.sea_states,
+            if d.case >= 6 {
+                ", varying initial conditions"
+            } else {
+                ", zero initial conditions"
+            }
+        );
+        let _ = writeln!(
+            s,
+            "| response | variance a linear filter explains | linear filter rel. L2 | trivial rel. L2 |\n|---|---|---|---|"
+        );
+        for (r, p) in pred {
+            match p {
+                Ok(p) => {
+                    let _ = writeln!(
+                        s,
+                        "| {} | {:.4} | {:.4} | {:.4} |",
+                        r.name(),
+                        p.explained_variance,
+                        p.linear_rel_l2,
+                        p.trivial_rel_l2
+                    );
+                }
+                Err(e) => {
+                    let _ = writeln!(s, "| {} | not computed: {e} | | |", r.name());
+                }
+            }
+        }
+        s.push('\n');
+        for (r, p) in pred {
+            let here: Vec<&Cell> = cells
+                .iter()
+                .filter(|c| c.case == d.case && c.response == r.name())
+                .collect();
+            if here.is_empty() {
+                continue;
+            }
+            let _ = writeln!(s, "### Case {}, {}\n", d.case, r.name());
+            let _ = writeln!(
+                s,
+                "| model | params | test rel. L2 | skill | fluct. rel. L2 | reach 0.1 | reach 0.05 | epochs | CPU s | predict 1,000 |\n|---|---|---|---|---|---|---|---|---|---|"
+            );
+            let pm = |v: Option<(f64, f64)>| match v {
+                Some((m, sd)) if sd.is_finite() && args.trials > 1 => format!("{m:.4} ± {sd:.4}"),
+                Some((m, _)) => format!("{m:.4}"),
+                None => "-".into(),
+            };
+            let reach = |(t, n): (Option<f64>, usize), trials: usize| match t {
+                Some(t) => format!("{t:.0} s ({n}/{trials})"),
+                None => "never".into(),
+            };
+            for c in &here {
+                if let (Some(e), true) = (&c.error, c.failed == c.trials) {
+                    let _ = writeln!(s, "| {} | | failed: {e} | | | | | | | |", c.model);
+                    continue;
+                }
+                let ok = c.trials - c.failed;
+                let _ = writeln!(
+                    s,
+                    "| {} | {} | {} | {} | {} | {} | {} | {:.0} | {:.0} | {} |",
+                    c.model,
+                    c.params,
+                    pm(c.rel_l2),
+                    pm(c.skill),
+                    pm(c.fluct_rel_l2),
+                    reach(c.reach[0], ok),
+                    reach(c.reach[1], ok),
+                    c.epochs,
+                    c.cpu_s,
+                    c.predict_1000_s
+                        .map(|t| format!("{t:.2} s"))
+                        .unwrap_or_else(|| "-".into())
+                );
+            }
+            s.push('\n');
+            s.push_str(&reading(d.case, r.name(), p.as_ref().ok(), &here));
+            if curves.contains_key(&(d.case, r.name().to_string())) {
+                let _ = writeln!(
+                    s,
+                    "![validation curves](figures/{})\n",
+                    figure_name(d.case, r.name())
+                );
+            }
+        }
+    }
+    s.push_str(&multi_reading(cells));
+    s
+}
+
+/// What one case and response's table says: the best neural kind against the floor, the ceiling and
+/// (case 2) the issue's target.
+fn reading(
+    case: u8,
+    response: &str,
+    pred: Option<&operators::Predictability>,
+    cells: &[&Cell],
+) -> String {
+    let mut s = String::new();
+    let score = |c: &&&Cell| target_value(c).unwrap_or(f64::INFINITY);
+    let linear = cells.iter().find(|c| c.model == "linear");
+    let best = cells
+        .iter()
+        .filter(|c| c.model != "linear" && !c.model.starts_with("neuraloperator"))
+        .min_by(|a, b| score(a).total_cmp(&score(b)));
+    let what = if response == "tension" {
+        "fluctuation relative L2"
+    } else {
+        "relative L2"
+    };
+    if let (Some(b), Some(l)) = (best, linear) {
+        let (bv, lv) = (target_value(b), target_value(l));
+        if let (Some(bv), Some(lv)) = (bv, lv) {
+            let verdict = if bv < lv {
+                format!(
+                    "beats `linear` ({lv:.4}) by {:.0} %",
+                    100.0 * (1.0 - bv / lv)
+                )
+            } else {
+                format!("does not beat `linear` ({lv:.4})")
+            };
+            let room = pred.map(|p| 1.0 - p.explained_variance);
+            let why = match room {
+                Some(room) if bv >= lv && room < 0.02 => format!(
+                    " A linear filter already explains {:.1} % of the held-out variance: the {:.1} % left is \
+                     little room for a nonlinear model to show, and the budget is spent learning what the \
+                     filter gets in closed form.",
+                    100.0 * (1.0 - room),
+                    100.0 * room
+                ),
+                Some(room) if bv >= lv => format!(
+                    " The linear filter leaves {:.1} % of the held-out variance unexplained, room this budget \
+                     did not let any neural kind use.",
+                    100.0 * room
+                ),
+                _ => String::new(),
+            };
+            let _ = write!(
+                s,
+                "Best neural kind by {what}: **{}** at {bv:.4}, which {verdict}.{why}",
+                b.model
+            );
+        }
+    }
+    if case == 2 {
+        if let (Some((goal, name)), Some(b)) = (target(response), best) {
+            let v = target_value(b).unwrap_or(f64::NAN);
+            let _ = write!(
+                s,
+                " Target for case 2: {name} <= {goal}: {}.",
+                if v <= goal {
+                    format!("met ({v:.4})")
+                } else {
+                    format!("not met ({v:.4})")
+                }
+            );
+        }
+    }
+    s.push_str("\n\n");
+    s
+}
+
+/// Multi-response networks beside one network per response: accuracy per response, and cost (one
+/// budget for all responses against one budget each).
+fn multi_reading(cells: &[Cell]) -> String {
+    let multi: Vec<&Cell> = cells
+        .iter()
+        .filter(|c| c.model.ends_with(" (multi)"))
+        .collect();
+    if multi.is_empty() {
+        return String::new();
+    }
+    let mut s = String::from(
+        "## Multi-response networks\n\nOne network predicting every response (one output channel each, \
+         each response normalised on its own) trains under one budget; one network per response needs \
+         one budget per response, so the multi-response form costs 1/R of the training time for R \
+         responses, and one prediction pass instead of R.\n\n\
+         | case | response | kind | one network per response: rel. L2 / skill | multi-response: rel. L2 / skill |\n|---|---|---|---|---|\n",
+    );
+    for m in multi {
+        let kind = m.model.trim_end_matches(" (multi)");
+        let single = cells
+            .iter()
+            .find(|c| c.case == m.case && c.response == m.response && c.model == kind);
+        let f = |c: Option<&Cell>| match c.and_then(|c| Some((c.rel_l2?, c.skill?))) {
+            Some((r, k)) => format!("{:.4} / {:.4}", r.0, k.0),
+            None => "-".into(),
+        };
+        let _ = writeln!(
+            s,
+            "| {} | {} | {kind} | {} | {} |",
+            m.case,
+            m.response,
+            f(single),
+            f(Some(m))
+        );
+    }
+    s.push('\n');
+    s
+}
