@@ -5,8 +5,8 @@ validation curve (relative L2; for tension, of the fluctuation about each record
 
   accuracy_peer.py DATA.npz --response heave --case 2 --budget-s 1200 --clock cpu [--threads 2] [--seed 0]
 
-The network is neuraloperator's `FNO` (1-D: n_modes=(50,), 501 for surge, as seakeep's paper preset;
-hidden_channels=32, n_layers=4, its default lifting and projection), fed eta (+ the 6 initial
+The network is neuraloperator's `FNO` (1-D, 50 rfft bins, 501 for surge, as seakeep's paper preset;
+hidden_channels=32, n_layers=4, a 128-wide projection as seakeep's head, its default lifting), fed eta (+ the 6 initial
 conditions repeated along time for cases 6-10); neuraloperator appends the [0, 1] time grid itself (its
 default positional embedding), so the network sees the same channels as seakeep's FNO. Training mirrors
 seakeep's trainer (src/operators/trainer.rs) with the paper-caseN FNO preset: the NPZ's `split` (0 train,
@@ -79,8 +79,12 @@ def main():
     x = [inputs(r) for r in rows]
     t = [torch.from_numpy((y[r] - y_m) / y_s)[:, None, :] for r in rows]
     modes = min(nt // 2 + 1, 501) if args.response == "surge" else min(50, nt // 2 + 1)
-    model = FNO(n_modes=(modes,), hidden_channels=32, in_channels=x[0].shape[1], out_channels=1, n_layers=4)
-    params = sum(p.numel() for p in model.parameters())
+    # neuraloperator keeps n_modes // 2 + 1 rfft bins along the last axis: 2 (modes - 1) keeps seakeep's
+    # `modes` bins. projection_channel_ratio 4: a 128-wide projection, as seakeep's head.
+    model = FNO(n_modes=(2 * (modes - 1),), hidden_channels=32, in_channels=x[0].shape[1], out_channels=1,
+                n_layers=4, projection_channel_ratio=4)
+    # real parameters, as seakeep counts them (a complex weight is two)
+    params = sum(p.numel() * (2 if p.is_complex() else 1) for p in model.parameters())
     opt = torch.optim.Adam(model.parameters(), lr=1e-3, weight_decay=1e-4)
     sched = torch.optim.lr_scheduler.StepLR(opt, step_size=50, gamma=0.5)
 

@@ -1,5 +1,6 @@
 #!/usr/bin/env bash
-# Makes bench/peers/.venv with torch 2.13.0 and numpy from PyPI for torch_peer.py; idempotent (a ready venv
+# Makes bench/peers/.venv with torch 2.13.0, numpy and neuraloperator from PyPI for torch_peer.py and
+# accuracy_peer.py; idempotent (a ready venv
 # costs one `import torch`). Prints the venv's python on stdout.
 #
 # Method, and why: PyPI's torch 2.13.0 Linux x86_64 wheel (cp311, 527 MB) is the CUDA 13.0 build, and
@@ -19,6 +20,11 @@ PY="$VENV/bin/python"
 log() { echo "setup.sh: $*" >&2; }
 
 if [ -x "$PY" ] && "$PY" -c 'import numpy, torch, sys; sys.exit(torch.__version__.split("+")[0] != "2.13.0")' 2>/dev/null; then
+  # a venv made before neuraloperator joined the requirements gets it added, torch untouched
+  if ! "$PY" -c 'import neuralop' 2>/dev/null; then
+    log "adding neuraloperator to $VENV"
+    "$PY" -m pip install --quiet --no-compile --only-binary=:all: -r "$HERE/requirements.txt"
+  fi
   echo "$PY"
   exit 0
 fi

@@ -202,6 +202,8 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
                             .push((kind.clone(), c));
                     }
                     rows.extend(row);
+                    // rows so far, so an interrupted run keeps what it measured
+                    write_csv(&args.out.join("results.csv"), &rows)?;
                 }
             }
         }
