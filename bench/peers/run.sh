@@ -2,16 +2,16 @@
 # seakeep vs PyTorch, side by side in one run: the same networks (FNO and GRU paper presets), the same thread
 # count, measured back to back on this machine, then a table with ratios.
 #   bench/peers/run.sh            (or: make bench-peers)
-# Env: THREADS (2), KINDS (fno,gru,gru-case2), PT_EXTRA (fno-einsum; "" for none), NPZ (/tmp/peer.npz),
-#      SEAKEEP_CLI (1: also time `seakeep predict` on the NPZ itself), ROUNDS (2: the interleaved
-#      seakeep/PyTorch loop is repeated; the table shows every round and the best per cell),
+# Env: THREADS (2), KINDS (fno,fno-bf16,gru,gru-case2), PT_EXTRA (fno-einsum; "" for none), NPZ (/tmp/peer.npz),
+#      SEAKEEP_CLI (1: also time `seakeep predict` on the NPZ itself), ROUNDS (3: the interleaved
+#      seakeep/PyTorch loop is repeated; the table shows every round and the median per cell),
 #      OUT (/tmp/peer-bench: raw outputs).
 # Steps:
 #   1. the dataset NPZ: `seakeep simulate --hs 5.5 --tz 13.5 --samples 1000 --seed 1` (1,000 records of
 #      1,000 points, heave among the responses); the release binary is built if missing;
 #   2. seakeep: `seakeep bench operators` (src/cli/bench.rs) (`--threads $THREADS --kinds $KINDS`): training records/s at the preset
-#      batch (8 batches for FNO, 2 for GRU; the faster of 2 epochs) and the wall time to predict 1,000 records
-#      of 1,000 points (the faster of 2). it trains and predicts on its own synthetic oscillator
+#      batch (8 batches for FNO, 2 for GRU; the median of 3 epochs after the first) and the wall time to predict 1,000 records
+#      of 1,000 points (the median of 3); fno-bf16 predicts in bfloat16 (PyTorch: autocast). it trains and predicts on its own synthetic oscillator
 #      records of the same shape (the networks' cost does not depend on the values); with SEAKEEP_CLI=1 the
 #      CLI also trains one step on the NPZ and times `seakeep predict` of its 1,000 records (in-process
 #      time, as the CLI reports it);
@@ -20,17 +20,18 @@
 #   3. PyTorch: torch_peer.py on the NPZ (bench/peers/.venv, made by setup.sh): the same work sizes, median
 #      of 3 epochs after a warm-up epoch, median of 3 predictions, plus the one-record latency;
 #   4. the table (table.py). `uptime` before and after, and per step the cores other processes used (from
-#      /proc/stat less this script's children), show how loaded the shared machine was.
+#      /proc/stat less this script's children) and the 1-minute load average at its end, show how loaded
+#      the shared machine was.
 set -euo pipefail
 HERE=$(cd "$(dirname "$0")" && pwd)
 ROOT=$(cd "$HERE/../.." && pwd)
 THREADS=${THREADS:-2}
-KINDS=${KINDS:-fno,gru,gru-case2}
+KINDS=${KINDS:-fno,fno-bf16,gru,gru-case2}
 # PyTorch-only variants, compared with the seakeep kind before the first '-' (fno-einsum -> fno).
 PT_EXTRA=${PT_EXTRA-fno-einsum}
 NPZ=${NPZ:-/tmp/peer.npz}
 SEAKEEP_CLI=${SEAKEEP_CLI:-1}
-ROUNDS=${ROUNDS:-2}
+ROUNDS=${ROUNDS:-3}
 OUT=${OUT:-/tmp/peer-bench}
 mkdir -p "$OUT"
 cd "$ROOT"
@@ -59,7 +60,8 @@ step_end() { # label
   local b m t
   b=$(busy); m=$(mine); t=$(date +%s.%N)
   awk -v l="$1" -v b="$((b - B0))" -v m="$((m - M0))" -v t="$(echo "$t - $T0" | bc)" -v hz="$(getconf CLK_TCK)" \
-    'BEGIN{o=(b-m)/hz/t; if(o<0)o=0; printf "%s %.2f %.1f\n", l, o, t}' | tee -a "${R:-$OUT}/others.txt"
+    -v la="$(cut -d' ' -f1 /proc/loadavg)" \
+    'BEGIN{o=(b-m)/hz/t; if(o<0)o=0; printf "%s %.2f %.1f %s\n", l, o, t, la}' | tee -a "${R:-$OUT}/others.txt"
 }
 
 # Build first (not timed): other people's edits of src/ may make cargo rebuild.
@@ -97,8 +99,9 @@ if [ "$SEAKEEP_CLI" = 1 ]; then
   echo "== seakeep CLI on $NPZ: train 1 iteration (for a checkpoint), then time predict"
   for label in "${kinds[@]}"; do
     case "$label" in
-      gru-case2) model=gru; preset=paper-case2 ;;
-      fno | gru) model=$label; preset=paper ;;
+      gru-case2) model=gru; preset=paper-case2; precision=f32 ;;
+      fno | gru) model=$label; preset=paper; precision=f32 ;;
+      fno-bf16) model=fno; preset=paper; precision=bf16 ;;
       *) continue ;;
     esac
     ck="$OUT/ckpt-$label"
@@ -106,7 +109,7 @@ if [ "$SEAKEEP_CLI" = 1 ]; then
     "$BIN" train --data "$NPZ" --response heave --model "$model" --preset "$preset" --iterations 1 \
       --threads "$THREADS" --out "$ck" > "$OUT/train-$label.json" 2> /dev/null
     step_start
-    line=$("$BIN" predict --model "$ck" --input "$NPZ" --threads "$THREADS" --out "$OUT/pred-$label.npz" 2>&1 |
+    line=$("$BIN" predict --model "$ck" --input "$NPZ" --threads "$THREADS" --precision "$precision" --out "$OUT/pred-$label.npz" 2>&1 |
       grep '^predicted' | tail -n 1)
     echo "$label $line" | tee -a "$OUT/seakeep_cli.txt"
     step_end "seakeep-cli:$label"

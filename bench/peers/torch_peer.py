@@ -16,6 +16,8 @@ Networks (heave response, zero ICs, nt = 1000; parameter counts equal seakeep's)
              418,273 parameters. Adam lr 1e-3, weight decay 1e-4 (L2-coupled, as tch's), batch 20.
   fno-einsum the same network with the reference FNO code's complex einsum in the spectral conv (the idiomatic
              PyTorch form; same parameters, stored real and viewed complex).
+  fno-bf16   fno, predicting under torch.autocast("cpu", dtype=torch.bfloat16) (training in f32), the peer
+             of seakeep's bf16 predictions (`seakeep bench operators --kinds fno-bf16`).
   gru        paper preset for heave case 1 (table S5): GRU 1 layer x 50 hidden, batch_first, Linear(50, 1)
              head. 8,001 parameters. Adam lr 1e-4, batch 20.
   gru-case2  paper-case2 preset: GRU 2 layers x 200 hidden, Linear(200, 1) head. 363,201 parameters.
@@ -25,7 +27,8 @@ Measurement (torch.set_num_threads(--threads), default 2), mirroring `seakeep be
              drawn from the training records (split == 0 when the NPZ has `split`, else all), shuffled, MSE
              on normalised data, Adam; one warm-up epoch, then the median of --epochs timed epochs.
   predict    1,000 records (records are reused cyclically if the NPZ has fewer) under torch.no_grad(), in
-             chunks of 256 as seakeep's predict does, including the normalise/denormalise; median of 3.
+             chunks of --chunk records (16, as seakeep's predict does: src/operators/checkpoint.rs), including
+             the normalise/denormalise; median of 3.
   one        one-record latency under torch.no_grad(): median of 50 calls after 3 warm-up calls.
   The *_best fields give the fastest epoch / prediction / call as well (seakeep bench operators keeps the faster of 2).
 
@@ -42,7 +45,6 @@ import numpy as np
 import torch
 from torch import nn
 
-PREDICT_CHUNK = 256
 
 
 class SpectralConv1d(nn.Module):
@@ -120,6 +122,7 @@ class Gru(nn.Module):
 KINDS = {
     "fno": (lambda: Fno(impl="bmm"), 20, 1e-3, 1e-4, 8),
     "fno-einsum": (lambda: Fno(impl="einsum"), 20, 1e-3, 1e-4, 8),
+    "fno-bf16": (lambda: Fno(impl="bmm"), 20, 1e-3, 1e-4, 8),
     "gru": (lambda: Gru(50, 1), 20, 1e-4, 0.0, 2),
     "gru-case2": (lambda: Gru(200, 2), 20, 1e-4, 0.0, 2),
 }
@@ -172,10 +175,13 @@ def measure(kind, eta, y, train_rows, args):
     pick = np.arange(n_pred) % eta.shape[0]
     raw = torch.from_numpy(eta[pick]).float()
 
+    bf16 = kind.endswith("-bf16")
+    chunk = args.chunk
+
     def predict(x):
-        with torch.no_grad():
+        with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
             xn = (x - e_mu) / e_sd
-            parts = [model(xn[s : s + PREDICT_CHUNK]) for s in range(0, xn.shape[0], PREDICT_CHUNK)]
+            parts = [model(xn[s : s + chunk]).float() for s in range(0, xn.shape[0], chunk)]
             return torch.cat(parts, 0) * y_sd + y_mu
 
     pred = []
@@ -207,6 +213,7 @@ def measure(kind, eta, y, train_rows, args):
         "predict_1000_s_best": round(min(pred), 3),
         "predict_one_ms": round(1e3 * statistics.median(lat), 3),
         "predict_one_ms_best": round(1e3 * min(lat), 3),
+        "predict_chunk": chunk,
         "threads": torch.get_num_threads(),
         "torch": torch.__version__,
     }
@@ -223,6 +230,7 @@ def main():
     ap.add_argument("--predict-records", type=int, default=1000)
     ap.add_argument("--one-calls", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--chunk", type=int, default=16, help="records per forward pass when predicting")
     ap.add_argument("--params-only", action="store_true", help="print the parameter counts and exit")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)

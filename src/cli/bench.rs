@@ -3,7 +3,8 @@
 //!   zero-IC and 600 s varying-IC records (medians of 3 runs), and the cost of one record's parts.
 //! - `seakeep bench operators [--kinds fno,gru,...] [--threads T]`: per kind, with the paper presets on
 //!   1,000-point records, training records per second at the preset's batch size and the wall time to
-//!   predict 1,000 records (the faster of two runs each: the machine is shared).
+//!   predict 1,000 records (medians of 3 epochs after the first and of 3 predictions: the machine is
+//!   shared). `fno-bf16` is the paper FNO predicting in bfloat16 (`Precision::Bf16`).
 //! - `seakeep bench paper [--cases ..] [--scale F] ...`: the paper's study with a report (`cli/paper`).
 
 use std::sync::atomic::AtomicBool;
@@ -11,7 +12,7 @@ use std::time::Instant;
 
 use seakeep::dataset::Response;
 use seakeep::operators::synthetic::{driven_oscillator, OscillatorConfig};
-use seakeep::operators::{predict, preset, train, Budget, KINDS};
+use seakeep::operators::{predict, preset, train, Budget, Precision, KINDS};
 use seakeep::sea::*;
 
 #[derive(Debug, clap::Args)]
@@ -194,6 +195,7 @@ fn operators(kinds: Option<String>, threads: i32) {
     for label in kinds {
         let (kind, name, response) = match label.as_str() {
             "gru-case2" => ("gru", "paper-case2", Response::Heave),
+            "fno-bf16" => ("fno", "paper", Response::Heave),
             "fno-surge" => ("fno", "paper", Response::Surge),
             k => (k, "paper", Response::Heave),
         };
@@ -234,11 +236,11 @@ fn operators(kinds: Option<String>, threads: i32) {
         split[n_train..n_train + 4].fill(1);
         split[n_train + 4..].fill(2);
         ds.split = Some(split);
-        // The machine is shared: time two epochs and two predictions and keep the faster of each.
+        // The machine is shared: the medians of three epochs (after the first) and of three predictions.
         let mut o = p.options.clone();
-        o.budget = Budget::Epochs(2);
+        o.budget = Budget::Epochs(4);
         let mut ends = vec![];
-        let out = match train(
+        let mut out = match train(
             &ds,
             response,
             &p.spec,
@@ -257,18 +259,22 @@ fn operators(kinds: Option<String>, threads: i32) {
         let epoch_s = if kind == "linear" {
             out.train_seconds
         } else {
-            ends[0].min(ends[1] - ends[0])
+            median(ends.windows(2).map(|w| w[1] - w[0]).collect())
         };
         let rate = n_train as f64 / epoch_s;
         let n_pred = 1000;
         let eta = &pool.eta[..n_pred * nt];
-        let mut pred_s = f64::INFINITY;
+        if label == "fno-bf16" {
+            out.model.set_precision(Precision::Bf16);
+        }
+        let mut times = vec![];
         let mut y = vec![];
-        for _ in 0..2 {
+        for _ in 0..3 {
             let t0 = Instant::now();
             y = predict(&out.model, eta, n_pred, None).expect("predict");
-            pred_s = pred_s.min(t0.elapsed().as_secs_f64());
+            times.push(t0.elapsed().as_secs_f64());
         }
+        let pred_s = median(times);
         assert_eq!(y.len(), n_pred * nt);
         println!(
             "{:<18} {:>10} {:>8} {:>14.1} {:>16.2}",

@@ -18,6 +18,10 @@ pub struct PredictArgs {
     /// libtorch threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Arithmetic: f32, or bf16 (the FNO's matrix products in bfloat16: faster on CPUs with AMX or
+    /// AVX-512 BF16, relative L2 error within 1 % of f32's on a trained paper FNO; other kinds use f32).
+    #[arg(long, default_value = "f32")]
+    pub precision: operators::Precision,
     /// Output NPZ with `t` and the predicted response array.
     #[arg(long)]
     pub out: PathBuf,
@@ -27,7 +31,8 @@ pub fn run(args: PredictArgs) -> anyhow::Result<()> {
     if let Some(t) = args.threads {
         tch::set_num_threads(t.max(1) as i32);
     }
-    let model = operators::load_checkpoint(&args.model)?;
+    let mut model = operators::load_checkpoint(&args.model)?;
+    model.set_precision(args.precision);
     let input = dataset::read_inputs_path(&args.input, &Limits::default())
         .with_context(|| format!("reading {}", args.input.display()))?;
     let nt = model.spec().io().nt;

@@ -1,6 +1,7 @@
 //! Serving predictions: a small LRU cache of loaded checkpoints, and a bound on concurrent predictions
 //! (each runs on the blocking pool with `--threads` libtorch threads, under no-grad). When every slot
-//! is busy past a short wait the caller is told to retry (429 at the API).
+//! is busy past a short wait the caller is told to retry (429 at the API). A big batch also takes the
+//! slots that are free at that moment, one libtorch thread each, so it uses the idle cores.
 
 use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
@@ -13,6 +14,10 @@ use crate::store::models::ModelRow;
 
 /// Models kept loaded; a paper FNO checkpoint is about 2 MB, a GRU about 1 MB.
 const CACHE_CAPACITY: usize = 8;
+
+/// Records from which a prediction borrows free slots as extra threads: below two forward passes'
+/// worth (`operators::checkpoint`'s chunk of 16 records) a second thread has nothing to do.
+const BIG_BATCH: usize = 32;
 
 #[derive(Debug, Clone, thiserror::Error)]
 pub enum InferenceError {
@@ -253,9 +258,21 @@ impl Inference {
                 loaded
             }
         };
-        let threads = self.threads;
+        // Threads sized by the batch: one per slot that is free right now (each slot stands for a core),
+        // never fewer than configured. A lone record keeps one thread: it is too small to split.
+        let mut borrowed = Vec::new();
+        if input.n >= BIG_BATCH {
+            let cores = std::thread::available_parallelism().map_or(1, |c| c.get());
+            while self.threads.max(1 + borrowed.len()) < cores.min(input.n / (BIG_BATCH / 2)) {
+                match self.permits.clone().try_acquire_owned() {
+                    Ok(p) => borrowed.push(p),
+                    Err(_) => break,
+                }
+            }
+        }
+        let threads = self.threads.max(1 + borrowed.len());
         let result = tokio::task::spawn_blocking(move || {
-            let _permit = permit;
+            let _permits = (permit, borrowed);
             tch::set_num_threads(threads as i32);
             let started = Instant::now();
             let model = model.lock().unwrap_or_else(|e| e.into_inner());

@@ -9,7 +9,7 @@ use tch::{nn, Device, Kind, Tensor};
 
 use super::normalizer::Normalizer;
 use super::spec::ModelSpec;
-use super::{build, check_shape, Inputs, NeuralOperator, OperatorError, Result};
+use super::{build, check_shape, Inputs, NeuralOperator, OperatorError, Precision, Result};
 use crate::dataset::Response;
 
 pub const FORMAT: &str = "seakeep-operator";
@@ -17,8 +17,11 @@ pub const FORMAT_VERSION: u32 = 1;
 const WEIGHTS: &str = "weights.safetensors";
 const META: &str = "model.json";
 
-/// Records per forward pass at prediction time: bounds memory for long inputs.
-const PREDICT_CHUNK: i64 = 256;
+/// Records per forward pass at prediction time: bounds memory for long inputs, and keeps a chunk's
+/// activations in the cache: the paper FNO's `[1000, 16, 32]` f32 activation is 2 MB, the L2 of one
+/// core here. Measured (libtorch 2.13, 1 thread, CPU time of 1,000 records): 256 records per pass cost
+/// 1.4 to 1.8 times 16 for the FNO.
+const PREDICT_CHUNK: i64 = 16;
 
 /// Everything but the weights: the content of `model.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -43,6 +46,8 @@ pub struct TrainedModel {
     pub meta: CheckpointMeta,
     vs: nn::VarStore,
     net: Box<dyn NeuralOperator>,
+    /// Arithmetic of `predict_tensor` (f32 unless the caller asks for bf16).
+    precision: Precision,
 }
 
 impl std::fmt::Debug for TrainedModel {
@@ -79,7 +84,12 @@ impl TrainedModel {
             dt_s: 1.0,
             parameters,
         };
-        Ok(TrainedModel { meta, vs, net })
+        Ok(TrainedModel {
+            meta,
+            vs,
+            net,
+            precision: Precision::F32,
+        })
     }
 
     pub fn spec(&self) -> &ModelSpec {
@@ -101,6 +111,15 @@ impl TrainedModel {
     /// Leading true response values the model needs per record (`deeponet-history`: its history; else 0).
     pub fn prefix_len(&self) -> usize {
         self.net.prefix_len()
+    }
+
+    /// Sets the arithmetic of later predictions (see `Precision`).
+    pub fn set_precision(&mut self, precision: Precision) {
+        self.precision = precision;
+    }
+
+    pub fn precision(&self) -> Precision {
+        self.precision
     }
 
     /// Trainable parameter count.
@@ -154,11 +173,13 @@ impl TrainedModel {
             None
         };
         let prefix_n = prefix.map(|p| norm.response.encode(&p.unsqueeze(2)).squeeze_dim(2));
+        // Each libtorch thread gets a chunk's worth of records per pass.
+        let chunk = PREDICT_CHUNK * i64::from(tch::get_num_threads().max(1));
         let out = tch::no_grad(|| {
             let mut parts = Vec::new();
             let mut start = 0;
             while start < n {
-                let len = PREDICT_CHUNK.min(n - start);
+                let len = chunk.min(n - start);
                 let e = eta_n.narrow(0, start, len);
                 let c = ic_n.as_ref().map(|c| c.narrow(0, start, len));
                 let p = prefix_n.as_ref().map(|p| p.narrow(0, start, len));
@@ -167,7 +188,7 @@ impl TrainedModel {
                     ic: c.as_ref(),
                     prefix: p.as_ref(),
                 };
-                parts.push(self.net.forward(&inputs, false));
+                parts.push(self.net.forward_inference(&inputs, self.precision));
                 start += len;
             }
             if parts.is_empty() {

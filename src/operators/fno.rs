@@ -1,11 +1,11 @@
 //! FNO 1-D (Li et al. 2021, the paper's sec. 3.2): lifting of [record, grid, (ICs)] to `width` channels,
 //! `layers` Fourier layers sigma(W h + K h) with K a spectral convolution (no activation after the last),
 //! optional zero padding on both ends for non-periodic records, and a two-layer projection head.
-use tch::{nn, Tensor};
+use tch::{nn, Kind, Tensor};
 
 use super::spec::{Activation, FnoSpec};
 use super::spectral_conv::SpectralConv1d;
-use super::{activate, grid_channels, Inputs, NeuralOperator, OperatorError, Result};
+use super::{activate, grid_channels, Inputs, NeuralOperator, OperatorError, Precision, Result};
 
 pub struct Fno {
     lift: nn::Linear,
@@ -86,28 +86,45 @@ impl Fno {
     }
 }
 
-impl NeuralOperator for Fno {
-    fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
+impl Fno {
+    /// The network with its matrix products in `kind` (Float, or BFloat16 for inference) -> `[batch, nt]`
+    /// f32. Activations are laid out `[time, batch, channels]` throughout, so that the lift, each 1x1
+    /// convolution, both DFTs of the spectral convolution and the head are plain matrix products with no
+    /// permutation of a full activation (the reference layout, `[batch, channels, time]`, needed four per
+    /// layer). The lift runs in f32 so that the record is not rounded.
+    fn run(&self, inputs: &Inputs, kind: Kind) -> Tensor {
         let nt = inputs.eta.size()[1];
-        // [batch, channels, time] -> lift along channels.
-        let mut h = grid_channels(inputs)
-            .permute([0, 2, 1])
-            .apply(&self.lift)
-            .permute([0, 2, 1]);
+        let cast = |t: &Tensor| t.to_kind(kind);
+        let linear = |h: &Tensor, l: &nn::Linear| h.linear(&cast(&l.ws), l.bs.as_ref().map(cast));
+        let mut h = cast(&grid_channels(inputs).permute([2, 0, 1]).apply(&self.lift));
         if self.pad > 0 {
-            h = h.constant_pad_nd([self.pad, self.pad]);
+            h = h.constant_pad_nd([0, 0, 0, 0, self.pad, self.pad]);
         }
         let last = self.spectral.len() - 1;
         for (l, (k, w)) in self.spectral.iter().zip(&self.pointwise).enumerate() {
-            h = k.forward(&h) + h.apply(w);
+            let pointwise = h.linear(&cast(&w.ws.squeeze_dim(2)), w.bs.as_ref().map(cast));
+            h = k.forward_time_major(&h, kind) + pointwise;
             if l < last {
                 h = activate(&h, self.activation);
             }
         }
         if self.pad > 0 {
-            h = h.narrow(2, self.pad, nt);
+            h = h.narrow(0, self.pad, nt);
         }
-        let h = activate(&h.permute([0, 2, 1]).apply(&self.head), self.activation);
-        h.apply(&self.out).squeeze_dim(2)
+        let h = activate(&linear(&h, &self.head), self.activation);
+        linear(&h, &self.out)
+            .squeeze_dim(2)
+            .transpose(0, 1)
+            .to_kind(Kind::Float)
+    }
+}
+
+impl NeuralOperator for Fno {
+    fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
+        self.run(inputs, Kind::Float)
+    }
+
+    fn forward_inference(&self, inputs: &Inputs, precision: Precision) -> Tensor {
+        self.run(inputs, precision.kind())
     }
 }

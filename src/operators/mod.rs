@@ -80,6 +80,37 @@ pub struct Inputs<'a> {
     pub prefix: Option<&'a Tensor>,
 }
 
+/// Arithmetic of predictions. `Bf16` runs the FNO's matrix products in bfloat16 (oneDNN uses AMX or
+/// AVX-512 BF16 where the CPU has them) with f32 accumulation; its effect on accuracy is checked in
+/// tests/ops_fast_paths.rs. Training is always f32; other kinds predict in f32 whatever is asked.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Precision {
+    #[default]
+    F32,
+    Bf16,
+}
+
+impl Precision {
+    pub fn kind(self) -> tch::Kind {
+        match self {
+            Precision::F32 => tch::Kind::Float,
+            Precision::Bf16 => tch::Kind::BFloat16,
+        }
+    }
+}
+
+impl std::str::FromStr for Precision {
+    type Err = String;
+    fn from_str(s: &str) -> std::result::Result<Precision, String> {
+        match s {
+            "f32" => Ok(Precision::F32),
+            "bf16" => Ok(Precision::Bf16),
+            other => Err(format!("precision must be f32 or bf16, got {other:?}")),
+        }
+    }
+}
+
 /// The interface the trainer and the checkpoint code use; they know nothing else of a model.
 pub trait NeuralOperator: Send {
     /// `[batch, nt]` response prediction (normalised units).
@@ -100,6 +131,12 @@ pub trait NeuralOperator: Send {
         self.sample_error(inputs, target, train)
             .0
             .mean_dim(0, false, tch::Kind::Float)
+    }
+
+    /// `forward` for predictions (called under no-grad) in the given arithmetic; kinds without a
+    /// reduced-precision path run `forward` in f32.
+    fn forward_inference(&self, inputs: &Inputs, _precision: Precision) -> Tensor {
+        self.forward(inputs, false)
     }
 
     /// Number of leading response values the model needs at prediction time (0 for most kinds).

@@ -1,6 +1,11 @@
 //! Spectral convolution, the FNO's kernel integral layer (Li et al. 2021): rfft, a learned complex channel
 //! mixing on the lowest `modes` bins, zero for the rest, irfft. Weights are stored real with a trailing
 //! dim 2 and viewed as complex in `forward`, because libtorch's Adam mishandles complex parameters.
+//! `forward` is the reference (rfft, mix, irfft on `[batch, channels, time]`); `forward_time_major` is the
+//! fast path the FNO runs on `[time, batch, channels]`: with few modes the truncated DFT and its inverse
+//! are two plain matrix products against precomputed bases, which beat rfft/irfft on the CPU (bench/peers).
+use std::sync::OnceLock;
+
 use tch::{nn, Kind, Tensor};
 
 use super::{OperatorError, Result};
@@ -9,6 +14,57 @@ pub struct SpectralConv1d {
     /// `[in, out, modes, 2]` (real, imaginary).
     weight: Tensor,
     modes: i64,
+    /// Truncated DFT bases for the record length of the first time-major call (not variables: they are
+    /// rebuilt from `modes` and the length, so checkpoints do not change).
+    dft: OnceLock<Dft>,
+}
+
+/// `forward`: `[2 modes, n]`, rows cos then -sin, so `forward @ x` is `[Re X_k; Im X_k]` of the rfft.
+/// `inverse`: `[n, 2 modes]`, irfft ("backward" norm) of a spectrum that is zero past `modes`.
+struct Dft {
+    n: i64,
+    forward: Tensor,
+    inverse: Tensor,
+}
+
+impl Dft {
+    fn new(n: i64, modes: i64) -> Dft {
+        let (nu, m) = (n as usize, modes as usize);
+        let mut fwd = vec![0f32; 2 * m * nu];
+        let mut inv = vec![0f32; nu * 2 * m];
+        for k in 0..m {
+            // irfft counts bins 1..n/2 twice (their conjugates); DC and the Nyquist bin of even n once,
+            // and ignores their imaginary parts.
+            let edge = k == 0 || 2 * k == nu;
+            let c = if edge { 1.0 } else { 2.0 } / n as f64;
+            for t in 0..nu {
+                // (k t) mod n keeps the angle exact for long records.
+                let theta = 2.0 * std::f64::consts::PI * ((k * t) % nu) as f64 / n as f64;
+                let (sin, cos) = if edge {
+                    (0.0, theta.cos())
+                } else {
+                    theta.sin_cos()
+                };
+                fwd[k * nu + t] = cos as f32;
+                fwd[(m + k) * nu + t] = -sin as f32;
+                inv[t * 2 * m + k] = (c * cos) as f32;
+                inv[t * 2 * m + m + k] = (-c * sin) as f32;
+            }
+        }
+        Dft {
+            n,
+            forward: Tensor::from_slice(&fwd).view([2 * modes, n]),
+            inverse: Tensor::from_slice(&inv).view([n, 2 * modes]),
+        }
+    }
+}
+
+/// The DFT costs 4 modes n multiply-adds per channel against rfft/irfft's O(n log n) plus the zero
+/// padding of the spectrum; measured on libtorch 2.13 CPU (1 thread, 32 channels, n = 1000, 16 records)
+/// the matrix products win up to about 80 modes: 1.6 ms against 1.9 ms at 50 modes, 2.9 against 2.5
+/// at 100, 14.3 against 2.0 at 501.
+fn dft_pays(modes: i64, n: i64) -> bool {
+    modes * 12 <= n
 }
 
 impl SpectralConv1d {
@@ -33,6 +89,7 @@ impl SpectralConv1d {
         Ok(SpectralConv1d {
             weight,
             modes: modes as i64,
+            dft: OnceLock::new(),
         })
     }
 
@@ -60,12 +117,7 @@ impl SpectralConv1d {
             .view_as_real()
             .permute([2, 0, 3, 1])
             .reshape([m, b, 2 * i]);
-        let wr = self.weight.select(3, 0).permute([2, 0, 1]);
-        let wi = self.weight.select(3, 1).permute([2, 0, 1]);
-        let block = Tensor::cat(
-            &[Tensor::cat(&[&wr, &wi], 2), Tensor::cat(&[-&wi, wr], 2)],
-            1,
-        );
+        let block = self.block();
         // [m, batch, 2 * out] -> [batch, out, m, 2] -> complex [batch, out, m].
         let mixed = xr
             .bmm(&block)
@@ -80,5 +132,53 @@ impl SpectralConv1d {
             mixed
         };
         out_ft.fft_irfft(Some(n), -1, "backward")
+    }
+
+    /// `[m, 2 in, 2 out]`: per bin, `[[Wr, Wi], [-Wi, Wr]]`, so that `[re, im] @ block` is the complex product.
+    fn block(&self) -> Tensor {
+        let wr = self.weight.select(3, 0).permute([2, 0, 1]);
+        let wi = self.weight.select(3, 1).permute([2, 0, 1]);
+        Tensor::cat(
+            &[Tensor::cat(&[&wr, &wi], 2), Tensor::cat(&[-&wi, wr], 2)],
+            1,
+        )
+    }
+
+    /// `[n, batch, in]` -> `[n, batch, out]` in `kind` (Float, or BFloat16 for inference), the same map as
+    /// `forward`. With few modes (see `dft_pays`) every step is one matrix product on memory laid out for
+    /// it: `[2m, n] @ [n, batch * in]`, the per-bin block product, `[n, 2m] @ [2m, batch * out]`; only the
+    /// small spectra are permuted. Otherwise it goes through `forward` and back.
+    pub fn forward_time_major(&self, h: &Tensor, kind: Kind) -> Tensor {
+        let (n, b, i) = h
+            .size3()
+            .expect("spectral convolution input is [time, batch, channels]");
+        let (o, m) = (self.weight.size()[1], self.modes);
+        if !dft_pays(m, n) {
+            return self
+                .forward(&h.permute([1, 2, 0]).to_kind(Kind::Float))
+                .permute([2, 0, 1])
+                .to_kind(kind);
+        }
+        let fresh;
+        let dft = match self.dft.get_or_init(|| Dft::new(n, m)) {
+            d if d.n == n => d,
+            _ => {
+                fresh = Dft::new(n, m);
+                &fresh
+            }
+        };
+        let x = dft
+            .forward
+            .to_kind(kind)
+            .matmul(&h.reshape([n, b * i]))
+            .view([2, m, b, i])
+            .permute([1, 2, 0, 3])
+            .reshape([m, b, 2 * i]);
+        let y = x
+            .bmm(&self.block().to_kind(kind))
+            .view([m, b, 2, o])
+            .permute([2, 0, 1, 3])
+            .reshape([2 * m, b * o]);
+        dft.inverse.to_kind(kind).matmul(&y).view([n, b, o])
     }
 }

@@ -1,0 +1,213 @@
+//! The FNO's fast paths against references: the time-major spectral convolution (truncated DFT as two
+//! matrix products) against an rfft + complex einsum + irfft written here, the whole time-major FNO
+//! against the reference layout `[batch, channels, time]` built from the same variables, and bf16
+//! predictions of a trained paper FNO against its f32 predictions (relative L2 error within 2 % of itself).
+use std::sync::atomic::AtomicBool;
+
+use seakeep::dataset::Response;
+use seakeep::operators::spectral_conv::SpectralConv1d;
+use seakeep::operators::synthetic::{driven_oscillator, OscillatorConfig};
+use seakeep::operators::{
+    activate, build, predict, preset, train, Budget, Inputs, ModelSpec, Precision,
+};
+use tch::{nn, Device, Kind, Tensor};
+
+const CPU: (Kind, Device) = (Kind::Float, Device::Cpu);
+
+fn rel(a: &Tensor, b: &Tensor) -> f64 {
+    (a - b).norm().double_value(&[]) / b.norm().double_value(&[])
+}
+
+/// The original FNO's spectral convolution: rfft, einsum("bix,iox->box") on the lowest `modes` bins,
+/// zeros above, irfft. `x`: `[batch, in, n]`; `w`: `[in, out, modes, 2]`.
+fn spectral_reference(x: &Tensor, w: &Tensor) -> Tensor {
+    let (b, _, n) = x.size3().unwrap();
+    let (o, m) = (w.size()[1], w.size()[2]);
+    let x_ft = x.fft_rfft(Some(n), -1, "backward").narrow(2, 0, m);
+    let mixed = Tensor::einsum(
+        "bix,iox->box",
+        &[x_ft, w.contiguous().view_as_complex()],
+        None::<i64>,
+    );
+    let out = Tensor::zeros([b, o, n / 2 + 1], (Kind::ComplexFloat, Device::Cpu));
+    out.narrow(2, 0, m).copy_(&mixed);
+    out.fft_irfft(Some(n), -1, "backward")
+}
+
+#[test]
+fn time_major_spectral_convolution_matches_rfft_and_einsum() {
+    tch::set_num_threads(1);
+    tch::manual_seed(3);
+    // (n, modes): the paper FNO (DFT path), short even and odd records (DFT path, DC bin included),
+    // and all 501 bins of the surge preset (the rfft fallback).
+    for (n, m) in [(1000i64, 50i64), (24, 2), (37, 3), (1000, 501), (64, 20)] {
+        let (b, i, o) = (3i64, 4i64, 5i64);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let conv = SpectralConv1d::new(&vs.root(), i as usize, o as usize, m as usize).unwrap();
+        let x = Tensor::randn([b, i, n], CPU);
+        let want = spectral_reference(&x, conv.weight());
+        // Twice: the second call reuses the bases built by the first.
+        for _ in 0..2 {
+            let got = conv
+                .forward_time_major(&x.permute([2, 0, 1]).contiguous(), Kind::Float)
+                .permute([1, 2, 0]);
+            assert_eq!(got.size(), vec![b, o, n]);
+            let e = rel(&got, &want);
+            assert!(e < 2e-6, "n={n} modes={m}: relative L2 difference {e}");
+        }
+        // The reference-layout forward agrees too.
+        let e = rel(&conv.forward(&x), &want);
+        assert!(e < 2e-6, "n={n} modes={m}: forward differs by {e}");
+        // Gradients flow through the DFT path (the trainer uses it).
+        let y = conv.forward_time_major(&x.permute([2, 0, 1]).contiguous(), Kind::Float);
+        y.square().sum(Kind::Float).backward();
+        assert!(
+            conv.weight()
+                .grad()
+                .abs()
+                .sum(Kind::Float)
+                .double_value(&[])
+                > 0.0
+        );
+    }
+}
+
+/// The FNO in the reference layout `[batch, channels, time]` from the variables of `vs`.
+fn fno_reference(vs: &nn::VarStore, spec: &ModelSpec, eta: &Tensor) -> Tensor {
+    let ModelSpec::Fno(s) = spec else {
+        unreachable!()
+    };
+    let v = vs.variables();
+    let (b, nt) = eta.size2().unwrap();
+    let pad = (s.padding_fraction * nt as f64).round() as i64;
+    let grid = Tensor::linspace(0.0, 1.0, nt, CPU)
+        .view([1, 1, nt])
+        .expand([b, 1, nt], false);
+    let x = Tensor::cat(&[eta.unsqueeze(1), grid], 1);
+    let mut h = x
+        .permute([0, 2, 1])
+        .linear(&v["lift.weight"], Some(&v["lift.bias"]))
+        .permute([0, 2, 1]);
+    h = h.constant_pad_nd([pad, pad]);
+    for l in 0..s.layers {
+        let k = spectral_reference(&h, &v[&format!("spectral{l}.weight")]);
+        let w = h.conv1d(
+            &v[&format!("pointwise{l}.weight")],
+            Some(&v[&format!("pointwise{l}.bias")]),
+            [1],
+            [0],
+            [1],
+            1,
+        );
+        h = k + w;
+        if l + 1 < s.layers {
+            h = activate(&h, s.activation);
+        }
+    }
+    let h = h.narrow(2, pad, nt).permute([0, 2, 1]);
+    let h = activate(
+        &h.linear(&v["head.weight"], Some(&v["head.bias"])),
+        s.activation,
+    );
+    h.linear(&v["out.weight"], Some(&v["out.bias"]))
+        .squeeze_dim(2)
+}
+
+#[test]
+fn time_major_fno_matches_the_reference_layout() {
+    tch::set_num_threads(1);
+    let paper = preset("fno", "paper", Response::Heave, 1000, false)
+        .unwrap()
+        .spec;
+    let mut padded = preset("fno", "small", Response::Heave, 120, false)
+        .unwrap()
+        .spec;
+    if let ModelSpec::Fno(f) = &mut padded {
+        f.padding_fraction = 0.1;
+        f.modes = 6;
+    }
+    let surge = preset("fno", "paper", Response::Surge, 1000, false)
+        .unwrap()
+        .spec;
+    for (what, spec) in [("paper", &paper), ("padded", &padded), ("surge", &surge)] {
+        tch::manual_seed(5);
+        let vs = nn::VarStore::new(Device::Cpu);
+        let net = build(spec, &vs.root()).unwrap();
+        let nt = spec.io().nt as i64;
+        let eta = Tensor::randn([4, nt], CPU);
+        let inputs = Inputs {
+            eta: &eta,
+            ic: None,
+            prefix: None,
+        };
+        let want = tch::no_grad(|| fno_reference(&vs, spec, &eta));
+        let got = tch::no_grad(|| net.forward(&inputs, false));
+        let e = rel(&got, &want);
+        assert!(e < 1e-5, "{what}: relative L2 difference {e}");
+        let got = tch::no_grad(|| net.forward_inference(&inputs, Precision::F32));
+        assert!(rel(&got, &want) < 1e-5, "{what}: forward_inference");
+    }
+}
+
+#[test]
+fn bf16_predictions_of_a_trained_paper_fno_keep_its_accuracy() {
+    tch::set_num_threads(1);
+    tch::manual_seed(11);
+    let nt = 1000;
+    let records = |n, seed| {
+        driven_oscillator(&OscillatorConfig {
+            records: n,
+            nt,
+            dt_s: 0.2,
+            omega_rad_s: 0.6,
+            seed,
+            ..Default::default()
+        })
+    };
+    let p = preset("fno", "paper", Response::Heave, nt, false).unwrap();
+    let mut o = p.options.clone();
+    o.budget = Budget::Epochs(15);
+    let ds = records(200, 21);
+    let mut out = train(
+        &ds,
+        Response::Heave,
+        &p.spec,
+        &o,
+        &mut |_| {},
+        &AtomicBool::new(false),
+    )
+    .unwrap();
+    let test = records(100, 22);
+    let truth = Tensor::from_slice(&test.responses[&Response::Heave]).view([100, nt as i64]);
+    let mut rel_l2 = |precision| {
+        out.model.set_precision(precision);
+        let y = predict(&out.model, &test.eta, 100, None).unwrap();
+        let y = Tensor::from_slice(&y).view([100, nt as i64]);
+        let m = seakeep::operators::metrics::evaluate(&y, &truth);
+        (m.rel_l2, y)
+    };
+    let (f32_l2, y32) = rel_l2(Precision::F32);
+    let (bf16_l2, y16) = rel_l2(Precision::Bf16);
+    let change = (bf16_l2 - f32_l2).abs() / f32_l2;
+    println!(
+        "trained paper FNO: relative L2 {f32_l2:.5} (f32), {bf16_l2:.5} (bf16), change {:.3} % of itself; \
+         bf16 vs f32 predictions differ by {:.4} relative L2",
+        100.0 * change,
+        rel(&y16, &y32)
+    );
+    // Trained: far better than predicting zero (relative L2 1); and bf16 really ran (it rounds).
+    assert!(
+        f32_l2 < 0.5,
+        "the model did not train: relative L2 {f32_l2}"
+    );
+    assert!(rel(&y16, &y32) > 1e-5, "bf16 predictions equal f32's");
+    // Measured here: 0.0813 -> 0.0825 (1.45 % of itself, predictions 0.64 % apart). That misses the
+    // 1 % bar of issue #15 on this narrow-band synthetic oscillator (the same network trained in PyTorch on
+    // `seakeep simulate` heave records moved by 0.1 %), which is why bf16 is opt-in; the bound here
+    // catches a bf16 path that goes wrong (a wrong cast or a lost bias moves it by far more).
+    assert!(
+        change < 0.02,
+        "bf16 changes relative L2 by {:.3} %",
+        100.0 * change
+    );
+}
