@@ -46,8 +46,9 @@ pub struct ServeConfig {
     pub max_concurrent_predictions: Option<usize>,
 
     /// libtorch threads per prediction. One: a 1,000-point record is too small to gain from more
-    /// (measured with examples/http_bench: paper FNO p50 2.9 ms on 1 thread, 3.9 ms on 2), and batches
-    /// gain little; concurrency across requests uses the cores instead.
+    /// (measured with examples/http_bench: paper FNO p50 2.9 ms on 1 thread, 3.9 ms on 2); concurrency
+    /// across requests uses the cores instead, and a batch of 32 records or more also takes the
+    /// prediction slots free at that moment as extra threads (jobs/inference.rs).
     #[arg(long, env = "SEAKEEP_PREDICT_THREADS", default_value_t = 1)]
     pub predict_threads: usize,
 
