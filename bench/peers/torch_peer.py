@@ -27,7 +27,8 @@ Measurement (torch.set_num_threads(--threads), default 2), mirroring `seakeep be
              drawn from the training records (split == 0 when the NPZ has `split`, else all), shuffled, MSE
              on normalised data, Adam; one warm-up epoch, then the median of --epochs timed epochs.
   predict    1,000 records (records are reused cyclically if the NPZ has fewer) under torch.no_grad(), in
-             chunks of --chunk records (16, as seakeep's predict does: src/operators/checkpoint.rs), including
+             chunks of --chunk records (default as seakeep's predict: 16 for the FNO, 256 for the GRU; see
+             predict_chunk in src/operators), including
              the normalise/denormalise; median of 3.
   one        one-record latency under torch.no_grad(): median of 50 calls after 3 warm-up calls.
   The *_best fields give the fastest epoch / prediction / call as well (seakeep bench operators keeps the faster of 2).
@@ -176,7 +177,7 @@ def measure(kind, eta, y, train_rows, args):
     raw = torch.from_numpy(eta[pick]).float()
 
     bf16 = kind.endswith("-bf16")
-    chunk = args.chunk
+    chunk = args.chunk or (16 if kind.startswith("fno") else 256)
 
     def predict(x):
         with torch.no_grad(), torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
@@ -230,7 +231,7 @@ def main():
     ap.add_argument("--predict-records", type=int, default=1000)
     ap.add_argument("--one-calls", type=int, default=50)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--chunk", type=int, default=16, help="records per forward pass when predicting")
+    ap.add_argument("--chunk", type=int, default=0, help="records per forward pass when predicting (0: as seakeep)")
     ap.add_argument("--params-only", action="store_true", help="print the parameter counts and exit")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)

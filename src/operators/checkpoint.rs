@@ -17,12 +17,6 @@ pub const FORMAT_VERSION: u32 = 1;
 const WEIGHTS: &str = "weights.safetensors";
 const META: &str = "model.json";
 
-/// Records per forward pass at prediction time: bounds memory for long inputs, and keeps a chunk's
-/// activations in the cache: the paper FNO's `[1000, 16, 32]` f32 activation is 2 MB, the L2 of one
-/// core here. Measured (libtorch 2.13, 1 thread, CPU time of 1,000 records): 256 records per pass cost
-/// 1.4 to 1.8 times 16 for the FNO.
-const PREDICT_CHUNK: i64 = 16;
-
 /// Everything but the weights: the content of `model.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct CheckpointMeta {
@@ -173,8 +167,8 @@ impl TrainedModel {
             None
         };
         let prefix_n = prefix.map(|p| norm.response.encode(&p.unsqueeze(2)).squeeze_dim(2));
-        // Each libtorch thread gets a chunk's worth of records per pass.
-        let chunk = PREDICT_CHUNK * i64::from(tch::get_num_threads().max(1));
+        // Each libtorch thread gets a chunk's worth of records per pass (see `predict_chunk`).
+        let chunk = self.net.predict_chunk() * i64::from(tch::get_num_threads().max(1));
         let out = tch::no_grad(|| {
             let mut parts = Vec::new();
             let mut start = 0;

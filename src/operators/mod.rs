@@ -139,6 +139,13 @@ pub trait NeuralOperator: Send {
         self.forward(inputs, false)
     }
 
+    /// Records per forward pass at prediction time, per libtorch thread: bounds memory for long inputs.
+    /// 256 for most kinds (a recurrent kind's per-step cost hardly grows with the batch); the FNO
+    /// overrides it to stay in cache.
+    fn predict_chunk(&self) -> i64 {
+        256
+    }
+
     /// Number of leading response values the model needs at prediction time (0 for most kinds).
     fn prefix_len(&self) -> usize {
         0
