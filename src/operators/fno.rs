@@ -5,7 +5,10 @@ use tch::{nn, Kind, Tensor};
 
 use super::spec::{Activation, FnoSpec};
 use super::spectral_conv::SpectralConv1d;
-use super::{activate, grid_channels, Inputs, NeuralOperator, OperatorError, Precision, Result};
+use super::{
+    activate, grid_channels, stack_outputs, Inputs, NeuralOperator, OperatorError, Precision,
+    Result,
+};
 
 pub struct Fno {
     lift: nn::Linear,
@@ -73,7 +76,12 @@ impl Fno {
             ));
         }
         let head = nn::linear(root / "head", w, spec.head_width as i64, Default::default());
-        let out = nn::linear(root / "out", spec.head_width as i64, 1, Default::default());
+        let out = nn::linear(
+            root / "out",
+            spec.head_width as i64,
+            spec.io.outputs as i64,
+            Default::default(),
+        );
         Ok(Fno {
             lift,
             spectral,
@@ -87,8 +95,8 @@ impl Fno {
 }
 
 impl Fno {
-    /// The network with its matrix products in `kind` (Float, or BFloat16 for inference) -> `[batch, nt]`
-    /// f32. Activations are laid out `[time, batch, channels]` throughout, so that the lift, each 1x1
+    /// The network with its matrix products in `kind` (Float, or BFloat16 for inference) -> `[batch,
+    /// outputs * nt]` f32. Activations are laid out `[time, batch, channels]` throughout, so that the lift, each 1x1
     /// convolution, both DFTs of the spectral convolution and the head are plain matrix products with no
     /// permutation of a full activation (the reference layout, `[batch, channels, time]`, needed four per
     /// layer). The lift runs in f32 so that the record is not rounded.
@@ -112,10 +120,8 @@ impl Fno {
             h = h.narrow(0, self.pad, nt);
         }
         let h = activate(&linear(&h, &self.head), self.activation);
-        linear(&h, &self.out)
-            .squeeze_dim(2)
-            .transpose(0, 1)
-            .to_kind(Kind::Float)
+        // [time, batch, outputs] -> [batch, time, outputs] -> the response-major layout.
+        stack_outputs(&linear(&h, &self.out).transpose(0, 1)).to_kind(Kind::Float)
     }
 }
 
