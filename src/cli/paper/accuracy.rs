@@ -116,6 +116,13 @@ pub struct Row {
 
 /// Validation relative L2 of one response against the budget's clock (trial 0, for the figures).
 type Curve = Vec<(f64, f64)>;
+/// A case dataset with what a linear filter explains of each response.
+type CaseWithPredictability = (
+    CaseData,
+    Vec<(Response, Result<operators::Predictability, String>)>,
+);
+/// (case, response, model): the key of a summary cell.
+type CellKey = (u8, String, String);
 
 pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
     let started = Instant::now();
@@ -518,7 +525,7 @@ pub struct Cell {
 }
 
 fn summarise(rows: &[Row]) -> Vec<Cell> {
-    let mut groups: Vec<((u8, String, String), Vec<&Row>)> = Vec::new();
+    let mut groups: Vec<(CellKey, Vec<&Row>)> = Vec::new();
     for r in rows {
         let key = (r.case, r.response.clone(), r.model.clone());
         match groups.iter_mut().find(|(k, _)| *k == key) {
@@ -706,10 +713,7 @@ fn target_value(c: &Cell) -> Option<f64> {
 fn report(
     args: &AccuracyArgs,
     meta: &Meta,
-    data: &[(
-        CaseData,
-        Vec<(Response, Result<operators::Predictability, String>)>,
-    )],
+    data: &[CaseWithPredictability],
     cells: &[Cell],
     curves: &BTreeMap<(u8, String), Vec<(String, Curve)>>,
 ) -> String {
