@@ -8,9 +8,8 @@ use dataset_common::sample;
 use seakeep::dataset::arrays::{dataset_from_arrays, dataset_to_arrays, Arrays};
 use seakeep::dataset::summary::sha256_hex;
 use seakeep::dataset::{
-    assign_splits, check_time_grid, ensure_split, npz_bytes, read_bytes, select_split,
-    split_dataset, summarize, validate, write_npz_arrays, ArrayData, Compression, DatasetError,
-    Format, NdArray, Response, SplitFractions, DEFAULT_SEED,
+    assign_splits, check_time_grid, npz_bytes, read_bytes, summarize, validate, write_npz_arrays,
+    ArrayData, Compression, DatasetError, Format, NdArray, Response, SplitFractions, DEFAULT_SEED,
 };
 
 fn arrays(ds: &seakeep::dataset::Dataset) -> Arrays {
@@ -235,43 +234,6 @@ fn seeded_split_is_deterministic_and_sized() {
 
 fn pinned_split() -> Vec<u8> {
     vec![0, 0, 0, 1, 0, 0, 0, 0, 2, 0]
-}
-
-#[test]
-fn split_selection_keeps_rows_together() {
-    let mut ds = sample(20, 6, &[Response::Heave, Response::Surge], false, 6);
-    ensure_split(&mut ds, SplitFractions::default(), 9).unwrap();
-    let s = split_dataset(&ds, SplitFractions::default(), 0).unwrap();
-    assert_eq!(
-        (s.train.len(), s.validation.len(), s.test.len()),
-        (16, 2, 2)
-    );
-    for part in [&s.train, &s.validation, &s.test] {
-        for i in 0..part.len() {
-            // Find the original row by its unique seed and check every array moved with it.
-            let k = ds.seed.iter().position(|&x| x == part.seed[i]).unwrap();
-            assert_eq!(part.row(&part.eta, i), ds.row(&ds.eta, k));
-            let h = &Response::Heave;
-            assert_eq!(part.row(&part.responses[h], i), ds.row(&ds.responses[h], k));
-            assert_eq!(part.ic[i * 6..i * 6 + 6], ds.ic[k * 6..k * 6 + 6]);
-            assert_eq!((part.hs[i], part.tz[i]), (ds.hs[k], ds.tz[k]));
-        }
-    }
-    assert!(s.test.split.as_ref().unwrap().iter().all(|&c| c == 2));
-    // An existing split is kept by ensure_split.
-    let before = ds.split.clone();
-    ensure_split(
-        &mut ds,
-        SplitFractions {
-            validation: 0.5,
-            test: 0.5,
-        },
-        1,
-    )
-    .unwrap();
-    assert_eq!(ds.split, before);
-    let no_split = sample(3, 6, &[Response::Heave], false, 6);
-    assert!(select_split(&no_split, 0).is_err());
 }
 
 #[test]

@@ -30,9 +30,7 @@ pub use inputs::{
 };
 pub use npy::{ArrayData, NdArray};
 pub use npz::{read_npz_arrays, write_npz_arrays, Compression};
-pub use split::{
-    assign_splits, ensure_split, select_rows, select_split, split_dataset, SplitFractions, Splits,
-};
+pub use split::{assign_splits, SplitFractions};
 pub use summary::{summarize, DatasetSummary, SeaStateCount};
 pub use validate::{check_time_grid, validate, TIME_GRID_RTOL};
 

@@ -1,5 +1,5 @@
 //! Train / validation / test splits: a deterministic seeded assignment for datasets without a
-//! `split` array, and selection of rows into a new [`Dataset`].
+//! `split` array (`operators::split` turns it into the record indices training uses).
 //!
 //! The assignment shuffles the row indices with ChaCha8 seeded by `seed` (rand 0.8's
 //! `SliceRandom::shuffle`), then gives the first round(N·validation) shuffled rows code 1, the next
@@ -11,8 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::error::{DatasetError, Result};
-use super::validate::validate;
-use super::{Dataset, SPLIT_TEST, SPLIT_TRAIN, SPLIT_VALIDATION};
+use super::{SPLIT_TEST, SPLIT_TRAIN, SPLIT_VALIDATION};
 
 /// Fractions of the records given to validation and test; the rest is training.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -56,81 +55,4 @@ pub fn assign_splits(n: usize, fractions: SplitFractions, seed: u64) -> Result<V
         }
     }
     Ok(codes)
-}
-
-/// Fills `ds.split` with [`assign_splits`] if it is absent; an existing split is kept.
-pub fn ensure_split(ds: &mut Dataset, fractions: SplitFractions, seed: u64) -> Result<()> {
-    if ds.split.is_none() {
-        ds.split = Some(assign_splits(ds.len(), fractions, seed)?);
-    }
-    Ok(())
-}
-
-/// A new dataset holding rows `rows` (in that order) of `ds` (validated first, so an inconsistent
-/// in-memory dataset is an error, not a panic). Indices must be < N; repeats are allowed.
-pub fn select_rows(ds: &Dataset, rows: &[usize]) -> Result<Dataset> {
-    validate(ds)?;
-    let (n, nt) = (ds.len(), ds.nt());
-    if let Some(&bad) = rows.iter().find(|&&i| i >= n) {
-        return Err(DatasetError::Invalid(format!(
-            "row {bad} selected from a dataset of {n} records"
-        )));
-    }
-    let pick = |a: &[f32], w: usize| -> Vec<f32> {
-        rows.iter()
-            .flat_map(|&i| a[i * w..(i + 1) * w].iter().copied())
-            .collect()
-    };
-    Ok(Dataset {
-        t: ds.t.clone(),
-        eta: pick(&ds.eta, nt),
-        responses: ds
-            .responses
-            .iter()
-            .map(|(r, a)| (*r, pick(a, nt)))
-            .collect(),
-        ic: pick(&ds.ic, 6),
-        hs: rows.iter().map(|&i| ds.hs[i]).collect(),
-        tz: rows.iter().map(|&i| ds.tz[i]).collect(),
-        seed: rows.iter().map(|&i| ds.seed[i]).collect(),
-        split: ds
-            .split
-            .as_ref()
-            .map(|s| rows.iter().map(|&i| s[i]).collect()),
-    })
-}
-
-/// The rows whose split code is `code`, in their original order, as a new dataset (possibly with
-/// zero records). Errors if the dataset has no `split` (call [`ensure_split`] first).
-pub fn select_split(ds: &Dataset, code: u8) -> Result<Dataset> {
-    let split = ds.split.as_ref().ok_or_else(|| {
-        DatasetError::Invalid("the dataset has no split; assign one first".into())
-    })?;
-    let rows: Vec<usize> = (0..split.len()).filter(|&i| split[i] == code).collect();
-    select_rows(ds, &rows)
-}
-
-/// The three parts of a dataset.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Splits {
-    pub train: Dataset,
-    pub validation: Dataset,
-    pub test: Dataset,
-}
-
-/// Splits `ds` by its `split` array, assigning one with (`fractions`, `seed`) if absent.
-pub fn split_dataset(ds: &Dataset, fractions: SplitFractions, seed: u64) -> Result<Splits> {
-    let mut owned;
-    let ds = if ds.split.is_some() {
-        ds
-    } else {
-        owned = ds.clone();
-        ensure_split(&mut owned, fractions, seed)?;
-        &owned
-    };
-    Ok(Splits {
-        train: select_split(ds, SPLIT_TRAIN)?,
-        validation: select_split(ds, SPLIT_VALIDATION)?,
-        test: select_split(ds, SPLIT_TEST)?,
-    })
 }

@@ -12,7 +12,7 @@
 //! * `hs`, `tz` ≥ 0 (0 means unknown); `seed` any integer (−1 means unknown).
 //!
 //! Defaults for absent optional arrays (applied by the readers): `ic` zeros, `hs`/`tz` 0.0,
-//! `seed` −1, `split` absent (see `split::ensure_split`).
+//! `seed` −1, `split` absent (training then draws one: `split::assign_splits`).
 
 use super::error::{DatasetError, Result};
 use super::Dataset;
