@@ -6,8 +6,8 @@
 //! 8 concurrent clients.
 use std::time::{Duration, Instant};
 
-use seakeep::api::Application;
 use seakeep::config::ServeConfig;
+use seakeep::server::Application;
 use serde_json::{json, Value};
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {

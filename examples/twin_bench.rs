@@ -13,8 +13,8 @@ use anyhow::{bail, Context};
 use serde_json::{json, Value};
 
 use clap::Parser;
-use seakeep::api::Application;
 use seakeep::config::ServeConfig;
+use seakeep::server::Application;
 
 /// The client of `seakeep stream`, shared with the command line.
 #[allow(dead_code)]

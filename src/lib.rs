@@ -10,6 +10,7 @@ pub mod figures;
 pub mod jobs;
 pub mod operators;
 pub mod sea;
+pub mod server;
 pub mod store;
 pub mod telemetry;
 

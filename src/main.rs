@@ -4,8 +4,8 @@ mod cli;
 
 use clap::{Parser, Subcommand};
 
-use seakeep::api::{shutdown_signal, Application};
 use seakeep::config::ServeConfig;
+use seakeep::server::{shutdown_signal, Application};
 
 #[derive(Debug, Parser)]
 #[command(

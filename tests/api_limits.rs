@@ -7,8 +7,8 @@ mod common;
 use std::time::Duration;
 
 use common::{expect_error, sample_npz, spawn_app_with, wait_for_job, TestApp};
-use seakeep::api::Application;
 use seakeep::config::ServeConfig;
+use seakeep::server::Application;
 use serde_json::{json, Value};
 
 fn train_body(dataset: &str, epochs: usize) -> Value {
@@ -164,6 +164,17 @@ async fn generation_size_and_bodies_are_bounded() {
         msg.contains("--max-generate-records") && msg.contains("11"),
         "{msg}"
     );
+    // Far beyond any limit: refused from the counts, not after planning 10^15 records (the fuzz's
+    // server was killed for memory by one such request).
+    let r = app
+        .post_json(
+            "/v1/datasets/generate",
+            &json!({"sea_states": [{"hs": 2.5, "tz": 7.5, "count": 4_334_453_836_699_984u64},
+                                   {"hs": 2.5, "tz": 7.5, "count": 7_652_429_828u64}], "seed": 1}),
+        )
+        .await;
+    let msg = expect_error(r, 422, "invalid_input").await;
+    assert!(msg.contains("at most 100000"), "{msg}");
     let r = app
         .post_json(
             "/v1/jobs",

@@ -256,7 +256,7 @@ async fn spawn_small_buffer_app() -> TestApp {
     socket.set_send_buffer_size(4096).unwrap();
     socket.bind("127.0.0.1:0".parse().unwrap()).unwrap();
     let listener = socket.listen(64).unwrap();
-    let app = seakeep::api::Application::build(config, listener)
+    let app = seakeep::server::Application::build(config, listener)
         .await
         .unwrap();
     let addr = app.local_addr().unwrap();

@@ -1,10 +1,12 @@
 //! Optional bearer-token authentication. When `--api-token` is set, every request that changes state or
 //! asks for a prediction (any method but GET/HEAD/OPTIONS) needs `Authorization: Bearer <token>`; reads,
-//! probes and /metrics stay open. Tokens are compared in constant time (over their SHA-256 digests, so
+//! probes and /metrics stay open. The check runs once a request has matched an operation: an unknown
+//! path is a 404 and a method no route has a 405 (with `Allow`), token or not, since neither names
+//! anything the token guards (and every route is public in /openapi.json). Tokens are compared in constant time (over their SHA-256 digests, so
 //! neither the content nor the length leaks through timing).
 
 use axum::extract::{Request, State};
-use axum::http::{header, Method};
+use axum::http::{header, HeaderMap, Method};
 use axum::middleware::Next;
 use axum::response::{IntoResponse, Response};
 use sha2::{Digest, Sha256};
@@ -26,16 +28,7 @@ pub async fn require_token(
     ) {
         return next.run(request).await;
     }
-    let presented = request
-        .headers()
-        .get(header::AUTHORIZATION)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| {
-            v.strip_prefix("Bearer ")
-                .or_else(|| v.strip_prefix("bearer "))
-        })
-        .map(str::trim);
-    match presented {
+    match bearer_token(request.headers()) {
         Some(token) if tokens_equal(token, expected) => next.run(request).await,
         // The Open Inference Protocol's routes answer in its error shape, `{"error": "..."}`.
         _ if request.uri().path().starts_with("/v2/") => {
@@ -52,6 +45,18 @@ pub async fn require_token(
         }
         _ => ApiError::Unauthorized.into_response(),
     }
+}
+
+/// The token of an `Authorization: Bearer <token>` header, if the request has one.
+pub fn bearer_token(headers: &HeaderMap) -> Option<&str> {
+    headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok())
+        .and_then(|v| {
+            v.strip_prefix("Bearer ")
+                .or_else(|| v.strip_prefix("bearer "))
+        })
+        .map(str::trim)
 }
 
 /// Constant-time equality of two tokens.

@@ -184,15 +184,20 @@ async fn get_record(
     Path((id, index)): Path<(String, String)>,
     Query(q): Query<RecordsQuery>,
 ) -> Result<Json<Value>, ApiError> {
-    let i: usize = index.parse().map_err(|_| {
-        ApiError::BadRequest(format!(
-            "record index must be a non-negative integer, got '{index}'"
-        ))
-    })?;
+    // An index too large for usize is still a well-formed one: of a record that does not exist.
+    let i = match index.parse::<usize>() {
+        Ok(i) => i,
+        Err(_) if !index.is_empty() && index.bytes().all(|b| b.is_ascii_digit()) => usize::MAX,
+        Err(_) => {
+            return Err(ApiError::BadRequest(format!(
+                "record index must be a non-negative integer, got '{index}'"
+            )))
+        }
+    };
     let (ds, codes, source) = load_ready(&state, &id, q.seed.unwrap_or(0)).await?;
     if i >= ds.len() {
         return Err(ApiError::NotFound(format!(
-            "dataset {id} has {} records; no record {i}",
+            "dataset {id} has {} records; no record {index}",
             ds.len()
         )));
     }
@@ -278,6 +283,15 @@ pub const MAX_NAME_CHARS: usize = 200;
 
 /// A user-given name: printable, bounded. Names are labels only, never paths; they still may not
 /// look like one (a separator, or `.`/`..`), so that no tool downstream ever mistakes one for a path.
+/// A `response` query parameter.
+pub fn parse_response(text: &str) -> Result<Response, ApiError> {
+    Response::parse(text).ok_or_else(|| {
+        ApiError::BadRequest(format!(
+            "response must be one of surge, heave, pitch, tension; got '{text}'"
+        ))
+    })
+}
+
 pub fn check_name(name: &str) -> Result<String, ApiError> {
     let name = name.trim();
     let chars = name.chars().count();
@@ -325,14 +339,7 @@ async fn upload_dataset(
             ))
         })?),
     };
-    let mat_response = match q.response.as_deref() {
-        None => None,
-        Some(r) => Some(Response::parse(r).ok_or_else(|| {
-            ApiError::BadRequest(format!(
-                "response must be one of surge, heave, pitch, tension; got '{r}'"
-            ))
-        })?),
-    };
+    let mat_response = q.response.as_deref().map(parse_response).transpose()?;
     let id = uuid::Uuid::now_v7().to_string();
     let name = check_name(q.name.as_deref().unwrap_or(&format!("upload-{}", &id[..8])))?;
     let data_dir = state.store.data_dir().to_path_buf();

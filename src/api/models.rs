@@ -48,6 +48,18 @@ async fn list_models(
     State(state): State<AppState>,
     Query(q): Query<ModelListQuery>,
 ) -> Result<Json<Page<Value>>, ApiError> {
+    // A filter the document lists values for refuses any other (an empty page would hide the typo).
+    if let Some(r) = q.response.as_deref() {
+        super::datasets::parse_response(r)?;
+    }
+    if let Some(k) = q.kind.as_deref() {
+        if !crate::operators::KINDS.contains(&k) {
+            return Err(ApiError::BadRequest(format!(
+                "kind must be one of {:?}, got '{k}'",
+                crate::operators::KINDS
+            )));
+        }
+    }
     let limit = q.page.limit()?;
     let rows = state
         .store

@@ -8,10 +8,11 @@
 
 use std::time::{Duration, Instant};
 
+use axum::extract::ws::rejection::WebSocketUpgradeRejection;
 use axum::extract::ws::{CloseFrame, Message, WebSocket, WebSocketUpgrade};
 use axum::extract::{Path, Query, State};
 use axum::http::HeaderMap;
-use axum::response::Response as HttpResponse;
+use axum::response::{IntoResponse, Response as HttpResponse};
 use axum::routing::get;
 use axum::Router;
 use futures_util::{SinkExt, StreamExt};
@@ -53,15 +54,7 @@ fn check_token(state: &AppState, headers: &HeaderMap, query: Option<&str>) -> Re
     let Some(expected) = state.config.api_token.as_deref() else {
         return Ok(());
     };
-    let from_header = headers
-        .get(axum::http::header::AUTHORIZATION)
-        .and_then(|v| v.to_str().ok())
-        .and_then(|v| {
-            v.strip_prefix("Bearer ")
-                .or_else(|| v.strip_prefix("bearer "))
-        })
-        .map(str::trim);
-    match from_header.or(query) {
+    match super::auth::bearer_token(headers).or(query) {
         Some(t) if super::auth::tokens_equal(t, expected) => Ok(()),
         _ => Err(ApiError::Unauthorized),
     }
@@ -72,8 +65,9 @@ async fn stream(
     Path(id): Path<String>,
     Query(q): Query<StreamQuery>,
     headers: HeaderMap,
-    ws: WebSocketUpgrade,
+    ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
 ) -> Result<HttpResponse, ApiError> {
+    // The token first: a client without it learns that, not what its upgrade headers lack.
     check_token(&state, &headers, q.access_token.as_deref())?;
     let p = find_platform(&state, &id).await?;
     let chunk = match q.chunk.as_deref() {
@@ -87,6 +81,12 @@ async fn stream(
     let responses: Vec<_> = p.responses.keys().copied().collect();
     let window =
         StreamWindow::new(p.shape(), chunk, &responses).map_err(ApiError::Unprocessable)?;
+    let ws = match ws {
+        Ok(ws) => ws,
+        // axum's own status (400, or 426 where the connection cannot upgrade); the shared
+        // middleware gives its text the API's error shape.
+        Err(rejection) => return Ok(rejection.into_response()),
+    };
     Ok(ws
         .max_message_size(MAX_FRAME_BYTES)
         .on_upgrade(move |socket| run(state, p, window, socket)))

@@ -272,6 +272,17 @@ fn plan(req: &SimulateRequest) -> Result<(Vec<Planned>, InitialConditions, bool)
                     ));
                 }
             }
+            // Counted before the plan is built: a request for 10^15 records must not allocate them.
+            let requested = req
+                .sea_states
+                .iter()
+                .fold(0usize, |n, s| n.saturating_add(s.count));
+            if requested > MAX_RECORDS {
+                return Err(SeaError::invalid(
+                    "request",
+                    format!("{requested} records requested, at most {MAX_RECORDS}"),
+                ));
+            }
             let mut out = Vec::new();
             for (k, s) in req.sea_states.iter().enumerate() {
                 if s.count == 0 {

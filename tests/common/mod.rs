@@ -6,8 +6,8 @@ pub mod twin;
 
 use std::net::SocketAddr;
 
-use seakeep::api::Application;
 use seakeep::config::ServeConfig;
+use seakeep::server::Application;
 
 pub struct TestApp {
     pub addr: SocketAddr,

@@ -1,0 +1,193 @@
+//! Server start-up and shutdown: lock the data directory, open and migrate the store, recover what a
+//! previous run left (orphaned jobs, stray files, expired records), start the workers, serve
+//! `api::router` until a signal, then drain. The HTTP layer itself is `api`.
+
+use std::future::Future;
+use std::net::SocketAddr;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::Context;
+use tokio::net::TcpListener;
+
+use crate::api::{router, AppState};
+use crate::config::ServeConfig;
+use crate::jobs::Workers;
+use crate::store::Store;
+
+/// A built server: data directory locked, store opened and migrated, orphaned jobs requeued, workers
+/// started, listener bound, not yet serving.
+pub struct Application {
+    listener: TcpListener,
+    state: AppState,
+    workers: Workers,
+    _lock: std::fs::File,
+}
+
+/// One server per data directory: SQLite's single writer and the start-up requeue of orphaned jobs
+/// both rely on it. The lock dies with the process, so a killed server never leaves it stale.
+fn lock_data_dir(dir: &std::path::Path) -> anyhow::Result<std::fs::File> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let path = dir.join("seakeep.lock");
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(&path)
+        .with_context(|| format!("opening {}", path.display()))?;
+    match file.try_lock() {
+        Ok(()) => Ok(file),
+        Err(std::fs::TryLockError::WouldBlock) => anyhow::bail!(
+            "another seakeep server is using the data directory {} (lock {} is held)",
+            dir.display(),
+            path.display()
+        ),
+        Err(std::fs::TryLockError::Error(e)) => {
+            Err(e).with_context(|| format!("locking {}", path.display()))
+        }
+    }
+}
+
+impl Application {
+    /// Opens the store under `config.data_dir`, records this start, and prepares to serve on `listener`
+    /// (tests pass a listener bound to port 0).
+    pub async fn build(config: ServeConfig, listener: TcpListener) -> anyhow::Result<Application> {
+        crate::api::telemetry::handle();
+        let lock = lock_data_dir(&config.data_dir)?;
+        let store = Store::open(&config.data_dir)
+            .await
+            .with_context(|| format!("opening the store in {}", config.data_dir.display()))?;
+        store.record_start().await?;
+        let reaped = store.reap_leases_expiring_before(i64::MAX).await?;
+        if reaped != Default::default() {
+            tracing::warn!(
+                requeued = reaped.requeued,
+                failed = reaped.failed,
+                "jobs of a previous server run recovered"
+            );
+        }
+        // After the reaper (which settles the runs of jobs it fails), before any writer starts.
+        let orphans =
+            crate::jobs::retention::clean_orphans(&config.data_dir, &store.file_owners().await?);
+        if orphans.total() > 0 {
+            tracing::warn!(?orphans, "files a previous server run left behind removed");
+        }
+        if let Some(keep) = crate::jobs::retention::retention(config.retention_days) {
+            crate::jobs::retention::sweep(&store, keep).await?;
+        }
+        let threads = config.torch_threads();
+        tch::set_num_threads(threads as i32);
+        let workers = Workers::start(
+            config.workers,
+            crate::jobs::WorkerSettings {
+                threads,
+                resume_interval: Duration::from_secs(config.checkpoint_interval_s),
+                job_timeout: (config.job_timeout_s > 0)
+                    .then(|| Duration::from_secs(config.job_timeout_s)),
+            },
+            store.clone(),
+            tokio::runtime::Handle::current(),
+            Arc::new(crate::jobs::execute),
+        );
+        let inference = Arc::new(crate::jobs::inference::Inference::new(
+            config.data_dir.clone(),
+            config.predict_threads,
+            config.prediction_slots(),
+            Duration::from_millis(config.predict_queue_wait_ms),
+        ));
+        let state = AppState {
+            store,
+            config: Arc::new(config),
+            started: Instant::now(),
+            workers: workers.waker(),
+            inference,
+        };
+        Ok(Application {
+            listener,
+            state,
+            workers,
+            _lock: lock,
+        })
+    }
+
+    pub fn local_addr(&self) -> std::io::Result<SocketAddr> {
+        self.listener.local_addr()
+    }
+
+    /// Serves until `shutdown` resolves, then lets in-flight requests finish (bounded by the configured
+    /// grace period) and closes the store.
+    pub async fn run_until(
+        self,
+        shutdown: impl Future<Output = ()> + Send + 'static,
+    ) -> anyhow::Result<()> {
+        let grace = Duration::from_secs(self.state.config.shutdown_grace_s);
+        let store = self.state.store.clone();
+        let sweeper =
+            crate::jobs::retention::retention(self.state.config.retention_days).map(|keep| {
+                let store = store.clone();
+                tokio::spawn(async move {
+                    let mut every = tokio::time::interval(crate::jobs::retention::SWEEP_EVERY);
+                    every.tick().await; // the first tick is immediate; start-up already swept
+                    loop {
+                        every.tick().await;
+                        if let Err(e) = crate::jobs::retention::sweep(&store, keep).await {
+                            tracing::warn!("retention sweep failed: {e}");
+                        }
+                    }
+                })
+            });
+        let app = router(self.state);
+        let (stop_tx, mut stop_rx) = tokio::sync::watch::channel(false);
+        let server = axum::serve(self.listener, app).with_graceful_shutdown(async move {
+            shutdown.await;
+            let _ = stop_tx.send(true);
+        });
+        let served = tokio::select! {
+            result = server => result.context("serving HTTP"),
+            _ = async move {
+                let _ = stop_rx.wait_for(|stopped| *stopped).await;
+                tokio::time::sleep(grace).await;
+            } => {
+                tracing::warn!(grace_s = grace.as_secs(), "in-flight requests outlived the shutdown grace period");
+                Ok(())
+            }
+        };
+        // Worker threads block on the store through the runtime: join them off the runtime's threads.
+        let workers = self.workers;
+        let _ = tokio::task::spawn_blocking(move || workers.shutdown()).await;
+        if let Some(s) = sweeper {
+            s.abort();
+        }
+        store.close().await;
+        drop(self._lock);
+        served
+    }
+}
+
+/// Resolves on SIGINT or SIGTERM.
+pub async fn shutdown_signal() {
+    let ctrl_c = async {
+        if let Err(e) = tokio::signal::ctrl_c().await {
+            tracing::error!("cannot listen for SIGINT: {e}");
+            std::future::pending::<()>().await;
+        }
+    };
+    #[cfg(unix)]
+    let terminate = async {
+        match tokio::signal::unix::signal(tokio::signal::unix::SignalKind::terminate()) {
+            Ok(mut s) => {
+                s.recv().await;
+            }
+            Err(e) => {
+                tracing::error!("cannot listen for SIGTERM: {e}");
+                std::future::pending::<()>().await;
+            }
+        }
+    };
+    #[cfg(not(unix))]
+    let terminate = std::future::pending::<()>();
+    tokio::select! {
+        _ = ctrl_c => tracing::info!("SIGINT received, shutting down"),
+        _ = terminate => tracing::info!("SIGTERM received, shutting down"),
+    }
+}
