@@ -1,7 +1,7 @@
 # seakeep server image. Same set-up as `make serve`: libtorch 2.13.0 (CPU) from the PyPI torch wheel via
 # scripts/libtorch.sh, a release build with libtorch's directory as rpath, then a slim runtime image.
-# It cannot be built on our development machines (no Docker engine); it is kept correct by construction:
-# every step is one the Makefile runs.
+# `make container` builds and runs it with podman (scripts/container.sh); on our development machines
+# the build stops at the libtorch download (HTTPS behind their TLS proxy): see docs/container.md.
 
 FROM rust:1.95-bookworm AS build
 RUN apt-get update && apt-get install -y --no-install-recommends python3 python3-pip python3-venv \

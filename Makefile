@@ -34,6 +34,12 @@ test-browser: build
 build:
 	$(WITH_TORCH) $(CARGO) build --release --locked
 
+## container: the Dockerfile's image built and run with podman (installed from Debian's packages if
+## missing; base images made locally, no registry needed); /healthz must answer from the container
+.PHONY: container
+container:
+	scripts/container.sh
+
 libtorch:
 	./scripts/libtorch.sh
 
