@@ -333,44 +333,27 @@ async fn the_token_guards_every_mutating_route_and_reads_stay_open() {
         assert_eq!(r.status(), 200, "{path}");
     }
     // Without the token, a method no route has is still a 405 naming the allowed ones, and an unknown
-    // path a 404: the token guards operations, and these name none.
-    for (method, path, allow) in [
-        ("TRACE", "/healthz", "GET,HEAD"),
-        ("PUT", "/v1/jobs", "GET,HEAD,POST"),
-        ("DELETE", "/v1/jobs/x", "GET,HEAD"),
+    // path a 404: the token guards operations, and these name none. A stream checks the token before
+    // the upgrade: without it, a 401 whatever the headers; with it, on to the (unknown) platform.
+    for (method, path, with_token, status, allow) in [
+        ("TRACE", "/healthz", false, 405, "GET,HEAD"),
+        ("PUT", "/v1/jobs", false, 405, "GET,HEAD,POST"),
+        ("DELETE", "/v1/jobs/x", false, 405, "GET,HEAD"),
+        ("POST", "/v1/nowhere", false, 404, ""),
+        ("GET", "/v1/platforms/x/stream", false, 401, ""),
+        ("GET", "/v1/platforms/x/stream", true, 404, ""),
     ] {
         let m = reqwest::Method::from_bytes(method.as_bytes()).unwrap();
-        let r = app.client.request(m, app.url(path)).send().await.unwrap();
-        assert_eq!(r.status(), 405, "{method} {path}");
-        assert_eq!(r.headers()["allow"], allow, "{method} {path}");
+        let mut request = app.client.request(m, app.url(path));
+        if with_token {
+            request = request.header("authorization", format!("Bearer {token}"));
+        }
+        let r = request.send().await.unwrap();
+        assert_eq!(r.status(), status, "{method} {path} (token: {with_token})");
+        if !allow.is_empty() {
+            assert_eq!(r.headers()["allow"], allow, "{method} {path}");
+        }
     }
-    let r = app
-        .client
-        .post(app.url("/v1/nowhere"))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 404);
-    // A stream checks the token before the upgrade: without it, a 401 whatever the headers.
-    let r = app
-        .client
-        .get(app.url("/v1/platforms/x/stream"))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 401);
-    let r = app
-        .client
-        .get(app.url("/v1/platforms/x/stream"))
-        .header("authorization", format!("Bearer {token}"))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(
-        r.status(),
-        404,
-        "the token passes; the platform does not exist"
-    );
 }
 
 proptest! {
