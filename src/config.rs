@@ -11,9 +11,22 @@ pub struct ServeConfig {
     pub bind: SocketAddr,
 
     /// Directory for the SQLite store, uploaded datasets and checkpoints. Relative to the working
-    /// directory, so `make serve` keeps everything under ./var.
-    #[arg(long, env = "SEAKEEP_DATA_DIR", default_value = "./var")]
+    /// directory, so `make serve` keeps everything under ./var. With a Postgres store, the artifacts
+    /// directory every node shares (NFS, Lustre): the database holds paths relative to it.
+    #[arg(long, visible_alias = "artifacts", env = "SEAKEEP_DATA_DIR", default_value = "./var")]
     pub data_dir: PathBuf,
+
+    /// Where jobs, runs and metrics live: `sqlite` (the default: a file in the data directory, one
+    /// machine) or `postgres://user[:password]@host[:port]/database`, shared by an API node and any
+    /// number of `seakeep worker` processes on other machines.
+    #[arg(long, env = "SEAKEEP_STORE", hide_env_values = true)]
+    pub store: Option<String>,
+
+    /// Seconds a claimed job stays a worker's without a heartbeat (renewed every sixth of it). 30 s
+    /// rides out a busy database or a pause of a few seconds; on a shared store a dead worker's job
+    /// waits about this long before another worker resumes it.
+    #[arg(long, env = "SEAKEEP_LEASE_S", default_value_t = 30.0)]
+    pub lease_s: f64,
 
     /// Training / generation worker threads. One by default: a neural-operator training run already uses
     /// every libtorch thread it is given, and two runs fighting for two cores are slower than one after another.
@@ -94,12 +107,65 @@ pub struct ServeConfig {
     pub max_generate_records: usize,
 }
 
+/// Configuration of `seakeep worker`: a process with no HTTP that claims and runs jobs from a shared
+/// store. The flags mean what they mean for `serve`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct WorkerConfig {
+    /// The shared store, `postgres://...` (a worker beside an SQLite server would need that server's
+    /// data-directory lock; use `serve --workers N` there).
+    #[arg(long, env = "SEAKEEP_STORE", hide_env_values = true)]
+    pub store: String,
+
+    /// The artifacts directory shared with the API node (datasets, checkpoints, resume state).
+    #[arg(long, visible_alias = "data-dir", env = "SEAKEEP_DATA_DIR")]
+    pub artifacts: PathBuf,
+
+    /// Jobs run at once by this process (see `serve --workers`).
+    #[arg(long, env = "SEAKEEP_WORKERS", default_value_t = 1)]
+    pub workers: usize,
+
+    /// libtorch threads per job; defaults to the cores divided by --workers, so a machine's workers
+    /// do not oversubscribe its cores.
+    #[arg(long, env = "SEAKEEP_THREADS")]
+    pub threads: Option<usize>,
+
+    /// See `serve --checkpoint-interval-s`.
+    #[arg(long, env = "SEAKEEP_CHECKPOINT_INTERVAL_S", default_value_t = 30)]
+    pub checkpoint_interval_s: u64,
+
+    /// See `serve --job-timeout-s`.
+    #[arg(long, env = "SEAKEEP_JOB_TIMEOUT_S", default_value_t = 0)]
+    pub job_timeout_s: u64,
+
+    /// See `serve --lease-s`.
+    #[arg(long, env = "SEAKEEP_LEASE_S", default_value_t = 30.0)]
+    pub lease_s: f64,
+}
+
+impl WorkerConfig {
+    pub fn torch_threads(&self) -> usize {
+        self.threads
+            .unwrap_or_else(|| (or_cores(None) / self.workers.max(1)).max(1))
+            .max(1)
+    }
+}
+
+/// A lease in milliseconds from `--lease-s`, refused when it cannot work (heartbeats every sixth).
+pub fn lease_ms(lease_s: f64) -> anyhow::Result<i64> {
+    if !(lease_s.is_finite() && (0.6..=86_400.0).contains(&lease_s)) {
+        anyhow::bail!("--lease-s must be between 0.6 and 86400 seconds, got {lease_s}");
+    }
+    Ok((lease_s * 1000.0).round() as i64)
+}
+
 impl ServeConfig {
     /// A configuration for tests and embedding: loopback on a free port, the given data directory.
     pub fn for_data_dir(data_dir: impl Into<PathBuf>) -> ServeConfig {
         ServeConfig {
             bind: SocketAddr::from(([127, 0, 0, 1], 0)),
             data_dir: data_dir.into(),
+            store: None,
+            lease_s: 30.0,
             workers: 1,
             threads: Some(1),
             api_token: None,

@@ -5,7 +5,7 @@ mod cli;
 use clap::{Parser, Subcommand};
 
 use seakeep::api::{shutdown_signal, Application};
-use seakeep::config::ServeConfig;
+use seakeep::config::{ServeConfig, WorkerConfig};
 
 #[derive(Debug, Parser)]
 #[command(
@@ -22,6 +22,8 @@ struct Cli {
 enum Command {
     /// Run the HTTP server (REST API, job workers, predictions).
     Serve(ServeConfig),
+    /// Claim and run jobs from a shared store (no HTTP): the other machines of a cluster.
+    Worker(WorkerConfig),
     /// Simulate sea states (or a case of the paper) and write a dataset NPZ.
     Simulate(cli::simulate::SimulateArgs),
     /// Line tension histories for a prescribed platform or fairlead motion (CSV/JSON in, CSV/NPZ out).
@@ -45,6 +47,7 @@ fn main() -> std::process::ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Serve(config) => serve(config),
+        Command::Worker(config) => worker(config),
         Command::Simulate(args) => cli::simulate::run(args),
         Command::Mooring(args) => cli::mooring::run(args),
         Command::Train(args) => cli::train::run(args),
@@ -76,4 +79,12 @@ fn serve(config: ServeConfig) -> anyhow::Result<()> {
         tracing::info!(addr = %app.local_addr()?, "seakeep listening");
         app.run_until(shutdown_signal()).await
     })
+}
+
+fn worker(config: WorkerConfig) -> anyhow::Result<()> {
+    let runtime = tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .thread_name("seakeep-worker-io")
+        .build()?;
+    runtime.block_on(seakeep::jobs::node::run(config, shutdown_signal()))
 }

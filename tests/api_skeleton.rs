@@ -76,7 +76,7 @@ async fn each_start_is_recorded_in_the_store() {
     let store = seakeep::store::Store::open(dir.path()).await.unwrap();
     assert_eq!(store.start_count().await.unwrap(), 2);
     let mode: String = sqlx::query_scalar("PRAGMA journal_mode")
-        .fetch_one(store.pool())
+        .fetch_one(store.sqlite_pool().expect("a SQLite store"))
         .await
         .unwrap();
     assert_eq!(mode, "wal");

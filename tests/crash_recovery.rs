@@ -132,7 +132,7 @@ async fn a_killed_server_resumes_its_training_job_without_losing_or_repeating_me
 
     let store = seakeep::store::Store::open(dir.path()).await.unwrap();
     let check: String = sqlx::query_scalar("PRAGMA integrity_check")
-        .fetch_one(store.pool())
+        .fetch_one(store.sqlite_pool().expect("a SQLite store"))
         .await
         .unwrap();
     assert_eq!(check, "ok");

@@ -317,7 +317,7 @@ async fn the_server_survives_repeated_sigkill_with_every_job_and_file_accounted_
     server.child.wait().unwrap();
     let store = seakeep::store::Store::open(dir.path()).await.unwrap();
     let check: String = sqlx::query_scalar("PRAGMA integrity_check")
-        .fetch_one(store.pool())
+        .fetch_one(store.sqlite_pool().expect("a SQLite store"))
         .await
         .unwrap();
     if check != "ok" {

@@ -1,13 +1,40 @@
-//! The durable queue in SQLite: claim order, leases, fencing, cancellation, crash reaping, idempotency,
+//! The durable queue, on SQLite and on Postgres: claim order, leases, fencing, cancellation, crash reaping, idempotency,
 //! and metric steps that are never duplicated.
 use seakeep::store::jobs::{CancelOutcome, Enqueued, Lease};
 use seakeep::store::runs::NewRun;
 use seakeep::store::Store;
 use serde_json::json;
 
-async fn store() -> (Store, tempfile::TempDir) {
-    let dir = tempfile::tempdir().unwrap();
-    (Store::open(dir.path()).await.unwrap(), dir)
+mod postgres;
+
+/// Each test below runs twice: on SQLite in a temporary directory, and on a fresh database of the test
+/// binary's Postgres (skipped, with the reason printed, only where Postgres is not installed).
+macro_rules! on_both_engines {
+    ($($name:ident),* $(,)?) => {
+        mod on_sqlite {
+            $(
+                #[tokio::test]
+                async fn $name() {
+                    let dir = tempfile::tempdir().unwrap();
+                    super::$name(seakeep::store::Store::open(dir.path()).await.unwrap()).await;
+                }
+            )*
+        }
+        mod on_postgres {
+            $(
+                #[tokio::test]
+                async fn $name() {
+                    let Some(url) = super::postgres::fresh_database() else {
+                        return;
+                    };
+                    let dir = tempfile::tempdir().unwrap();
+                    let location = seakeep::store::Location::Postgres(url);
+                    let store = seakeep::store::Store::connect(&location, dir.path()).await.unwrap();
+                    super::$name(store).await;
+                }
+            )*
+        }
+    };
 }
 
 fn created(e: Enqueued) -> seakeep::store::jobs::JobRow {
@@ -17,9 +44,7 @@ fn created(e: Enqueued) -> seakeep::store::jobs::JobRow {
     }
 }
 
-#[tokio::test]
-async fn jobs_are_claimed_oldest_first_and_once() {
-    let (s, _d) = store().await;
+async fn jobs_are_claimed_oldest_first_and_once(s: Store) {
     let a = created(
         s.enqueue_job("train", &json!({"n": 1}), None, 3, None, None)
             .await
@@ -39,9 +64,7 @@ async fn jobs_are_claimed_oldest_first_and_once() {
     assert!(s.claim_job("w3", 30_000).await.unwrap().is_none());
 }
 
-#[tokio::test]
-async fn a_worker_that_lost_its_lease_cannot_write() {
-    let (s, _d) = store().await;
+async fn a_worker_that_lost_its_lease_cannot_write(s: Store) {
     let job = created(
         s.enqueue_job("train", &json!({}), None, 3, None, None)
             .await
@@ -80,9 +103,7 @@ async fn a_worker_that_lost_its_lease_cannot_write() {
     assert_eq!(done.progress, 1.0);
 }
 
-#[tokio::test]
-async fn out_of_attempts_jobs_fail_with_a_reason() {
-    let (s, _d) = store().await;
+async fn out_of_attempts_jobs_fail_with_a_reason(s: Store) {
     let job = created(
         s.enqueue_job("train", &json!({}), None, 2, None, None)
             .await
@@ -98,9 +119,7 @@ async fn out_of_attempts_jobs_fail_with_a_reason() {
     assert!(failed.error.unwrap().contains("stopped responding 2 times"));
 }
 
-#[tokio::test]
-async fn cancelling_queued_running_and_finished_jobs() {
-    let (s, _d) = store().await;
+async fn cancelling_queued_running_and_finished_jobs(s: Store) {
     let queued = created(
         s.enqueue_job("train", &json!({"a": 1}), None, 3, None, None)
             .await
@@ -149,9 +168,7 @@ async fn cancelling_queued_running_and_finished_jobs() {
     assert!(kinds[3].contains("cancelled"), "{kinds:?}");
 }
 
-#[tokio::test]
-async fn idempotency_key_returns_the_first_job() {
-    let (s, _d) = store().await;
+async fn idempotency_key_returns_the_first_job(s: Store) {
     let first = created(
         s.enqueue_job(
             "train",
@@ -195,9 +212,7 @@ async fn idempotency_key_returns_the_first_job() {
     assert_eq!(s.jobs(None, 10, None).await.unwrap().len(), 1);
 }
 
-#[tokio::test]
-async fn metric_steps_are_replaced_not_duplicated() {
-    let (s, _d) = store().await;
+async fn metric_steps_are_replaced_not_duplicated(s: Store) {
     let job = created(
         s.enqueue_job("train", &json!({}), None, 3, None, None)
             .await
@@ -229,6 +244,95 @@ async fn metric_steps_are_replaced_not_duplicated() {
     assert_eq!(steps, vec![(1, 0.5), (2, 0.35), (3, 0.3)]);
     let since = s.metric_history(&run.id, None, Some(2), 100).await.unwrap();
     assert_eq!(since.len(), 1);
+}
+
+/// Eight claimers at once (eight connections: on Postgres, eight concurrent transactions picking rows
+/// `FOR UPDATE SKIP LOCKED`) take each of 24 jobs exactly once, and every job's claim is in its events.
+async fn concurrent_claims_take_each_job_once(s: Store) {
+    let mut ids = Vec::new();
+    for n in 0..24 {
+        let job = created(
+            s.enqueue_job("train", &json!({ "n": n }), None, 3, None, None)
+                .await
+                .unwrap(),
+        );
+        ids.push(job.id);
+    }
+    let mut tasks = Vec::new();
+    for w in 0..8 {
+        let s = s.clone();
+        tasks.push(tokio::spawn(async move {
+            let mut mine = Vec::new();
+            while let Some(job) = s.claim_job(&format!("w{w}"), 30_000).await.unwrap() {
+                mine.push(job.id);
+            }
+            mine
+        }));
+    }
+    let mut claimed = Vec::new();
+    for t in tasks {
+        claimed.extend(t.await.unwrap());
+    }
+    claimed.sort();
+    ids.sort();
+    assert_eq!(claimed, ids, "every job claimed once, none twice");
+    for id in &ids {
+        let running = s
+            .job_events(id, 0, 100)
+            .await
+            .unwrap()
+            .into_iter()
+            .filter(|e| e.data.contains("\"running\""))
+            .count();
+        assert_eq!(running, 1, "job {id}");
+    }
+}
+
+/// A job's own writes go through a fenced handle: once the lease passed to another worker, a run, a
+/// metric or a progress report from the old holder is refused and leaves nothing behind.
+async fn fenced_writes_stop_when_the_lease_is_lost(s: Store) {
+    let job = created(
+        s.enqueue_job("train", &json!({}), None, 3, None, None)
+            .await
+            .unwrap(),
+    );
+    let first = s.claim_job("old", -1).await.unwrap().unwrap();
+    let old = s.fenced(&job.id, "old", first.attempts);
+    let new_run = NewRun {
+        job_id: &job.id,
+        trial: 0,
+        kind: "fno",
+        response: "heave",
+        dataset_id: "d",
+        params: &json!({}),
+    };
+    let run = old.open_run(&new_run).await.unwrap();
+    old.log_metrics(&run.id, &[("train_loss", 1, 0.5)]).await.unwrap();
+    assert_eq!(s.reap_expired_leases().await.unwrap().requeued, 1);
+    let second = s.claim_job("new", 30_000).await.unwrap().unwrap();
+    let err = old
+        .log_metrics(&run.id, &[("train_loss", 2, 0.4)])
+        .await
+        .unwrap_err();
+    assert!(
+        matches!(err, seakeep::store::StoreError::LeaseLost { .. }),
+        "{err}"
+    );
+    assert!(old.open_run(&new_run).await.is_err());
+    assert!(!old
+        .report_progress(&job.id, "old", 0.9, "x", None)
+        .await
+        .unwrap());
+    let new = s.fenced(&job.id, "new", second.attempts);
+    new.log_metrics(&run.id, &[("train_loss", 2, 0.3)]).await.unwrap();
+    let steps: Vec<(i64, f64)> = s
+        .metric_history(&run.id, None, None, 100)
+        .await
+        .unwrap()
+        .iter()
+        .map(|p| (p.step, p.value))
+        .collect();
+    assert_eq!(steps, vec![(1, 0.5), (2, 0.3)]);
 }
 
 /// A cancel reaches a job running in this process through its stop flag at once, not at the worker's
@@ -267,6 +371,7 @@ fn a_cancel_stops_a_job_running_in_this_process_through_its_flag() {
             threads: 1,
             resume_interval: Duration::from_secs(30),
             job_timeout: None,
+            lease_ms: seakeep::jobs::worker::LEASE_MS,
         },
         s.clone(),
         rt.handle().clone(),
@@ -305,3 +410,14 @@ fn a_cancel_stops_a_job_running_in_this_process_through_its_flag() {
     );
     workers.shutdown();
 }
+
+on_both_engines!(
+    jobs_are_claimed_oldest_first_and_once,
+    a_worker_that_lost_its_lease_cannot_write,
+    out_of_attempts_jobs_fail_with_a_reason,
+    cancelling_queued_running_and_finished_jobs,
+    idempotency_key_returns_the_first_job,
+    metric_steps_are_replaced_not_duplicated,
+    concurrent_claims_take_each_job_once,
+    fenced_writes_stop_when_the_lease_is_lost,
+);

@@ -36,7 +36,6 @@ use tower_http::trace::TraceLayer;
 
 use crate::config::ServeConfig;
 use crate::jobs::Workers;
-use crate::store::Store;
 use error::{error_body, ApiError};
 pub use state::AppState;
 
@@ -125,7 +124,8 @@ pub struct Application {
     listener: TcpListener,
     state: AppState,
     workers: Workers,
-    _lock: std::fs::File,
+    reaper: Option<tokio::task::JoinHandle<()>>,
+    _lock: Option<std::fs::File>,
 }
 
 /// One server per data directory: SQLite's single writer and the start-up requeue of orphaned jobs
@@ -157,25 +157,39 @@ impl Application {
     /// (tests pass a listener bound to port 0).
     pub async fn build(config: ServeConfig, listener: TcpListener) -> anyhow::Result<Application> {
         telemetry::handle();
-        let lock = lock_data_dir(&config.data_dir)?;
-        let store = Store::open(&config.data_dir)
-            .await
-            .with_context(|| format!("opening the store in {}", config.data_dir.display()))?;
+        let location = crate::store::Location::parse(config.store.as_deref())?;
+        let lease_ms = crate::config::lease_ms(config.lease_s)?;
+        // One server per data directory on SQLite; on a shared store the directory is every node's.
+        let lock = match location {
+            crate::store::Location::Sqlite => Some(lock_data_dir(&config.data_dir)?),
+            crate::store::Location::Postgres(_) => None,
+        };
+        let store = crate::store::open_for_node(&location, &config.data_dir).await?;
         store.record_start().await?;
-        let reaped = store.reap_leases_expiring_before(i64::MAX).await?;
-        if reaped != Default::default() {
-            tracing::warn!(
-                requeued = reaped.requeued,
-                failed = reaped.failed,
-                "jobs of a previous server run recovered"
+        let reaper = if store.is_shared() {
+            // Running jobs may be other nodes': only expired leases are theirs to lose, and files not
+            // yet in the store may be another node's work in progress, so no orphan sweep either.
+            store.reap_expired_leases().await?;
+            Some(crate::jobs::worker::spawn_reaper(store.clone(), lease_ms))
+        } else {
+            let reaped = store.reap_leases_expiring_before(i64::MAX).await?;
+            if reaped != Default::default() {
+                tracing::warn!(
+                    requeued = reaped.requeued,
+                    failed = reaped.failed,
+                    "jobs of a previous server run recovered"
+                );
+            }
+            // After the reaper (which settles the runs of jobs it fails), before any writer starts.
+            let orphans = crate::jobs::retention::clean_orphans(
+                &config.data_dir,
+                &store.file_owners().await?,
             );
-        }
-        // After the reaper (which settles the runs of jobs it fails), before any writer starts.
-        let orphans =
-            crate::jobs::retention::clean_orphans(&config.data_dir, &store.file_owners().await?);
-        if orphans.total() > 0 {
-            tracing::warn!(?orphans, "files a previous server run left behind removed");
-        }
+            if orphans.total() > 0 {
+                tracing::warn!(?orphans, "files a previous server run left behind removed");
+            }
+            None
+        };
         if let Some(keep) = crate::jobs::retention::retention(config.retention_days) {
             crate::jobs::retention::sweep(&store, keep).await?;
         }
@@ -188,6 +202,7 @@ impl Application {
                 resume_interval: Duration::from_secs(config.checkpoint_interval_s),
                 job_timeout: (config.job_timeout_s > 0)
                     .then(|| Duration::from_secs(config.job_timeout_s)),
+                lease_ms,
             },
             store.clone(),
             tokio::runtime::Handle::current(),
@@ -210,6 +225,7 @@ impl Application {
             listener,
             state,
             workers,
+            reaper,
             _lock: lock,
         })
     }
@@ -261,6 +277,9 @@ impl Application {
         let _ = tokio::task::spawn_blocking(move || workers.shutdown()).await;
         if let Some(s) = sweeper {
             s.abort();
+        }
+        if let Some(r) = self.reaper {
+            r.abort();
         }
         store.close().await;
         drop(self._lock);

@@ -8,6 +8,7 @@ pub mod generate;
 pub mod inference;
 pub mod ingest;
 pub mod long_sea;
+pub mod node;
 pub mod platform;
 pub mod platform_stream;
 pub mod retention;

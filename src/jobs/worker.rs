@@ -13,11 +13,12 @@ use tokio::runtime::Handle;
 use crate::store::jobs::{JobRow, Lease, CANCELLED, FAILED, SUCCEEDED};
 use crate::store::Store;
 
-/// How long a claimed job stays ours without a heartbeat. A killed server's jobs are requeued at the
-/// next start at once (the data-directory lock proves their owner is gone); this bounds the wait only if
-/// another process took over.
+/// How long a claimed job stays ours without a heartbeat (the default of `--lease-s`). On SQLite a
+/// killed server's jobs are requeued at the next start at once (the data-directory lock proves their
+/// owner is gone); on a shared Postgres store another node's reaper requeues them once this has passed.
 pub const LEASE_MS: i64 = 30_000;
-const HEARTBEAT: Duration = Duration::from_secs(5);
+/// Heartbeats per lease: a lease survives five missed renewals in a row.
+const HEARTBEATS_PER_LEASE: i64 = 6;
 const IDLE_POLL: Duration = Duration::from_secs(2);
 
 /// What a job's code sees: the job, the store (through the runtime handle), and the stop flags.
@@ -35,6 +36,8 @@ pub struct JobContext {
     pub stop: Arc<AtomicBool>,
     stop_reason: Arc<Mutex<Option<StopReason>>>,
     job_timeout: Option<Duration>,
+    lease_ms: i64,
+    heartbeat: Duration,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -62,6 +65,35 @@ pub struct WorkerSettings {
     pub resume_interval: Duration,
     /// Wall-clock limit of a job from its first start; `None` for no limit.
     pub job_timeout: Option<Duration>,
+    /// Lease length in milliseconds (`LEASE_MS` unless configured).
+    pub lease_ms: i64,
+}
+
+impl WorkerSettings {
+    fn heartbeat(&self) -> Duration {
+        Duration::from_millis((self.lease_ms / HEARTBEATS_PER_LEASE).max(100) as u64)
+    }
+}
+
+/// On a shared store, requeues the jobs of workers that stopped renewing their leases (a machine
+/// that died, a process killed), every half lease, on every node: whichever reaper comes first takes
+/// an expired job; the others skip it.
+pub fn spawn_reaper(store: Store, lease_ms: i64) -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async move {
+        let mut every = tokio::time::interval(Duration::from_millis((lease_ms / 2).max(100) as u64));
+        loop {
+            every.tick().await;
+            match store.reap_expired_leases().await {
+                Ok(r) if r != Default::default() => tracing::warn!(
+                    requeued = r.requeued,
+                    failed = r.failed,
+                    "jobs of workers that stopped renewing their leases recovered"
+                ),
+                Ok(_) => {}
+                Err(e) => tracing::warn!("lease reaper: {e}"),
+            }
+        }
+    })
 }
 
 impl JobContext {
@@ -172,7 +204,8 @@ impl Workers {
         let instance = uuid::Uuid::new_v4().simple().to_string();
         let handles = (0..count)
             .filter_map(|i| {
-                let owner = format!("{}-{i}", &instance[..12]);
+                // The process id in the lease owner says which process holds a job, on whichever machine.
+                let owner = format!("{}-{}-{i}", std::process::id(), &instance[..8]);
                 let (shutdown, wake, running) = (shutdown.clone(), wake.clone(), running.clone());
                 let (store, runtime, executor) = (store.clone(), runtime.clone(), executor.clone());
                 std::thread::Builder::new()
@@ -235,7 +268,7 @@ fn worker_loop(
     running: &Mutex<Vec<StopSlot>>,
 ) {
     while !shutdown.load(Ordering::SeqCst) {
-        let claimed = runtime.block_on(store.claim_job(owner, LEASE_MS));
+        let claimed = runtime.block_on(store.claim_job(owner, settings.lease_ms));
         let job = match claimed {
             Ok(Some(job)) => job,
             Ok(None) => {
@@ -263,9 +296,11 @@ fn worker_loop(
         if shutdown.load(Ordering::SeqCst) {
             request_stop(&stop, &stop_reason, StopReason::Shutdown);
         }
+        // The job writes through a handle fenced by this claim: after a lost lease it cannot write.
+        let fenced = store.fenced(&job.id, owner, job.attempts);
         let ctx = JobContext {
             job,
-            store: store.clone(),
+            store: fenced,
             owner: owner.to_string(),
             runtime: runtime.clone(),
             threads: settings.threads,
@@ -273,6 +308,8 @@ fn worker_loop(
             stop: stop.clone(),
             stop_reason: stop_reason.clone(),
             job_timeout: settings.job_timeout,
+            lease_ms: settings.lease_ms,
+            heartbeat: settings.heartbeat(),
         };
         run_one(&ctx, executor);
         running
@@ -288,10 +325,12 @@ fn run_one(ctx: &JobContext, executor: &Executor) {
     let heartbeat = {
         let (store, id, owner) = (ctx.store.clone(), job_id.clone(), ctx.owner.clone());
         let (stop, reason) = (ctx.stop.clone(), ctx.stop_reason.clone());
+        let (lease_ms, every) = (ctx.lease_ms, ctx.heartbeat);
         ctx.runtime.spawn(async move {
+            let mut renewed = std::time::Instant::now();
             loop {
-                tokio::time::sleep(HEARTBEAT).await;
-                match store.renew_lease(&id, &owner, LEASE_MS).await {
+                tokio::time::sleep(every).await;
+                match store.renew_lease(&id, &owner, lease_ms).await {
                     Ok(Lease::Held {
                         cancel_requested: true,
                     }) => request_stop(&stop, &reason, StopReason::Cancelled),
@@ -300,8 +339,20 @@ fn run_one(ctx: &JobContext, executor: &Executor) {
                         request_stop(&stop, &reason, StopReason::LeaseLost);
                         break;
                     }
-                    Err(e) => tracing::warn!(job = %id, "lease renewal failed: {e}"),
+                    // Unable to renew for a whole lease (database unreachable): another node may own
+                    // the job by now. Stop it and heartbeat no more; the fenced store refuses its
+                    // writes meanwhile, and the worker goes back to claiming (and retrying) afterwards.
+                    Err(e) if renewed.elapsed().as_millis() as i64 >= lease_ms => {
+                        tracing::error!(job = %id, "lease not renewed for a whole lease ({e}); stopping the job");
+                        request_stop(&stop, &reason, StopReason::LeaseLost);
+                        break;
+                    }
+                    Err(e) => {
+                        tracing::warn!(job = %id, "lease renewal failed: {e}");
+                        continue;
+                    }
                 }
+                renewed = std::time::Instant::now();
             }
         })
     };
@@ -327,7 +378,7 @@ fn run_one(ctx: &JobContext, executor: &Executor) {
     // A cancel asked for before the claim is honoured before any work.
     if let Ok(Lease::Held {
         cancel_requested: true,
-    }) = ctx.block_on(ctx.store.renew_lease(&job_id, &ctx.owner, LEASE_MS))
+    }) = ctx.block_on(ctx.store.renew_lease(&job_id, &ctx.owner, ctx.lease_ms))
     {
         ctx.request_stop(StopReason::Cancelled);
     }

@@ -41,9 +41,9 @@ impl Store {
         name: &str,
         ready: &ReadyDataset<'_>,
     ) -> Result<DatasetRow, StoreError> {
-        Ok(sqlx::query_as(&format!(
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
             "INSERT INTO datasets (id, name, source, status, format, path, bytes, sha256, summary, created_at) \
-             VALUES (?, ?, 'upload', 'ready', ?, ?, ?, ?, ?, ?) RETURNING {DATASET_COLUMNS}"
+             VALUES ($1, $2, 'upload', 'ready', $3, $4, $5, $6, $7, $8) RETURNING {DATASET_COLUMNS}"
         ))
         .bind(id)
         .bind(name)
@@ -53,8 +53,7 @@ impl Store {
         .bind(ready.sha256)
         .bind(ready.summary.to_string())
         .bind(now_rfc3339())
-        .fetch_one(self.pool())
-        .await?)
+        .fetch_one(p).await?))
     }
 
     pub async fn mark_dataset_ready(
@@ -62,9 +61,10 @@ impl Store {
         id: &str,
         ready: &ReadyDataset<'_>,
     ) -> Result<(), StoreError> {
-        sqlx::query(
-            "UPDATE datasets SET status = 'ready', format = ?, path = ?, bytes = ?, sha256 = ?, summary = ?, error = NULL \
-             WHERE id = ?",
+        let mut tx = self.write_tx().await?;
+        on_tx!(&mut tx, |c| sqlx::query(
+            "UPDATE datasets SET status = 'ready', format = $1, path = $2, bytes = $3, sha256 = $4, summary = $5, error = NULL \
+             WHERE id = $6",
         )
         .bind(ready.format)
         .bind(ready.path)
@@ -72,27 +72,27 @@ impl Store {
         .bind(ready.sha256)
         .bind(ready.summary.to_string())
         .bind(id)
-        .execute(self.pool())
-        .await?;
+        .execute(c).await?.rows_affected());
+        tx.commit().await?;
         Ok(())
     }
 
     pub async fn mark_dataset_failed(&self, id: &str, error: &str) -> Result<(), StoreError> {
-        sqlx::query("UPDATE datasets SET status = 'failed', error = ? WHERE id = ?")
+        let mut tx = self.write_tx().await?;
+        on_tx!(&mut tx, |c| sqlx::query("UPDATE datasets SET status = 'failed', error = $1 WHERE id = $2")
             .bind(error)
             .bind(id)
-            .execute(self.pool())
-            .await?;
+            .execute(c).await?.rows_affected());
+        tx.commit().await?;
         Ok(())
     }
 
     pub async fn dataset(&self, id: &str) -> Result<Option<DatasetRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "SELECT {DATASET_COLUMNS} FROM datasets WHERE id = ?"
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {DATASET_COLUMNS} FROM datasets WHERE id = $1"
         ))
         .bind(id)
-        .fetch_optional(self.pool())
-        .await?)
+        .fetch_optional(p).await?))
     }
 
     pub async fn datasets(
@@ -100,31 +100,28 @@ impl Store {
         limit: i64,
         before: Option<&str>,
     ) -> Result<Vec<DatasetRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "SELECT {DATASET_COLUMNS} FROM datasets WHERE (?1 IS NULL OR id < ?1) ORDER BY id DESC LIMIT ?2"
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {DATASET_COLUMNS} FROM datasets WHERE ($1 IS NULL OR id < $1) ORDER BY id DESC LIMIT $2"
         ))
         .bind(before)
         .bind(limit)
-        .fetch_all(self.pool())
-        .await?)
+        .fetch_all(p).await?))
     }
 
     /// Jobs not yet finished that read this dataset: a dataset in use must not be deleted.
     pub async fn active_jobs_using_dataset(&self, id: &str) -> Result<i64, StoreError> {
-        Ok(sqlx::query_scalar(
-            "SELECT COUNT(*) FROM jobs WHERE dataset_id = ? AND state IN ('queued', 'running')",
+        Ok(on_pool!(self, |p| sqlx::query_scalar(
+            "SELECT COUNT(*) FROM jobs WHERE dataset_id = $1 AND state IN ('queued', 'running')",
         )
         .bind(id)
-        .fetch_one(self.pool())
-        .await?)
+        .fetch_one(p).await?))
     }
 
     pub async fn delete_dataset(&self, id: &str) -> Result<Option<DatasetRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "DELETE FROM datasets WHERE id = ? RETURNING {DATASET_COLUMNS}"
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "DELETE FROM datasets WHERE id = $1 RETURNING {DATASET_COLUMNS}"
         ))
         .bind(id)
-        .fetch_optional(self.pool())
-        .await?)
+        .fetch_optional(p).await?))
     }
 }

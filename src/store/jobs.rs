@@ -1,13 +1,15 @@
 //! The durable job queue. A job is claimed by a worker with a lease (`lease_owner`, `lease_expires_ms`)
 //! that the worker renews; every update a worker makes is guarded by `lease_owner = ?`, so a worker whose
 //! lease was taken over cannot overwrite its successor. The reaper requeues expired leases (a dead
-//! server) or fails them after `max_attempts`. Claiming is one UPDATE … RETURNING: SQLite has one writer.
+//! server) or fails them after `max_attempts`. Claiming is one UPDATE … RETURNING: SQLite has one writer;
+//! on Postgres the row is picked `FOR UPDATE SKIP LOCKED`, so workers on several machines claim
+//! different jobs at once without waiting for each other.
 
 use serde::Serialize;
 use serde_json::Value;
 use sqlx::FromRow;
 
-use super::{now_ms, now_rfc3339, Store, StoreError};
+use super::{now_ms, now_rfc3339, Engine, Store, StoreError, Tx};
 
 pub const QUEUED: &str = "queued";
 pub const RUNNING: &str = "running";
@@ -118,6 +120,31 @@ pub(crate) const JOB_COLUMNS: &str = "id, kind, state, request, idempotency_key,
     lease_expires_ms, cancel_requested, progress, message, error, result, dataset_id, created_at, started_at, \
     finished_at, updated_at";
 
+
+/// `FOR UPDATE SKIP LOCKED` where the engine has it (Postgres); SQLite's single writer needs none.
+fn skip_locked(engine: Engine) -> &'static str {
+    match engine {
+        Engine::Sqlite => "",
+        Engine::Postgres => " FOR UPDATE SKIP LOCKED",
+    }
+}
+
+/// `FOR UPDATE` where the engine has it: a row read to decide a change stays as read until the commit.
+fn for_update(engine: Engine) -> &'static str {
+    match engine {
+        Engine::Sqlite => "",
+        Engine::Postgres => " FOR UPDATE",
+    }
+}
+
+async fn job_in(tx: &mut Tx, id: &str, lock: &str) -> Result<Option<JobRow>, StoreError> {
+    let sql = format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = $1{lock}");
+    Ok(on_tx!(tx, |c| sqlx::query_as(&sql)
+        .bind(id)
+        .fetch_optional(c)
+        .await?))
+}
+
 impl Store {
     /// Adds a job in state `queued`. With an idempotency key and the digest of the client's request, a
     /// repeated submission returns the first job; the same key with another digest is reported.
@@ -143,7 +170,7 @@ impl Store {
     }
 
     /// As `enqueue_job`, refusing (`Enqueued::QueueFull`) when `max_queued` jobs are already queued. The
-    /// count and the insert share one write transaction, so concurrent submissions cannot overshoot.
+    /// count and the insert share one submission transaction, so concurrent submissions cannot overshoot.
     #[allow(clippy::too_many_arguments)]
     pub async fn enqueue_job_within(
         &self,
@@ -156,19 +183,18 @@ impl Store {
         max_queued: Option<i64>,
     ) -> Result<Enqueued, StoreError> {
         let request_text = request.to_string();
-        let mut tx = self.write_tx().await?;
+        let mut tx = self.submission_tx().await?;
         if let Some((key, digest)) = idempotency {
-            let existing: Option<(String, Option<String>)> =
-                sqlx::query_as("SELECT id, request_digest FROM jobs WHERE idempotency_key = ?")
-                    .bind(key)
-                    .fetch_optional(&mut *tx)
-                    .await?;
+            let existing: Option<(String, Option<String>)> = on_tx!(&mut tx, |c| sqlx::query_as(
+                "SELECT id, request_digest FROM jobs WHERE idempotency_key = $1"
+            )
+            .bind(key)
+            .fetch_optional(c)
+            .await?);
             if let Some((id, stored_digest)) = existing {
-                let job: JobRow =
-                    sqlx::query_as(&format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = ?"))
-                        .bind(&id)
-                        .fetch_one(&mut *tx)
-                        .await?;
+                let job = job_in(&mut tx, &id, "")
+                    .await?
+                    .ok_or(sqlx::Error::RowNotFound)?;
                 let same = stored_digest.as_deref() == Some(digest) && job.kind == kind;
                 return Ok(if same {
                     Enqueued::Existing(job)
@@ -182,46 +208,44 @@ impl Store {
         }
         let id = uuid::Uuid::now_v7().to_string();
         let now = now_rfc3339();
-        let job: JobRow = sqlx::query_as(&format!(
+        let sql = format!(
             "INSERT INTO jobs (id, kind, state, request, idempotency_key, request_digest, max_attempts, dataset_id, \
-             created_at, updated_at) VALUES (?, ?, 'queued', ?, ?, ?, ?, ?, ?, ?) RETURNING {JOB_COLUMNS}"
-        ))
-        .bind(&id)
-        .bind(kind)
-        .bind(&request_text)
-        .bind(idempotency.map(|(k, _)| k))
-        .bind(idempotency.map(|(_, d)| d))
-        .bind(max_attempts)
-        .bind(dataset_id)
-        .bind(&now)
-        .bind(&now)
-        .fetch_one(&mut *tx)
-        .await?;
+             created_at, updated_at) VALUES ($1, $2, 'queued', $3, $4, $5, $6, $7, $8, $8) RETURNING {JOB_COLUMNS}"
+        );
+        let job: JobRow = on_tx!(&mut tx, |c| sqlx::query_as(&sql)
+            .bind(&id)
+            .bind(kind)
+            .bind(&request_text)
+            .bind(idempotency.map(|(k, _)| k))
+            .bind(idempotency.map(|(_, d)| d))
+            .bind(max_attempts)
+            .bind(dataset_id)
+            .bind(&now)
+            .fetch_one(c)
+            .await?);
         append_event(&mut tx, &id, "state", &serde_json::json!({"state": QUEUED})).await?;
         if let Some(g) = generates {
-            sqlx::query(
+            on_tx!(&mut tx, |c| sqlx::query(
                 "INSERT INTO datasets (id, name, source, status, recipe, job_id, created_at) \
-                 VALUES (?, ?, 'generated', 'generating', ?, ?, ?)",
+                 VALUES ($1, $2, 'generated', 'generating', $3, $4, $5)",
             )
             .bind(g.dataset_id)
             .bind(g.name)
             .bind(request_text.as_str())
             .bind(&id)
             .bind(&now)
-            .execute(&mut *tx)
-            .await?;
+            .execute(c).await?.rows_affected());
         }
         tx.commit().await?;
         Ok(Enqueued::Created(job))
     }
 
     pub async fn job(&self, id: &str) -> Result<Option<JobRow>, StoreError> {
-        Ok(
-            sqlx::query_as(&format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = ?"))
-                .bind(id)
-                .fetch_optional(self.pool())
-                .await?,
-        )
+        let sql = format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = $1");
+        Ok(on_pool!(self, |p| sqlx::query_as(&sql)
+            .bind(id)
+            .fetch_optional(p)
+            .await?))
     }
 
     /// Jobs newest first, optionally in one state, at most `limit`, older than the cursor id `before`.
@@ -231,33 +255,34 @@ impl Store {
         limit: i64,
         before: Option<&str>,
     ) -> Result<Vec<JobRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "SELECT {JOB_COLUMNS} FROM jobs WHERE (?1 IS NULL OR state = ?1) AND (?2 IS NULL OR id < ?2) \
-             ORDER BY id DESC LIMIT ?3"
-        ))
-        .bind(state)
-        .bind(before)
-        .bind(limit)
-        .fetch_all(self.pool())
-        .await?)
+        let sql = format!(
+            "SELECT {JOB_COLUMNS} FROM jobs WHERE ($1 IS NULL OR state = $1) AND ($2 IS NULL OR id < $2) \
+             ORDER BY id DESC LIMIT $3"
+        );
+        Ok(on_pool!(self, |p| sqlx::query_as(&sql)
+            .bind(state)
+            .bind(before)
+            .bind(limit)
+            .fetch_all(p)
+            .await?))
     }
 
     /// Jobs per state, for the queue-depth gauges.
     pub async fn job_counts(&self) -> Result<Vec<(String, i64)>, StoreError> {
-        Ok(
-            sqlx::query_as("SELECT state, COUNT(*) FROM jobs GROUP BY state")
-                .fetch_all(self.pool())
-                .await?,
+        Ok(on_pool!(self, |p| sqlx::query_as(
+            "SELECT state, COUNT(*) FROM jobs GROUP BY state"
         )
+        .fetch_all(p)
+        .await?))
     }
 
     /// Jobs waiting in the queue.
     pub async fn queued_jobs(&self) -> Result<i64, StoreError> {
-        Ok(
-            sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE state = 'queued'")
-                .fetch_one(self.pool())
-                .await?,
+        Ok(on_pool!(self, |p| sqlx::query_scalar(
+            "SELECT COUNT(*) FROM jobs WHERE state = 'queued'"
         )
+        .fetch_one(p)
+        .await?))
     }
 
     /// Claims the oldest queued job for `owner` with a lease of `lease_ms`.
@@ -268,23 +293,25 @@ impl Store {
     ) -> Result<Option<JobRow>, StoreError> {
         let now = now_rfc3339();
         let mut tx = self.write_tx().await?;
-        let job: Option<JobRow> = sqlx::query_as(&format!(
-            "UPDATE jobs SET state = 'running', lease_owner = ?1, lease_expires_ms = ?2, attempts = attempts + 1, \
-             started_at = COALESCE(started_at, ?3), updated_at = ?3 \
-             WHERE id = (SELECT id FROM jobs WHERE state = 'queued' ORDER BY created_at, id LIMIT 1) \
-             RETURNING {JOB_COLUMNS}"
-        ))
-        .bind(owner)
-        .bind(now_ms() + lease_ms)
-        .bind(&now)
-        .fetch_optional(&mut *tx)
-        .await?;
+        let sql = format!(
+            "UPDATE jobs SET state = 'running', lease_owner = $1, lease_expires_ms = $2, attempts = attempts + 1, \
+             started_at = COALESCE(started_at, $3), updated_at = $3 \
+             WHERE id = (SELECT id FROM jobs WHERE state = 'queued' ORDER BY created_at, id LIMIT 1{}) \
+             AND state = 'queued' RETURNING {JOB_COLUMNS}",
+            skip_locked(tx.engine())
+        );
+        let job: Option<JobRow> = on_tx!(&mut tx, |c| sqlx::query_as(&sql)
+            .bind(owner)
+            .bind(now_ms() + lease_ms)
+            .bind(&now)
+            .fetch_optional(c)
+            .await?);
         if let Some(job) = &job {
             append_event(
                 &mut tx,
                 &job.id,
                 "state",
-                &serde_json::json!({"state": RUNNING, "attempt": job.attempts}),
+                &serde_json::json!({"state": RUNNING, "attempt": job.attempts, "owner": owner}),
             )
             .await?;
         }
@@ -299,15 +326,15 @@ impl Store {
         owner: &str,
         lease_ms: i64,
     ) -> Result<Lease, StoreError> {
-        let row: Option<(bool,)> = sqlx::query_as(
-            "UPDATE jobs SET lease_expires_ms = ? WHERE id = ? AND lease_owner = ? AND state = 'running' \
+        let row: Option<(bool,)> = on_pool!(self, |p| sqlx::query_as(
+            "UPDATE jobs SET lease_expires_ms = $1 WHERE id = $2 AND lease_owner = $3 AND state = 'running' \
              RETURNING cancel_requested",
         )
         .bind(now_ms() + lease_ms)
         .bind(id)
         .bind(owner)
-        .fetch_optional(self.pool())
-        .await?;
+        .fetch_optional(p)
+        .await?);
         Ok(match row {
             Some((cancel_requested,)) => Lease::Held { cancel_requested },
             None => Lease::Lost,
@@ -323,18 +350,22 @@ impl Store {
         message: &str,
         event: Option<&Value>,
     ) -> Result<bool, StoreError> {
-        let mut tx = self.write_tx().await?;
-        let updated = sqlx::query(
-            "UPDATE jobs SET progress = ?, message = ?, updated_at = ? WHERE id = ? AND lease_owner = ? AND state = 'running'",
+        let mut tx = match self.write_tx().await {
+            Err(StoreError::LeaseLost { .. }) => return Ok(false),
+            other => other?,
+        };
+        let updated = on_tx!(&mut tx, |c| sqlx::query(
+            "UPDATE jobs SET progress = $1, message = $2, updated_at = $3 WHERE id = $4 AND lease_owner = $5 \
+             AND state = 'running'",
         )
         .bind(progress.clamp(0.0, 1.0))
         .bind(message)
         .bind(now_rfc3339())
         .bind(id)
         .bind(owner)
-        .execute(&mut *tx)
+        .execute(c)
         .await?
-        .rows_affected();
+        .rows_affected());
         if updated == 0 {
             return Ok(false);
         }
@@ -358,23 +389,25 @@ impl Store {
     ) -> Result<bool, StoreError> {
         debug_assert!(is_terminal(state));
         let now = now_rfc3339();
-        let mut tx = self.write_tx().await?;
-        let updated = sqlx::query(
-            "UPDATE jobs SET state = ?, result = ?, error = ?, finished_at = ?, updated_at = ?, lease_owner = NULL, \
-             lease_expires_ms = NULL, progress = CASE WHEN ? = 'succeeded' THEN 1.0 ELSE progress END \
-             WHERE id = ? AND lease_owner = ? AND state = 'running'",
+        let mut tx = match self.write_tx().await {
+            Err(StoreError::LeaseLost { .. }) => return Ok(false),
+            other => other?,
+        };
+        let updated = on_tx!(&mut tx, |c| sqlx::query(
+            "UPDATE jobs SET state = $1, result = $2, error = $3, finished_at = $4, updated_at = $4, \
+             lease_owner = NULL, lease_expires_ms = NULL, \
+             progress = CASE WHEN $1 = 'succeeded' THEN 1.0 ELSE progress END \
+             WHERE id = $5 AND lease_owner = $6 AND state = 'running'",
         )
         .bind(state)
         .bind(result.map(|r| r.to_string()))
         .bind(error)
         .bind(&now)
-        .bind(&now)
-        .bind(state)
         .bind(id)
         .bind(owner)
-        .execute(&mut *tx)
+        .execute(c)
         .await?
-        .rows_affected();
+        .rows_affected());
         if updated == 0 {
             return Ok(false);
         }
@@ -390,17 +423,21 @@ impl Store {
 
     /// Gives a running job back to the queue (graceful shutdown): the attempt is not counted.
     pub async fn release_job(&self, id: &str, owner: &str) -> Result<bool, StoreError> {
-        let mut tx = self.write_tx().await?;
-        let updated = sqlx::query(
+        let mut tx = match self.write_tx().await {
+            Err(StoreError::LeaseLost { .. }) => return Ok(false),
+            other => other?,
+        };
+        let updated = on_tx!(&mut tx, |c| sqlx::query(
             "UPDATE jobs SET state = 'queued', lease_owner = NULL, lease_expires_ms = NULL, \
-             attempts = MAX(attempts - 1, 0), updated_at = ? WHERE id = ? AND lease_owner = ? AND state = 'running'",
+             attempts = CASE WHEN attempts > 0 THEN attempts - 1 ELSE 0 END, updated_at = $1 \
+             WHERE id = $2 AND lease_owner = $3 AND state = 'running'",
         )
         .bind(now_rfc3339())
         .bind(id)
         .bind(owner)
-        .execute(&mut *tx)
+        .execute(c)
         .await?
-        .rows_affected();
+        .rows_affected());
         if updated == 1 {
             append_event(
                 &mut tx,
@@ -417,23 +454,19 @@ impl Store {
     /// Cancels a queued job at once, or asks a running one to stop.
     pub async fn cancel_job(&self, id: &str) -> Result<CancelOutcome, StoreError> {
         let mut tx = self.write_tx().await?;
-        let Some(job): Option<JobRow> =
-            sqlx::query_as(&format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = ?"))
-                .bind(id)
-                .fetch_optional(&mut *tx)
-                .await?
-        else {
+        let lock = for_update(tx.engine());
+        let Some(job) = job_in(&mut tx, id, lock).await? else {
             return Ok(CancelOutcome::NotFound);
         };
         let now = now_rfc3339();
         let cancelled_now = match job.state.as_str() {
             QUEUED => {
-                sqlx::query("UPDATE jobs SET state = 'cancelled', finished_at = ?, updated_at = ? WHERE id = ?")
-                    .bind(&now)
-                    .bind(&now)
-                    .bind(id)
-                    .execute(&mut *tx)
-                    .await?;
+                on_tx!(&mut tx, |c| sqlx::query(
+                    "UPDATE jobs SET state = 'cancelled', finished_at = $1, updated_at = $1 WHERE id = $2"
+                )
+                .bind(&now)
+                .bind(id)
+                .execute(c).await?.rows_affected());
                 append_event(
                     &mut tx,
                     id,
@@ -445,20 +478,20 @@ impl Store {
                 true
             }
             RUNNING => {
-                sqlx::query("UPDATE jobs SET cancel_requested = 1, updated_at = ? WHERE id = ?")
-                    .bind(&now)
-                    .bind(id)
-                    .execute(&mut *tx)
-                    .await?;
+                on_tx!(&mut tx, |c| sqlx::query(
+                    "UPDATE jobs SET cancel_requested = TRUE, updated_at = $1 WHERE id = $2"
+                )
+                .bind(&now)
+                .bind(id)
+                .execute(c).await?.rows_affected());
                 append_event(&mut tx, id, "cancel_requested", &serde_json::json!({})).await?;
                 false
             }
             _ => return Ok(CancelOutcome::AlreadyFinished(job)),
         };
-        let fresh: JobRow = sqlx::query_as(&format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = ?"))
-            .bind(id)
-            .fetch_one(&mut *tx)
-            .await?;
+        let fresh = job_in(&mut tx, id, "")
+            .await?
+            .ok_or(sqlx::Error::RowNotFound)?;
         tx.commit().await?;
         Ok(if cancelled_now {
             CancelOutcome::Cancelled(fresh)
@@ -474,17 +507,21 @@ impl Store {
     }
 
     /// As `reap_expired_leases`, for every lease expiring before `cutoff_ms`. At start-up, holding the
-    /// data directory's lock, the server passes `i64::MAX`: any job still marked running belonged to a
-    /// process that is gone.
+    /// data directory's lock, a server on SQLite passes `i64::MAX`: any job still marked running
+    /// belonged to a process that is gone. On Postgres the rows are taken `FOR UPDATE SKIP LOCKED`: a
+    /// lease being renewed, or another node's reaper, is left alone.
     pub async fn reap_leases_expiring_before(&self, cutoff_ms: i64) -> Result<Reaped, StoreError> {
         let now = now_rfc3339();
         let mut tx = self.write_tx().await?;
-        let expired: Vec<(String, i64, i64, bool)> = sqlx::query_as(
-            "SELECT id, attempts, max_attempts, cancel_requested FROM jobs WHERE state = 'running' AND lease_expires_ms < ?",
-        )
-        .bind(cutoff_ms)
-        .fetch_all(&mut *tx)
-        .await?;
+        let sql = format!(
+            "SELECT id, attempts, max_attempts, cancel_requested FROM jobs \
+             WHERE state = 'running' AND lease_expires_ms < $1 ORDER BY id{}",
+            skip_locked(tx.engine())
+        );
+        let expired: Vec<(String, i64, i64, bool)> = on_tx!(&mut tx, |c| sqlx::query_as(&sql)
+            .bind(cutoff_ms)
+            .fetch_all(c)
+            .await?);
         let mut reaped = Reaped::default();
         for (id, attempts, max_attempts, cancel_requested) in expired {
             let (state, error) = if cancel_requested {
@@ -502,18 +539,16 @@ impl Store {
                 (QUEUED, None)
             };
             let terminal = is_terminal(state);
-            sqlx::query(
-                "UPDATE jobs SET state = ?, error = ?, lease_owner = NULL, lease_expires_ms = NULL, updated_at = ?, \
-                 finished_at = CASE WHEN ? THEN ? ELSE NULL END WHERE id = ?",
+            on_tx!(&mut tx, |c| sqlx::query(
+                "UPDATE jobs SET state = $1, error = $2, lease_owner = NULL, lease_expires_ms = NULL, updated_at = $3, \
+                 finished_at = CASE WHEN $4 THEN $3 ELSE NULL END WHERE id = $5",
             )
             .bind(state)
             .bind(error.as_deref())
             .bind(&now)
             .bind(terminal)
-            .bind(&now)
             .bind(&id)
-            .execute(&mut *tx)
-            .await?;
+            .execute(c).await?.rows_affected());
             let mut data = serde_json::json!({"state": state, "reason": "lease expired"});
             if let Some(e) = &error {
                 data["error"] = Value::from(e.as_str());
@@ -534,14 +569,15 @@ impl Store {
         after_seq: i64,
         limit: i64,
     ) -> Result<Vec<JobEvent>, StoreError> {
-        Ok(sqlx::query_as(
-            "SELECT seq, job_id, kind, data, created_at FROM job_events WHERE job_id = ? AND seq > ? ORDER BY seq LIMIT ?",
+        Ok(on_pool!(self, |p| sqlx::query_as(
+            "SELECT seq, job_id, kind, data, created_at FROM job_events WHERE job_id = $1 AND seq > $2 \
+             ORDER BY seq LIMIT $3",
         )
         .bind(job_id)
         .bind(after_seq)
         .bind(limit)
-        .fetch_all(self.pool())
-        .await?)
+        .fetch_all(p)
+        .await?))
     }
 }
 
@@ -551,40 +587,44 @@ impl Store {
     /// kept: a model's training history lives as long as the model. Studies left with no job go too.
     pub async fn sweep_finished_jobs(&self, cutoff: &str) -> Result<Swept, StoreError> {
         let mut tx = self.write_tx().await?;
-        let doomed: Vec<(String,)> = sqlx::query_as(
-            "SELECT id FROM jobs WHERE state IN ('succeeded', 'failed', 'cancelled')              AND COALESCE(finished_at, updated_at) < ?1              AND NOT EXISTS (SELECT 1 FROM runs r JOIN models m ON m.run_id = r.id WHERE r.job_id = jobs.id)",
+        let doomed: Vec<(String,)> = on_tx!(&mut tx, |c| sqlx::query_as(
+            "SELECT id FROM jobs WHERE state IN ('succeeded', 'failed', 'cancelled') \
+             AND COALESCE(finished_at, updated_at) < $1 \
+             AND NOT EXISTS (SELECT 1 FROM runs r JOIN models m ON m.run_id = r.id WHERE r.job_id = jobs.id)",
         )
         .bind(cutoff)
-        .fetch_all(&mut *tx)
-        .await?;
+        .fetch_all(c)
+        .await?);
         let mut swept = Swept::default();
         for (id,) in doomed {
-            let runs: Vec<(String,)> = sqlx::query_as("SELECT id FROM runs WHERE job_id = ?")
-                .bind(&id)
-                .fetch_all(&mut *tx)
-                .await?;
-            swept.run_ids.extend(runs.into_iter().map(|(r,)| r));
-            let datasets: Vec<(String, Option<String>)> = sqlx::query_as(
-                "DELETE FROM datasets WHERE job_id = ? AND status = 'failed' RETURNING id, path",
+            let runs: Vec<(String,)> = on_tx!(&mut tx, |c| sqlx::query_as(
+                "SELECT id FROM runs WHERE job_id = $1"
             )
             .bind(&id)
-            .fetch_all(&mut *tx)
-            .await?;
+            .fetch_all(c)
+            .await?);
+            swept.run_ids.extend(runs.into_iter().map(|(r,)| r));
+            let datasets: Vec<(String, Option<String>)> = on_tx!(&mut tx, |c| sqlx::query_as(
+                "DELETE FROM datasets WHERE job_id = $1 AND status = 'failed' RETURNING id, path",
+            )
+            .bind(&id)
+            .fetch_all(c)
+            .await?);
             swept.datasets.extend(datasets);
             // Events, runs and metrics go by ON DELETE CASCADE.
-            swept.jobs += sqlx::query("DELETE FROM jobs WHERE id = ?")
+            swept.jobs += on_tx!(&mut tx, |c| sqlx::query("DELETE FROM jobs WHERE id = $1")
                 .bind(&id)
-                .execute(&mut *tx)
+                .execute(c)
                 .await?
-                .rows_affected();
+                .rows_affected());
         }
-        swept.studies = sqlx::query(
-            "DELETE FROM studies WHERE created_at < ? AND NOT EXISTS (SELECT 1 FROM jobs WHERE study_id = studies.id)",
+        swept.studies = on_tx!(&mut tx, |c| sqlx::query(
+            "DELETE FROM studies WHERE created_at < $1 AND NOT EXISTS (SELECT 1 FROM jobs WHERE study_id = studies.id)",
         )
         .bind(cutoff)
-        .execute(&mut *tx)
+        .execute(c)
         .await?
-        .rows_affected();
+        .rows_affected());
         tx.commit().await?;
         Ok(swept)
     }
@@ -592,16 +632,21 @@ impl Store {
     /// What the files under the data directory may belong to: runs still training (their resume state),
     /// registered models' checkpoint directories, and every dataset id.
     pub async fn file_owners(&self) -> Result<FileOwners, StoreError> {
-        let live_runs: Vec<String> =
-            sqlx::query_scalar("SELECT id FROM runs WHERE state = 'running'")
-                .fetch_all(self.pool())
-                .await?;
-        let checkpoints: Vec<String> = sqlx::query_scalar("SELECT checkpoint_path FROM models")
-            .fetch_all(self.pool())
-            .await?;
-        let datasets: Vec<String> = sqlx::query_scalar("SELECT id FROM datasets")
-            .fetch_all(self.pool())
-            .await?;
+        let live_runs: Vec<String> = on_pool!(self, |p| sqlx::query_scalar(
+            "SELECT id FROM runs WHERE state = 'running'"
+        )
+        .fetch_all(p)
+        .await?);
+        let checkpoints: Vec<String> = on_pool!(self, |p| sqlx::query_scalar(
+            "SELECT checkpoint_path FROM models"
+        )
+        .fetch_all(p)
+        .await?);
+        let datasets: Vec<String> = on_pool!(self, |p| sqlx::query_scalar(
+            "SELECT id FROM datasets"
+        )
+        .fetch_all(p)
+        .await?);
         Ok(FileOwners {
             live_runs: live_runs.into_iter().collect(),
             checkpoints: checkpoints.into_iter().collect(),
@@ -619,8 +664,9 @@ impl Store {
     ) -> Result<(), StoreError> {
         let now = now_rfc3339();
         let mut tx = self.write_tx().await?;
-        sqlx::query(
-            "INSERT INTO models (id, name, run_id, kind, response, dataset_id, varying_ic, nt, dt, metrics,              checkpoint_path, created_at) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+        on_tx!(&mut tx, |c| sqlx::query(
+            "INSERT INTO models (id, name, run_id, kind, response, dataset_id, varying_ic, nt, dt, metrics, \
+             checkpoint_path, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12)",
         )
         .bind(model.id)
         .bind(model.name)
@@ -634,18 +680,17 @@ impl Store {
         .bind(model.metrics.to_string())
         .bind(model.checkpoint_path)
         .bind(&now)
-        .execute(&mut *tx)
-        .await?;
+        .execute(c).await?.rows_affected());
         if let Some(run_id) = model.run_id {
-            sqlx::query(
-                "UPDATE runs SET state = 'succeeded', test_metrics = ?, train_seconds = ?, finished_at = ? WHERE id = ?",
+            on_tx!(&mut tx, |c| sqlx::query(
+                "UPDATE runs SET state = 'succeeded', test_metrics = $1, train_seconds = $2, finished_at = $3 \
+                 WHERE id = $4",
             )
             .bind(test_metrics.to_string())
             .bind(train_seconds)
             .bind(&now)
             .bind(run_id)
-            .execute(&mut *tx)
-            .await?;
+            .execute(c).await?.rows_affected());
         }
         tx.commit().await?;
         Ok(())
@@ -662,23 +707,25 @@ pub struct FileOwners {
 
 /// `Some` when `wanted` more jobs would take the queue past `max_queued`.
 pub(crate) async fn queue_full(
-    tx: &mut sqlx::SqliteConnection,
+    tx: &mut Tx,
     wanted: i64,
     max_queued: Option<i64>,
 ) -> Result<Option<QueueFull>, StoreError> {
     let Some(limit) = max_queued else {
         return Ok(None);
     };
-    let queued: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM jobs WHERE state = 'queued'")
-        .fetch_one(&mut *tx)
-        .await?;
+    let queued: i64 = on_tx!(tx, |c| sqlx::query_scalar(
+        "SELECT COUNT(*) FROM jobs WHERE state = 'queued'"
+    )
+    .fetch_one(c)
+    .await?);
     Ok((queued + wanted > limit).then_some(QueueFull { queued, limit }))
 }
 
 /// A job that ended without success takes what it was making with it: its runs still marked running
 /// end in the same state, and the dataset it was generating is marked failed with the reason.
 async fn settle_dependents(
-    tx: &mut sqlx::SqliteConnection,
+    tx: &mut Tx,
     job_id: &str,
     state: &str,
     error: Option<&str>,
@@ -687,40 +734,42 @@ async fn settle_dependents(
         return Ok(());
     }
     let now = now_rfc3339();
-    sqlx::query(
-        "UPDATE runs SET state = ?, finished_at = ? WHERE job_id = ? AND state = 'running'",
+    on_tx!(tx, |c| sqlx::query(
+        "UPDATE runs SET state = $1, finished_at = $2 WHERE job_id = $3 AND state = 'running'",
     )
     .bind(state)
     .bind(&now)
     .bind(job_id)
-    .execute(&mut *tx)
-    .await?;
+    .execute(c).await?.rows_affected());
     let reason = match (state, error) {
         (_, Some(e)) => format!("generation {state}: {e}"),
         (_, None) => format!("generation {state}"),
     };
-    sqlx::query(
-        "UPDATE datasets SET status = 'failed', error = ? WHERE job_id = ? AND status = 'generating'",
+    on_tx!(tx, |c| sqlx::query(
+        "UPDATE datasets SET status = 'failed', error = $1 WHERE job_id = $2 AND status = 'generating'",
     )
     .bind(reason)
     .bind(job_id)
-    .execute(&mut *tx)
-    .await?;
+    .execute(c).await?.rows_affected());
     Ok(())
 }
 
+/// Appends an event of a job. Every caller has written (or locked) the job's row earlier in the same
+/// transaction, so on Postgres too the events of one job commit in the order of their `seq`: a reader
+/// following `seq > last` never misses one that commits late with a smaller number.
 pub(crate) async fn append_event(
-    tx: &mut sqlx::SqliteConnection,
+    tx: &mut Tx,
     job_id: &str,
     kind: &str,
     data: &Value,
 ) -> Result<(), StoreError> {
-    sqlx::query("INSERT INTO job_events (job_id, kind, data, created_at) VALUES (?, ?, ?, ?)")
-        .bind(job_id)
-        .bind(kind)
-        .bind(data.to_string())
-        .bind(now_rfc3339())
-        .execute(tx)
-        .await?;
+    on_tx!(tx, |c| sqlx::query(
+        "INSERT INTO job_events (job_id, kind, data, created_at) VALUES ($1, $2, $3, $4)"
+    )
+    .bind(job_id)
+    .bind(kind)
+    .bind(data.to_string())
+    .bind(now_rfc3339())
+    .execute(c).await?.rows_affected());
     Ok(())
 }

@@ -39,9 +39,9 @@ const MODEL_COLUMNS: &str =
 
 impl Store {
     pub async fn insert_model(&self, m: &NewModel<'_>) -> Result<ModelRow, StoreError> {
-        Ok(sqlx::query_as(&format!(
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
             "INSERT INTO models (id, name, run_id, kind, response, dataset_id, varying_ic, nt, dt, metrics, checkpoint_path, created_at) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?) ON CONFLICT (id) DO UPDATE SET name = excluded.name RETURNING {MODEL_COLUMNS}"
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12) ON CONFLICT (id) DO UPDATE SET name = excluded.name RETURNING {MODEL_COLUMNS}"
         ))
         .bind(m.id)
         .bind(m.name)
@@ -55,27 +55,24 @@ impl Store {
         .bind(m.metrics.to_string())
         .bind(m.checkpoint_path)
         .bind(now_rfc3339())
-        .fetch_one(self.pool())
-        .await?)
+        .fetch_one(p).await?))
     }
 
     pub async fn model(&self, id: &str) -> Result<Option<ModelRow>, StoreError> {
         Ok(
-            sqlx::query_as(&format!("SELECT {MODEL_COLUMNS} FROM models WHERE id = ?"))
+            on_pool!(self, |p| sqlx::query_as(&format!("SELECT {MODEL_COLUMNS} FROM models WHERE id = $1"))
                 .bind(id)
-                .fetch_optional(self.pool())
-                .await?,
+                .fetch_optional(p).await?),
         )
     }
 
     /// A model by id or, failing that, by name (the newest of that name): OIP clients address models by name.
     pub async fn model_by_id_or_name(&self, key: &str) -> Result<Option<ModelRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "SELECT {MODEL_COLUMNS} FROM models WHERE id = ?1 OR name = ?1 ORDER BY (id = ?1) DESC, id DESC LIMIT 1"
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {MODEL_COLUMNS} FROM models WHERE id = $1 OR name = $1 ORDER BY (id = $1) DESC, id DESC LIMIT 1"
         ))
         .bind(key)
-        .fetch_optional(self.pool())
-        .await?)
+        .fetch_optional(p).await?))
     }
 
     pub async fn models(
@@ -85,16 +82,15 @@ impl Store {
         limit: i64,
         before: Option<&str>,
     ) -> Result<Vec<ModelRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "SELECT {MODEL_COLUMNS} FROM models WHERE (?1 IS NULL OR response = ?1) AND (?2 IS NULL OR kind = ?2) \
-             AND (?3 IS NULL OR id < ?3) ORDER BY id DESC LIMIT ?4"
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {MODEL_COLUMNS} FROM models WHERE ($1 IS NULL OR response = $1) AND ($2 IS NULL OR kind = $2) \
+             AND ($3 IS NULL OR id < $3) ORDER BY id DESC LIMIT $4"
         ))
         .bind(response)
         .bind(kind)
         .bind(before)
         .bind(limit)
-        .fetch_all(self.pool())
-        .await?)
+        .fetch_all(p).await?))
     }
 
     /// (run id, model id) of the models registered from any of `run_ids`, in one query.
@@ -102,31 +98,37 @@ impl Store {
         &self,
         run_ids: &[String],
     ) -> Result<Vec<(String, String)>, StoreError> {
-        let ids = serde_json::to_string(run_ids).unwrap_or_else(|_| "[]".into());
-        Ok(sqlx::query_as(
-            "SELECT run_id, id FROM models WHERE run_id IN (SELECT value FROM json_each(?)) ORDER BY id",
-        )
-        .bind(ids)
-        .fetch_all(self.pool())
-        .await?)
+        if run_ids.is_empty() {
+            return Ok(Vec::new());
+        }
+        let placeholders: Vec<String> = (1..=run_ids.len()).map(|i| format!("${i}")).collect();
+        let sql = format!(
+            "SELECT run_id, id FROM models WHERE run_id IN ({}) ORDER BY id",
+            placeholders.join(", ")
+        );
+        Ok(on_pool!(self, |p| {
+            let mut query = sqlx::query_as(&sql);
+            for id in run_ids {
+                query = query.bind(id);
+            }
+            query.fetch_all(p).await?
+        }))
     }
 
     pub async fn models_of_run(&self, run_id: &str) -> Result<Vec<ModelRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "SELECT {MODEL_COLUMNS} FROM models WHERE run_id = ?"
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {MODEL_COLUMNS} FROM models WHERE run_id = $1"
         ))
         .bind(run_id)
-        .fetch_all(self.pool())
-        .await?)
+        .fetch_all(p).await?))
     }
 
     /// Deletes the row; returns it so the caller can remove its checkpoint directory.
     pub async fn delete_model(&self, id: &str) -> Result<Option<ModelRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "DELETE FROM models WHERE id = ? RETURNING {MODEL_COLUMNS}"
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "DELETE FROM models WHERE id = $1 RETURNING {MODEL_COLUMNS}"
         ))
         .bind(id)
-        .fetch_optional(self.pool())
-        .await?)
+        .fetch_optional(p).await?))
     }
 }

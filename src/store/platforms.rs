@@ -48,8 +48,8 @@ impl Store {
         members: &[NewMember<'_>],
     ) -> Result<PlatformRow, StoreError> {
         let mut tx = self.write_tx().await?;
-        let row: PlatformRow = sqlx::query_as(&format!(
-            "INSERT INTO platforms (id, name, nt, dt, varying_ic, created_at) VALUES (?, ?, ?, ?, ?, ?) \
+        let row: PlatformRow = on_tx!(&mut tx, |c| sqlx::query_as(&format!(
+            "INSERT INTO platforms (id, name, nt, dt, varying_ic, created_at) VALUES ($1, $2, $3, $4, $5, $6) \
              RETURNING {PLATFORM_COLUMNS}"
         ))
         .bind(id)
@@ -58,32 +58,29 @@ impl Store {
         .bind(dt)
         .bind(varying_ic)
         .bind(now_rfc3339())
-        .fetch_one(&mut *tx)
-        .await?;
+        .fetch_one(c).await?);
         for (i, m) in members.iter().enumerate() {
-            sqlx::query(
+            on_tx!(&mut tx, |c| sqlx::query(
                 "INSERT INTO platform_members (platform_id, response, model_id, output, position) \
-                 VALUES (?, ?, ?, ?, ?)",
+                 VALUES ($1, $2, $3, $4, $5)",
             )
             .bind(id)
             .bind(m.response)
             .bind(m.model_id)
             .bind(m.output)
             .bind(i as i64)
-            .execute(&mut *tx)
-            .await?;
+            .execute(c).await?.rows_affected());
         }
         tx.commit().await?;
         Ok(row)
     }
 
     pub async fn platform(&self, id: &str) -> Result<Option<PlatformRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "SELECT {PLATFORM_COLUMNS} FROM platforms WHERE id = ?"
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {PLATFORM_COLUMNS} FROM platforms WHERE id = $1"
         ))
         .bind(id)
-        .fetch_optional(self.pool())
-        .await?)
+        .fetch_optional(p).await?))
     }
 
     /// A platform by id or, failing that, by name (the newest of that name): OIP clients use names.
@@ -91,13 +88,12 @@ impl Store {
         &self,
         key: &str,
     ) -> Result<Option<PlatformRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "SELECT {PLATFORM_COLUMNS} FROM platforms WHERE id = ?1 OR name = ?1 \
-             ORDER BY (id = ?1) DESC, id DESC LIMIT 1"
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {PLATFORM_COLUMNS} FROM platforms WHERE id = $1 OR name = $1 \
+             ORDER BY (id = $1) DESC, id DESC LIMIT 1"
         ))
         .bind(key)
-        .fetch_optional(self.pool())
-        .await?)
+        .fetch_optional(p).await?))
     }
 
     pub async fn platforms(
@@ -105,13 +101,12 @@ impl Store {
         limit: i64,
         before: Option<&str>,
     ) -> Result<Vec<PlatformRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "SELECT {PLATFORM_COLUMNS} FROM platforms WHERE (?1 IS NULL OR id < ?1) ORDER BY id DESC LIMIT ?2"
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {PLATFORM_COLUMNS} FROM platforms WHERE ($1 IS NULL OR id < $1) ORDER BY id DESC LIMIT $2"
         ))
         .bind(before)
         .bind(limit)
-        .fetch_all(self.pool())
-        .await?)
+        .fetch_all(p).await?))
     }
 
     /// The members of a platform with their models, in the order they were given.
@@ -119,12 +114,11 @@ impl Store {
         &self,
         platform_id: &str,
     ) -> Result<Vec<(MemberRow, ModelRow)>, StoreError> {
-        let members: Vec<MemberRow> = sqlx::query_as(&format!(
-            "SELECT {MEMBER_COLUMNS} FROM platform_members WHERE platform_id = ? ORDER BY position"
+        let members: Vec<MemberRow> = on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {MEMBER_COLUMNS} FROM platform_members WHERE platform_id = $1 ORDER BY position"
         ))
         .bind(platform_id)
-        .fetch_all(self.pool())
-        .await?;
+        .fetch_all(p).await?);
         let mut out = Vec::with_capacity(members.len());
         for m in members {
             // RESTRICT on the foreign key keeps every member's model present.
@@ -137,21 +131,18 @@ impl Store {
 
     /// Ids of the platforms a model belongs to (a model in a platform cannot be deleted).
     pub async fn platforms_of_model(&self, model_id: &str) -> Result<Vec<String>, StoreError> {
-        Ok(sqlx::query_scalar(
-            "SELECT DISTINCT platform_id FROM platform_members WHERE model_id = ? ORDER BY platform_id",
+        Ok(on_pool!(self, |p| sqlx::query_scalar(
+            "SELECT DISTINCT platform_id FROM platform_members WHERE model_id = $1 ORDER BY platform_id",
         )
         .bind(model_id)
-        .fetch_all(self.pool())
-        .await?)
+        .fetch_all(p).await?))
     }
 
     /// Deletes a platform and its members (not the models); returns whether it existed.
     pub async fn delete_platform(&self, id: &str) -> Result<bool, StoreError> {
-        Ok(sqlx::query("DELETE FROM platforms WHERE id = ?")
+        Ok(on_pool!(self, |p| sqlx::query("DELETE FROM platforms WHERE id = $1")
             .bind(id)
-            .execute(self.pool())
-            .await?
-            .rows_affected()
+            .execute(p).await?.rows_affected())
             > 0)
     }
 }

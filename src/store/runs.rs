@@ -63,9 +63,10 @@ impl Store {
     /// The run of `(job, trial)`, created on first call; a resumed job gets its existing run back.
     pub async fn open_run(&self, new: &NewRun<'_>) -> Result<RunRow, StoreError> {
         let code_version = format!("{} ({})", build_info::VERSION, build_info::GIT_REVISION);
-        sqlx::query(
+        let mut tx = self.write_tx().await?;
+        on_tx!(&mut tx, |c| sqlx::query(
             "INSERT INTO runs (id, job_id, trial, kind, response, dataset_id, params, state, code_version, started_at) \
-             VALUES (?, ?, ?, ?, ?, ?, ?, 'running', ?, ?) ON CONFLICT (job_id, trial) DO UPDATE SET state = 'running'",
+             VALUES ($1, $2, $3, $4, $5, $6, $7, 'running', $8, $9) ON CONFLICT (job_id, trial) DO UPDATE SET state = 'running'",
         )
         .bind(uuid::Uuid::now_v7().to_string())
         .bind(new.job_id)
@@ -76,23 +77,22 @@ impl Store {
         .bind(new.params.to_string())
         .bind(code_version)
         .bind(now_rfc3339())
-        .execute(self.pool())
-        .await?;
-        Ok(sqlx::query_as(&format!(
-            "SELECT {RUN_COLUMNS} FROM runs WHERE job_id = ? AND trial = ?"
+        .execute(c).await?.rows_affected());
+        let run = on_tx!(&mut tx, |c| sqlx::query_as(&format!(
+            "SELECT {RUN_COLUMNS} FROM runs WHERE job_id = $1 AND trial = $2"
         ))
         .bind(new.job_id)
         .bind(new.trial)
-        .fetch_one(self.pool())
-        .await?)
+        .fetch_one(c).await?);
+        tx.commit().await?;
+        Ok(run)
     }
 
     pub async fn run(&self, id: &str) -> Result<Option<RunRow>, StoreError> {
         Ok(
-            sqlx::query_as(&format!("SELECT {RUN_COLUMNS} FROM runs WHERE id = ?"))
+            on_pool!(self, |p| sqlx::query_as(&format!("SELECT {RUN_COLUMNS} FROM runs WHERE id = $1"))
                 .bind(id)
-                .fetch_optional(self.pool())
-                .await?,
+                .fetch_optional(p).await?),
         )
     }
 
@@ -102,10 +102,10 @@ impl Store {
         filter: &RunFilter<'_>,
         limit: i64,
     ) -> Result<Vec<RunRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "SELECT {RUN_COLUMNS} FROM runs WHERE (?1 IS NULL OR id < ?1) AND (?2 IS NULL OR job_id = ?2) \
-             AND (?3 IS NULL OR kind = ?3) AND (?4 IS NULL OR response = ?4) AND (?5 IS NULL OR dataset_id = ?5) \
-             AND (?6 IS NULL OR state = ?6) ORDER BY id DESC LIMIT ?7"
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {RUN_COLUMNS} FROM runs WHERE ($1 IS NULL OR id < $1) AND ($2 IS NULL OR job_id = $2) \
+             AND ($3 IS NULL OR kind = $3) AND ($4 IS NULL OR response = $4) AND ($5 IS NULL OR dataset_id = $5) \
+             AND ($6 IS NULL OR state = $6) ORDER BY id DESC LIMIT $7"
         ))
         .bind(filter.before)
         .bind(filter.job_id)
@@ -114,17 +114,15 @@ impl Store {
         .bind(filter.dataset_id)
         .bind(filter.state)
         .bind(limit)
-        .fetch_all(self.pool())
-        .await?)
+        .fetch_all(p).await?))
     }
 
     pub async fn runs_of_job(&self, job_id: &str) -> Result<Vec<RunRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "SELECT {RUN_COLUMNS} FROM runs WHERE job_id = ? ORDER BY trial"
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {RUN_COLUMNS} FROM runs WHERE job_id = $1 ORDER BY trial"
         ))
         .bind(job_id)
-        .fetch_all(self.pool())
-        .await?)
+        .fetch_all(p).await?))
     }
 
     /// Writes metric values (name, step, value) in one transaction.
@@ -136,8 +134,8 @@ impl Store {
         let wall = now_ms();
         let mut tx = self.write_tx().await?;
         for (name, step, value) in points {
-            sqlx::query(
-                "INSERT INTO metrics (run_id, name, step, value, wall_ms) VALUES (?, ?, ?, ?, ?) \
+            on_tx!(&mut tx, |c| sqlx::query(
+                "INSERT INTO metrics (run_id, name, step, value, wall_ms) VALUES ($1, $2, $3, $4, $5) \
                  ON CONFLICT (run_id, name, step) DO UPDATE SET value = excluded.value, wall_ms = excluded.wall_ms",
             )
             .bind(run_id)
@@ -145,8 +143,7 @@ impl Store {
             .bind(step)
             .bind(value)
             .bind(wall)
-            .execute(&mut *tx)
-            .await?;
+            .execute(c).await?.rows_affected());
         }
         tx.commit().await?;
         Ok(())
@@ -160,16 +157,15 @@ impl Store {
         since_step: Option<i64>,
         limit: i64,
     ) -> Result<Vec<MetricPoint>, StoreError> {
-        Ok(sqlx::query_as(
-            "SELECT name, step, value, wall_ms FROM metrics WHERE run_id = ?1 AND (?2 IS NULL OR name = ?2) \
-             AND (?3 IS NULL OR step > ?3) ORDER BY step, name LIMIT ?4",
+        Ok(on_pool!(self, |p| sqlx::query_as(
+            "SELECT name, step, value, wall_ms FROM metrics WHERE run_id = $1 AND ($2 IS NULL OR name = $2) \
+             AND ($3 IS NULL OR step > $3) ORDER BY step, name LIMIT $4",
         )
         .bind(run_id)
         .bind(name)
         .bind(since_step)
         .bind(limit)
-        .fetch_all(self.pool())
-        .await?)
+        .fetch_all(p).await?))
     }
 
     pub async fn finish_run(
@@ -179,14 +175,15 @@ impl Store {
         test_metrics: Option<&Value>,
         train_seconds: Option<f64>,
     ) -> Result<(), StoreError> {
-        sqlx::query("UPDATE runs SET state = ?, test_metrics = ?, train_seconds = ?, finished_at = ? WHERE id = ?")
+        let mut tx = self.write_tx().await?;
+        on_tx!(&mut tx, |c| sqlx::query("UPDATE runs SET state = $1, test_metrics = $2, train_seconds = $3, finished_at = $4 WHERE id = $5")
             .bind(state)
             .bind(test_metrics.map(|m| m.to_string()))
             .bind(train_seconds)
             .bind(now_rfc3339())
             .bind(id)
-            .execute(self.pool())
-            .await?;
+            .execute(c).await?.rows_affected());
+        tx.commit().await?;
         Ok(())
     }
 }

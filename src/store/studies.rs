@@ -32,12 +32,12 @@ impl Store {
     ) -> Result<Result<(StudyRow, Vec<JobRow>), QueueFull>, StoreError> {
         let id = uuid::Uuid::now_v7().to_string();
         let now = now_rfc3339();
-        let mut tx = self.write_tx().await?;
+        let mut tx = self.submission_tx().await?;
         if let Some(full) = queue_full(&mut tx, jobs.len() as i64, max_queued).await? {
             return Ok(Err(full));
         }
-        let study: StudyRow = sqlx::query_as(&format!(
-            "INSERT INTO studies (id, name, dataset_id, request, created_at) VALUES (?, ?, ?, ?, ?) \
+        let study: StudyRow = on_tx!(&mut tx, |c| sqlx::query_as(&format!(
+            "INSERT INTO studies (id, name, dataset_id, request, created_at) VALUES ($1, $2, $3, $4, $5) \
              RETURNING {STUDY_COLUMNS}"
         ))
         .bind(&id)
@@ -45,14 +45,13 @@ impl Store {
         .bind(dataset_id)
         .bind(request.to_string())
         .bind(&now)
-        .fetch_one(&mut *tx)
-        .await?;
+        .fetch_one(c).await?);
         let mut rows = Vec::with_capacity(jobs.len());
         for job in jobs {
             let job_id = uuid::Uuid::now_v7().to_string();
-            let row: JobRow = sqlx::query_as(&format!(
+            let row: JobRow = on_tx!(&mut tx, |c| sqlx::query_as(&format!(
                 "INSERT INTO jobs (id, kind, state, request, max_attempts, dataset_id, study_id, created_at, updated_at) \
-                 VALUES (?, 'train', 'queued', ?, ?, ?, ?, ?, ?) RETURNING {JOB_COLUMNS}"
+                 VALUES ($1, 'train', 'queued', $2, $3, $4, $5, $6, $7) RETURNING {JOB_COLUMNS}"
             ))
             .bind(&job_id)
             .bind(job.to_string())
@@ -61,8 +60,7 @@ impl Store {
             .bind(&id)
             .bind(&now)
             .bind(&now)
-            .fetch_one(&mut *tx)
-            .await?;
+            .fetch_one(c).await?);
             append_event(
                 &mut tx,
                 &job_id,
@@ -78,10 +76,9 @@ impl Store {
 
     pub async fn study(&self, id: &str) -> Result<Option<StudyRow>, StoreError> {
         Ok(
-            sqlx::query_as(&format!("SELECT {STUDY_COLUMNS} FROM studies WHERE id = ?"))
+            on_pool!(self, |p| sqlx::query_as(&format!("SELECT {STUDY_COLUMNS} FROM studies WHERE id = $1"))
                 .bind(id)
-                .fetch_optional(self.pool())
-                .await?,
+                .fetch_optional(p).await?),
         )
     }
 
@@ -90,21 +87,19 @@ impl Store {
         limit: i64,
         before: Option<&str>,
     ) -> Result<Vec<StudyRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "SELECT {STUDY_COLUMNS} FROM studies WHERE (?1 IS NULL OR id < ?1) ORDER BY id DESC LIMIT ?2"
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {STUDY_COLUMNS} FROM studies WHERE ($1 IS NULL OR id < $1) ORDER BY id DESC LIMIT $2"
         ))
         .bind(before)
         .bind(limit)
-        .fetch_all(self.pool())
-        .await?)
+        .fetch_all(p).await?))
     }
 
     pub async fn jobs_of_study(&self, study_id: &str) -> Result<Vec<JobRow>, StoreError> {
-        Ok(sqlx::query_as(&format!(
-            "SELECT {JOB_COLUMNS} FROM jobs WHERE study_id = ? ORDER BY created_at, id"
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {JOB_COLUMNS} FROM jobs WHERE study_id = $1 ORDER BY created_at, id"
         ))
         .bind(study_id)
-        .fetch_all(self.pool())
-        .await?)
+        .fetch_all(p).await?))
     }
 }

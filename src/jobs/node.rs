@@ -1,0 +1,61 @@
+//! A worker node: `seakeep worker`, a process with no HTTP that claims jobs from a shared store, runs
+//! them with the same pool as `serve --workers N`, and reaps the expired leases of workers that died.
+//! Several such processes, on one machine or many, share one Postgres store and one artifacts directory.
+
+use std::future::Future;
+use std::sync::Arc;
+use std::time::Duration;
+
+use crate::config::WorkerConfig;
+use crate::store::Location;
+
+use super::{WorkerSettings, Workers};
+
+/// Runs worker threads against `config.store` until `shutdown` resolves; running jobs then go back to
+/// the queue (their resumable state kept) for another worker to resume.
+pub async fn run(
+    config: WorkerConfig,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+) -> anyhow::Result<()> {
+    let location = Location::parse(Some(&config.store))?;
+    if location == Location::Sqlite {
+        anyhow::bail!(
+            "seakeep worker needs a shared store (--store postgres://...); with SQLite the server runs \
+             the jobs itself: seakeep serve --workers N"
+        );
+    }
+    if config.workers == 0 {
+        anyhow::bail!("--workers must be at least 1 for a worker node");
+    }
+    let lease_ms = crate::config::lease_ms(config.lease_s)?;
+    let store = crate::store::open_for_node(&location, &config.artifacts).await?;
+    store.record_start().await?;
+    let threads = config.torch_threads();
+    tch::set_num_threads(threads as i32);
+    let reaper = super::worker::spawn_reaper(store.clone(), lease_ms);
+    let workers = Workers::start(
+        config.workers,
+        WorkerSettings {
+            threads,
+            resume_interval: Duration::from_secs(config.checkpoint_interval_s),
+            job_timeout: (config.job_timeout_s > 0)
+                .then(|| Duration::from_secs(config.job_timeout_s)),
+            lease_ms,
+        },
+        store.clone(),
+        tokio::runtime::Handle::current(),
+        Arc::new(super::execute),
+    );
+    tracing::info!(
+        workers = config.workers,
+        threads,
+        artifacts = %config.artifacts.display(),
+        "seakeep worker claiming jobs"
+    );
+    shutdown.await;
+    reaper.abort();
+    // Worker threads block on the store through the runtime: join them off the runtime's threads.
+    let _ = tokio::task::spawn_blocking(move || workers.shutdown()).await;
+    store.close().await;
+    Ok(())
+}
