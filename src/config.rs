@@ -13,7 +13,12 @@ pub struct ServeConfig {
     /// Directory for the SQLite store, uploaded datasets and checkpoints. Relative to the working
     /// directory, so `make serve` keeps everything under ./var. With a Postgres store, the artifacts
     /// directory every node shares (NFS, Lustre): the database holds paths relative to it.
-    #[arg(long, visible_alias = "artifacts", env = "SEAKEEP_DATA_DIR", default_value = "./var")]
+    #[arg(
+        long,
+        visible_alias = "artifacts",
+        env = "SEAKEEP_DATA_DIR",
+        default_value = "./var"
+    )]
     pub data_dir: PathBuf,
 
     /// Where jobs, runs and metrics live: `sqlite` (the default: a file in the data directory, one

@@ -3,7 +3,7 @@
 //! jobs spread over the workers; a worker killed with SIGKILL mid-job has its job resumed by another
 //! from the last saved epoch; the lease history shows no job run by two workers at once; every metric
 //! step is there once.
-use std::collections::{BTreeMap, BTreeSet};
+use std::collections::BTreeMap;
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -67,7 +67,9 @@ async fn a_study_spreads_over_three_workers_and_survives_one_killed() {
     };
     let artifacts = tempfile::tempdir().unwrap();
     let api = start_child(artifacts.path(), &["--store", &url, "--workers", "0"]).await;
-    let mut workers: Vec<Worker> = (0..3).map(|_| start_worker(&url, artifacts.path())).collect();
+    let mut workers: Vec<Worker> = (0..3)
+        .map(|_| start_worker(&url, artifacts.path()))
+        .collect();
     let client = reqwest::Client::new();
     let store = Store::connect(&Location::Postgres(url.clone()), artifacts.path())
         .await
@@ -85,13 +87,19 @@ async fn a_study_spreads_over_three_workers_and_survives_one_killed() {
         .await
         .unwrap();
     let gen = r["job"]["id"].as_str().unwrap().to_string();
-    wait_job(&api.base, &gen, 120, |j| j["state"] == "succeeded").await;
+    let generated = wait_job(&api.base, &gen, 120, |j| {
+        ["succeeded", "failed"].contains(&j["state"].as_str().unwrap_or_default())
+    })
+    .await;
+    assert_eq!(generated["state"], "succeeded", "{generated}");
 
     let epochs = 25;
     let study: Value = client
         .post(format!("{}/v1/studies", api.base))
-        .json(&json!({"dataset_id": r["dataset_id"], "responses": "heave", "kinds": ["fno"],
-                      "preset": "small", "epochs": epochs, "trials": 4, "seed": 5}))
+        .json(
+            &json!({"dataset_id": r["dataset_id"], "responses": "heave", "kinds": ["fno"],
+                      "preset": "small", "epochs": epochs, "trials": 4, "seed": 5}),
+        )
         .send()
         .await
         .unwrap()
@@ -114,7 +122,13 @@ async fn a_study_spreads_over_three_workers_and_survives_one_killed() {
     })
     .await;
     assert_eq!(held["state"], "running", "{held}");
-    let owner = store.job(&victim_job).await.unwrap().unwrap().lease_owner.unwrap();
+    let owner = store
+        .job(&victim_job)
+        .await
+        .unwrap()
+        .unwrap()
+        .lease_owner
+        .unwrap();
     let victim_pid = owner_pid(&owner);
     let victim = workers
         .iter()
@@ -177,13 +191,17 @@ async fn a_study_spreads_over_three_workers_and_survives_one_killed() {
             assert_eq!(job.attempts, 2, "killed once, resumed once");
             assert_eq!(owners.len(), 2);
             assert_eq!(owner_pid(&owners[0]), victim_pid);
-            assert_ne!(owner_pid(&owners[1]), victim_pid, "resumed by another worker");
-            let kept = steps.iter().filter(|s| s.1 < killed_at_ms).count();
-            assert!(kept >= 1, "no epoch survived the kill: the job restarted from scratch");
-            assert!(
-                (kept as i64) < epochs,
-                "the job finished before the kill"
+            assert_ne!(
+                owner_pid(&owners[1]),
+                victim_pid,
+                "resumed by another worker"
             );
+            let kept = steps.iter().filter(|s| s.1 < killed_at_ms).count();
+            assert!(
+                kept >= 1,
+                "no epoch survived the kill: the job restarted from scratch"
+            );
+            assert!((kept as i64) < epochs, "the job finished before the kill");
         } else {
             assert_eq!(owners.len() as i64, job.attempts);
         }
@@ -205,7 +223,14 @@ fn an_unreachable_postgres_is_a_clear_error_at_start() {
     let dir = tempfile::tempdir().unwrap();
     for args in [
         vec!["worker", "--store", &url, "--artifacts"],
-        vec!["serve", "--bind", "127.0.0.1:0", "--store", &url, "--data-dir"],
+        vec![
+            "serve",
+            "--bind",
+            "127.0.0.1:0",
+            "--store",
+            &url,
+            "--data-dir",
+        ],
     ] {
         let out = Command::new(env!("CARGO_BIN_EXE_seakeep"))
             .args(&args)
@@ -216,7 +241,8 @@ fn an_unreachable_postgres_is_a_clear_error_at_start() {
         let err = String::from_utf8_lossy(&out.stderr);
         assert!(!out.status.success(), "{args:?} exited 0");
         assert!(
-            err.contains("opening the Postgres store") && err.contains(&format!("127.0.0.1:{port}")),
+            err.contains("opening the Postgres store")
+                && err.contains(&format!("127.0.0.1:{port}")),
             "{err}"
         );
         assert!(!err.contains("pw-not-shown"), "the password leaked: {err}");

@@ -307,7 +307,9 @@ async fn fenced_writes_stop_when_the_lease_is_lost(s: Store) {
         params: &json!({}),
     };
     let run = old.open_run(&new_run).await.unwrap();
-    old.log_metrics(&run.id, &[("train_loss", 1, 0.5)]).await.unwrap();
+    old.log_metrics(&run.id, &[("train_loss", 1, 0.5)])
+        .await
+        .unwrap();
     assert_eq!(s.reap_expired_leases().await.unwrap().requeued, 1);
     let second = s.claim_job("new", 30_000).await.unwrap().unwrap();
     let err = old
@@ -324,7 +326,9 @@ async fn fenced_writes_stop_when_the_lease_is_lost(s: Store) {
         .await
         .unwrap());
     let new = s.fenced(&job.id, "new", second.attempts);
-    new.log_metrics(&run.id, &[("train_loss", 2, 0.3)]).await.unwrap();
+    new.log_metrics(&run.id, &[("train_loss", 2, 0.3)])
+        .await
+        .unwrap();
     let steps: Vec<(i64, f64)> = s
         .metric_history(&run.id, None, None, 100)
         .await

@@ -44,7 +44,9 @@ async fn readyz(State(state): State<AppState>) -> Result<Json<Value>, ApiError> 
         .ping()
         .await
         .map_err(|e| ApiError::NotReady(format!("store is not reachable: {e}")))?;
-    Ok(Json(json!({"status": "ready", "store": state.store.engine()})))
+    Ok(Json(
+        json!({"status": "ready", "store": state.store.engine()}),
+    ))
 }
 
 #[derive(Debug, Serialize)]

@@ -170,6 +170,8 @@ impl Application {
             // Running jobs may be other nodes': only expired leases are theirs to lose, and files not
             // yet in the store may be another node's work in progress, so no orphan sweep either.
             store.reap_expired_leases().await?;
+            crate::jobs::retention::ensure_layout(&config.data_dir)
+                .with_context(|| format!("preparing {}", config.data_dir.display()))?;
             Some(crate::jobs::worker::spawn_reaper(store.clone(), lease_ms))
         } else {
             let reaped = store.reap_leases_expiring_before(i64::MAX).await?;

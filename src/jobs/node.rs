@@ -6,6 +6,8 @@ use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
 
+use anyhow::Context;
+
 use crate::config::WorkerConfig;
 use crate::store::Location;
 
@@ -30,6 +32,8 @@ pub async fn run(
     let lease_ms = crate::config::lease_ms(config.lease_s)?;
     let store = crate::store::open_for_node(&location, &config.artifacts).await?;
     store.record_start().await?;
+    super::retention::ensure_layout(&config.artifacts)
+        .with_context(|| format!("preparing {}", config.artifacts.display()))?;
     let threads = config.torch_threads();
     tch::set_num_threads(threads as i32);
     let reaper = super::worker::spawn_reaper(store.clone(), lease_ms);

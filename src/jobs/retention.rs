@@ -86,9 +86,15 @@ pub fn clean_orphans(data_dir: &Path, owners: &FileOwners) -> Orphans {
             o.dataset_files += remove(&path) as usize;
         }
     }
-    let _ = std::fs::create_dir_all(data_dir.join(TMP_DIR));
-    let _ = std::fs::create_dir_all(data_dir.join(DATASETS_DIR));
+    let _ = ensure_layout(data_dir);
     o
+}
+
+/// The directories under the data directory that jobs and uploads write into without creating them.
+/// Every node calls it at start: on a shared artifacts directory, whichever comes first makes them.
+pub fn ensure_layout(data_dir: &Path) -> std::io::Result<()> {
+    std::fs::create_dir_all(data_dir.join(TMP_DIR))?;
+    std::fs::create_dir_all(data_dir.join(DATASETS_DIR))
 }
 
 /// Deletes finished jobs that ended more than `retention` ago (see `Store::sweep_finished_jobs`), then

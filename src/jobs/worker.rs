@@ -80,7 +80,8 @@ impl WorkerSettings {
 /// an expired job; the others skip it.
 pub fn spawn_reaper(store: Store, lease_ms: i64) -> tokio::task::JoinHandle<()> {
     tokio::spawn(async move {
-        let mut every = tokio::time::interval(Duration::from_millis((lease_ms / 2).max(100) as u64));
+        let mut every =
+            tokio::time::interval(Duration::from_millis((lease_ms / 2).max(100) as u64));
         loop {
             every.tick().await;
             match store.reap_expired_leases().await {

@@ -41,7 +41,8 @@ impl Store {
         name: &str,
         ready: &ReadyDataset<'_>,
     ) -> Result<DatasetRow, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+        Ok(on_pool!(self, |p| {
+            sqlx::query_as(&format!(
             "INSERT INTO datasets (id, name, source, status, format, path, bytes, sha256, summary, created_at) \
              VALUES ($1, $2, 'upload', 'ready', $3, $4, $5, $6, $7, $8) RETURNING {DATASET_COLUMNS}"
         ))
@@ -53,7 +54,8 @@ impl Store {
         .bind(ready.sha256)
         .bind(ready.summary.to_string())
         .bind(now_rfc3339())
-        .fetch_one(p).await?))
+        .fetch_one(p).await?
+        }))
     }
 
     pub async fn mark_dataset_ready(
@@ -62,7 +64,8 @@ impl Store {
         ready: &ReadyDataset<'_>,
     ) -> Result<(), StoreError> {
         let mut tx = self.write_tx().await?;
-        on_tx!(&mut tx, |c| sqlx::query(
+        on_tx!(&mut tx, |c| {
+            sqlx::query(
             "UPDATE datasets SET status = 'ready', format = $1, path = $2, bytes = $3, sha256 = $4, summary = $5, error = NULL \
              WHERE id = $6",
         )
@@ -72,17 +75,22 @@ impl Store {
         .bind(ready.sha256)
         .bind(ready.summary.to_string())
         .bind(id)
-        .execute(c).await?.rows_affected());
+        .execute(c).await?.rows_affected()
+        });
         tx.commit().await?;
         Ok(())
     }
 
     pub async fn mark_dataset_failed(&self, id: &str, error: &str) -> Result<(), StoreError> {
         let mut tx = self.write_tx().await?;
-        on_tx!(&mut tx, |c| sqlx::query("UPDATE datasets SET status = 'failed', error = $1 WHERE id = $2")
-            .bind(error)
-            .bind(id)
-            .execute(c).await?.rows_affected());
+        on_tx!(&mut tx, |c| sqlx::query(
+            "UPDATE datasets SET status = 'failed', error = $1 WHERE id = $2"
+        )
+        .bind(error)
+        .bind(id)
+        .execute(c)
+        .await?
+        .rows_affected());
         tx.commit().await?;
         Ok(())
     }
@@ -92,7 +100,8 @@ impl Store {
             "SELECT {DATASET_COLUMNS} FROM datasets WHERE id = $1"
         ))
         .bind(id)
-        .fetch_optional(p).await?))
+        .fetch_optional(p)
+        .await?))
     }
 
     pub async fn datasets(
@@ -100,12 +109,14 @@ impl Store {
         limit: i64,
         before: Option<&str>,
     ) -> Result<Vec<DatasetRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+        Ok(on_pool!(self, |p| {
+            sqlx::query_as(&format!(
             "SELECT {DATASET_COLUMNS} FROM datasets WHERE ($1 IS NULL OR id < $1) ORDER BY id DESC LIMIT $2"
         ))
         .bind(before)
         .bind(limit)
-        .fetch_all(p).await?))
+        .fetch_all(p).await?
+        }))
     }
 
     /// Jobs not yet finished that read this dataset: a dataset in use must not be deleted.
@@ -114,7 +125,8 @@ impl Store {
             "SELECT COUNT(*) FROM jobs WHERE dataset_id = $1 AND state IN ('queued', 'running')",
         )
         .bind(id)
-        .fetch_one(p).await?))
+        .fetch_one(p)
+        .await?))
     }
 
     pub async fn delete_dataset(&self, id: &str) -> Result<Option<DatasetRow>, StoreError> {
@@ -122,6 +134,7 @@ impl Store {
             "DELETE FROM datasets WHERE id = $1 RETURNING {DATASET_COLUMNS}"
         ))
         .bind(id)
-        .fetch_optional(p).await?))
+        .fetch_optional(p)
+        .await?))
     }
 }

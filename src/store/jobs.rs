@@ -120,7 +120,6 @@ pub(crate) const JOB_COLUMNS: &str = "id, kind, state, request, idempotency_key,
     lease_expires_ms, cancel_requested, progress, message, error, result, dataset_id, created_at, started_at, \
     finished_at, updated_at";
 
-
 /// `FOR UPDATE SKIP LOCKED` where the engine has it (Postgres); SQLite's single writer needs none.
 fn skip_locked(engine: Engine) -> &'static str {
     match engine {
@@ -234,7 +233,9 @@ impl Store {
             .bind(request_text.as_str())
             .bind(&id)
             .bind(&now)
-            .execute(c).await?.rows_affected());
+            .execute(c)
+            .await?
+            .rows_affected());
         }
         tx.commit().await?;
         Ok(Enqueued::Created(job))
@@ -326,7 +327,8 @@ impl Store {
         owner: &str,
         lease_ms: i64,
     ) -> Result<Lease, StoreError> {
-        let row: Option<(bool,)> = on_pool!(self, |p| sqlx::query_as(
+        let row: Option<(bool,)> = on_pool!(self, |p| {
+            sqlx::query_as(
             "UPDATE jobs SET lease_expires_ms = $1 WHERE id = $2 AND lease_owner = $3 AND state = 'running' \
              RETURNING cancel_requested",
         )
@@ -334,7 +336,8 @@ impl Store {
         .bind(id)
         .bind(owner)
         .fetch_optional(p)
-        .await?);
+        .await?
+        });
         Ok(match row {
             Some((cancel_requested,)) => Lease::Held { cancel_requested },
             None => Lease::Lost,
@@ -354,7 +357,8 @@ impl Store {
             Err(StoreError::LeaseLost { .. }) => return Ok(false),
             other => other?,
         };
-        let updated = on_tx!(&mut tx, |c| sqlx::query(
+        let updated = on_tx!(&mut tx, |c| {
+            sqlx::query(
             "UPDATE jobs SET progress = $1, message = $2, updated_at = $3 WHERE id = $4 AND lease_owner = $5 \
              AND state = 'running'",
         )
@@ -365,7 +369,8 @@ impl Store {
         .bind(owner)
         .execute(c)
         .await?
-        .rows_affected());
+        .rows_affected()
+        });
         if updated == 0 {
             return Ok(false);
         }
@@ -393,7 +398,8 @@ impl Store {
             Err(StoreError::LeaseLost { .. }) => return Ok(false),
             other => other?,
         };
-        let updated = on_tx!(&mut tx, |c| sqlx::query(
+        let updated = on_tx!(&mut tx, |c| {
+            sqlx::query(
             "UPDATE jobs SET state = $1, result = $2, error = $3, finished_at = $4, updated_at = $4, \
              lease_owner = NULL, lease_expires_ms = NULL, \
              progress = CASE WHEN $1 = 'succeeded' THEN 1.0 ELSE progress END \
@@ -407,7 +413,8 @@ impl Store {
         .bind(owner)
         .execute(c)
         .await?
-        .rows_affected());
+        .rows_affected()
+        });
         if updated == 0 {
             return Ok(false);
         }
@@ -461,12 +468,14 @@ impl Store {
         let now = now_rfc3339();
         let cancelled_now = match job.state.as_str() {
             QUEUED => {
-                on_tx!(&mut tx, |c| sqlx::query(
+                on_tx!(&mut tx, |c| {
+                    sqlx::query(
                     "UPDATE jobs SET state = 'cancelled', finished_at = $1, updated_at = $1 WHERE id = $2"
                 )
                 .bind(&now)
                 .bind(id)
-                .execute(c).await?.rows_affected());
+                .execute(c).await?.rows_affected()
+                });
                 append_event(
                     &mut tx,
                     id,
@@ -483,7 +492,9 @@ impl Store {
                 )
                 .bind(&now)
                 .bind(id)
-                .execute(c).await?.rows_affected());
+                .execute(c)
+                .await?
+                .rows_affected());
                 append_event(&mut tx, id, "cancel_requested", &serde_json::json!({})).await?;
                 false
             }
@@ -539,7 +550,8 @@ impl Store {
                 (QUEUED, None)
             };
             let terminal = is_terminal(state);
-            on_tx!(&mut tx, |c| sqlx::query(
+            on_tx!(&mut tx, |c| {
+                sqlx::query(
                 "UPDATE jobs SET state = $1, error = $2, lease_owner = NULL, lease_expires_ms = NULL, updated_at = $3, \
                  finished_at = CASE WHEN $4 THEN $3 ELSE NULL END WHERE id = $5",
             )
@@ -548,7 +560,8 @@ impl Store {
             .bind(&now)
             .bind(terminal)
             .bind(&id)
-            .execute(c).await?.rows_affected());
+            .execute(c).await?.rows_affected()
+            });
             let mut data = serde_json::json!({"state": state, "reason": "lease expired"});
             if let Some(e) = &error {
                 data["error"] = Value::from(e.as_str());
@@ -569,7 +582,8 @@ impl Store {
         after_seq: i64,
         limit: i64,
     ) -> Result<Vec<JobEvent>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(
+        Ok(on_pool!(self, |p| {
+            sqlx::query_as(
             "SELECT seq, job_id, kind, data, created_at FROM job_events WHERE job_id = $1 AND seq > $2 \
              ORDER BY seq LIMIT $3",
         )
@@ -577,7 +591,8 @@ impl Store {
         .bind(after_seq)
         .bind(limit)
         .fetch_all(p)
-        .await?))
+        .await?
+        }))
     }
 }
 
@@ -587,14 +602,16 @@ impl Store {
     /// kept: a model's training history lives as long as the model. Studies left with no job go too.
     pub async fn sweep_finished_jobs(&self, cutoff: &str) -> Result<Swept, StoreError> {
         let mut tx = self.write_tx().await?;
-        let doomed: Vec<(String,)> = on_tx!(&mut tx, |c| sqlx::query_as(
+        let doomed: Vec<(String,)> = on_tx!(&mut tx, |c| {
+            sqlx::query_as(
             "SELECT id FROM jobs WHERE state IN ('succeeded', 'failed', 'cancelled') \
              AND COALESCE(finished_at, updated_at) < $1 \
              AND NOT EXISTS (SELECT 1 FROM runs r JOIN models m ON m.run_id = r.id WHERE r.job_id = jobs.id)",
         )
         .bind(cutoff)
         .fetch_all(c)
-        .await?);
+        .await?
+        });
         let mut swept = Swept::default();
         for (id,) in doomed {
             let runs: Vec<(String,)> = on_tx!(&mut tx, |c| sqlx::query_as(
@@ -604,12 +621,15 @@ impl Store {
             .fetch_all(c)
             .await?);
             swept.run_ids.extend(runs.into_iter().map(|(r,)| r));
-            let datasets: Vec<(String, Option<String>)> = on_tx!(&mut tx, |c| sqlx::query_as(
+            let datasets: Vec<(String, Option<String>)> =
+                on_tx!(&mut tx, |c| {
+                    sqlx::query_as(
                 "DELETE FROM datasets WHERE job_id = $1 AND status = 'failed' RETURNING id, path",
             )
             .bind(&id)
             .fetch_all(c)
-            .await?);
+            .await?
+                });
             swept.datasets.extend(datasets);
             // Events, runs and metrics go by ON DELETE CASCADE.
             swept.jobs += on_tx!(&mut tx, |c| sqlx::query("DELETE FROM jobs WHERE id = $1")
@@ -618,13 +638,15 @@ impl Store {
                 .await?
                 .rows_affected());
         }
-        swept.studies = on_tx!(&mut tx, |c| sqlx::query(
+        swept.studies = on_tx!(&mut tx, |c| {
+            sqlx::query(
             "DELETE FROM studies WHERE created_at < $1 AND NOT EXISTS (SELECT 1 FROM jobs WHERE study_id = studies.id)",
         )
         .bind(cutoff)
         .execute(c)
         .await?
-        .rows_affected());
+        .rows_affected()
+        });
         tx.commit().await?;
         Ok(swept)
     }
@@ -642,11 +664,10 @@ impl Store {
         )
         .fetch_all(p)
         .await?);
-        let datasets: Vec<String> = on_pool!(self, |p| sqlx::query_scalar(
-            "SELECT id FROM datasets"
-        )
-        .fetch_all(p)
-        .await?);
+        let datasets: Vec<String> =
+            on_pool!(self, |p| sqlx::query_scalar("SELECT id FROM datasets")
+                .fetch_all(p)
+                .await?);
         Ok(FileOwners {
             live_runs: live_runs.into_iter().collect(),
             checkpoints: checkpoints.into_iter().collect(),
@@ -664,7 +685,8 @@ impl Store {
     ) -> Result<(), StoreError> {
         let now = now_rfc3339();
         let mut tx = self.write_tx().await?;
-        on_tx!(&mut tx, |c| sqlx::query(
+        on_tx!(&mut tx, |c| {
+            sqlx::query(
             "INSERT INTO models (id, name, run_id, kind, response, dataset_id, varying_ic, nt, dt, metrics, \
              checkpoint_path, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12)",
         )
@@ -680,9 +702,11 @@ impl Store {
         .bind(model.metrics.to_string())
         .bind(model.checkpoint_path)
         .bind(&now)
-        .execute(c).await?.rows_affected());
+        .execute(c).await?.rows_affected()
+        });
         if let Some(run_id) = model.run_id {
-            on_tx!(&mut tx, |c| sqlx::query(
+            on_tx!(&mut tx, |c| {
+                sqlx::query(
                 "UPDATE runs SET state = 'succeeded', test_metrics = $1, train_seconds = $2, finished_at = $3 \
                  WHERE id = $4",
             )
@@ -690,7 +714,8 @@ impl Store {
             .bind(train_seconds)
             .bind(&now)
             .bind(run_id)
-            .execute(c).await?.rows_affected());
+            .execute(c).await?.rows_affected()
+            });
         }
         tx.commit().await?;
         Ok(())
@@ -740,17 +765,21 @@ async fn settle_dependents(
     .bind(state)
     .bind(&now)
     .bind(job_id)
-    .execute(c).await?.rows_affected());
+    .execute(c)
+    .await?
+    .rows_affected());
     let reason = match (state, error) {
         (_, Some(e)) => format!("generation {state}: {e}"),
         (_, None) => format!("generation {state}"),
     };
-    on_tx!(tx, |c| sqlx::query(
+    on_tx!(tx, |c| {
+        sqlx::query(
         "UPDATE datasets SET status = 'failed', error = $1 WHERE job_id = $2 AND status = 'generating'",
     )
     .bind(reason)
     .bind(job_id)
-    .execute(c).await?.rows_affected());
+    .execute(c).await?.rows_affected()
+    });
     Ok(())
 }
 
@@ -770,6 +799,8 @@ pub(crate) async fn append_event(
     .bind(kind)
     .bind(data.to_string())
     .bind(now_rfc3339())
-    .execute(c).await?.rows_affected());
+    .execute(c)
+    .await?
+    .rows_affected());
     Ok(())
 }

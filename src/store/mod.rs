@@ -381,10 +381,12 @@ impl Store {
 /// Opens the store a node (API server or worker) was pointed at, with an error that names where.
 pub async fn open_for_node(location: &Location, data_dir: &Path) -> anyhow::Result<Store> {
     use anyhow::Context;
-    Store::connect(location, data_dir).await.with_context(|| match location {
-        Location::Sqlite => format!("opening the store in {}", data_dir.display()),
-        Location::Postgres(url) => format!("opening the Postgres store {}", redact(url)),
-    })
+    Store::connect(location, data_dir)
+        .await
+        .with_context(|| match location {
+            Location::Sqlite => format!("opening the store in {}", data_dir.display()),
+            Location::Postgres(url) => format!("opening the Postgres store {}", redact(url)),
+        })
 }
 
 /// The key of the advisory lock that serialises submissions on Postgres (any fixed number unique to
@@ -420,7 +422,9 @@ mod tests {
             Location::parse(Some("postgresql://h/d")).unwrap(),
             Location::Postgres(_)
         ));
-        let err = Location::parse(Some("mysql://u:pw@h/d")).unwrap_err().to_string();
+        let err = Location::parse(Some("mysql://u:pw@h/d"))
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("postgres://") && !err.contains("pw"), "{err}");
     }
 }

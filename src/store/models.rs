@@ -39,7 +39,8 @@ const MODEL_COLUMNS: &str =
 
 impl Store {
     pub async fn insert_model(&self, m: &NewModel<'_>) -> Result<ModelRow, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+        Ok(on_pool!(self, |p| {
+            sqlx::query_as(&format!(
             "INSERT INTO models (id, name, run_id, kind, response, dataset_id, varying_ic, nt, dt, metrics, checkpoint_path, created_at) \
              VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12) ON CONFLICT (id) DO UPDATE SET name = excluded.name RETURNING {MODEL_COLUMNS}"
         ))
@@ -55,24 +56,28 @@ impl Store {
         .bind(m.metrics.to_string())
         .bind(m.checkpoint_path)
         .bind(now_rfc3339())
-        .fetch_one(p).await?))
+        .fetch_one(p).await?
+        }))
     }
 
     pub async fn model(&self, id: &str) -> Result<Option<ModelRow>, StoreError> {
-        Ok(
-            on_pool!(self, |p| sqlx::query_as(&format!("SELECT {MODEL_COLUMNS} FROM models WHERE id = $1"))
-                .bind(id)
-                .fetch_optional(p).await?),
-        )
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {MODEL_COLUMNS} FROM models WHERE id = $1"
+        ))
+        .bind(id)
+        .fetch_optional(p)
+        .await?))
     }
 
     /// A model by id or, failing that, by name (the newest of that name): OIP clients address models by name.
     pub async fn model_by_id_or_name(&self, key: &str) -> Result<Option<ModelRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+        Ok(on_pool!(self, |p| {
+            sqlx::query_as(&format!(
             "SELECT {MODEL_COLUMNS} FROM models WHERE id = $1 OR name = $1 ORDER BY (id = $1) DESC, id DESC LIMIT 1"
         ))
         .bind(key)
-        .fetch_optional(p).await?))
+        .fetch_optional(p).await?
+        }))
     }
 
     pub async fn models(
@@ -82,7 +87,8 @@ impl Store {
         limit: i64,
         before: Option<&str>,
     ) -> Result<Vec<ModelRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+        Ok(on_pool!(self, |p| {
+            sqlx::query_as(&format!(
             "SELECT {MODEL_COLUMNS} FROM models WHERE ($1 IS NULL OR response = $1) AND ($2 IS NULL OR kind = $2) \
              AND ($3 IS NULL OR id < $3) ORDER BY id DESC LIMIT $4"
         ))
@@ -90,7 +96,8 @@ impl Store {
         .bind(kind)
         .bind(before)
         .bind(limit)
-        .fetch_all(p).await?))
+        .fetch_all(p).await?
+        }))
     }
 
     /// (run id, model id) of the models registered from any of `run_ids`, in one query.
@@ -120,7 +127,8 @@ impl Store {
             "SELECT {MODEL_COLUMNS} FROM models WHERE run_id = $1"
         ))
         .bind(run_id)
-        .fetch_all(p).await?))
+        .fetch_all(p)
+        .await?))
     }
 
     /// Deletes the row; returns it so the caller can remove its checkpoint directory.
@@ -129,6 +137,7 @@ impl Store {
             "DELETE FROM models WHERE id = $1 RETURNING {MODEL_COLUMNS}"
         ))
         .bind(id)
-        .fetch_optional(p).await?))
+        .fetch_optional(p)
+        .await?))
     }
 }

@@ -48,7 +48,8 @@ impl Store {
         members: &[NewMember<'_>],
     ) -> Result<PlatformRow, StoreError> {
         let mut tx = self.write_tx().await?;
-        let row: PlatformRow = on_tx!(&mut tx, |c| sqlx::query_as(&format!(
+        let row: PlatformRow = on_tx!(&mut tx, |c| {
+            sqlx::query_as(&format!(
             "INSERT INTO platforms (id, name, nt, dt, varying_ic, created_at) VALUES ($1, $2, $3, $4, $5, $6) \
              RETURNING {PLATFORM_COLUMNS}"
         ))
@@ -58,7 +59,8 @@ impl Store {
         .bind(dt)
         .bind(varying_ic)
         .bind(now_rfc3339())
-        .fetch_one(c).await?);
+        .fetch_one(c).await?
+        });
         for (i, m) in members.iter().enumerate() {
             on_tx!(&mut tx, |c| sqlx::query(
                 "INSERT INTO platform_members (platform_id, response, model_id, output, position) \
@@ -69,7 +71,9 @@ impl Store {
             .bind(m.model_id)
             .bind(m.output)
             .bind(i as i64)
-            .execute(c).await?.rows_affected());
+            .execute(c)
+            .await?
+            .rows_affected());
         }
         tx.commit().await?;
         Ok(row)
@@ -80,7 +84,8 @@ impl Store {
             "SELECT {PLATFORM_COLUMNS} FROM platforms WHERE id = $1"
         ))
         .bind(id)
-        .fetch_optional(p).await?))
+        .fetch_optional(p)
+        .await?))
     }
 
     /// A platform by id or, failing that, by name (the newest of that name): OIP clients use names.
@@ -93,7 +98,8 @@ impl Store {
              ORDER BY (id = $1) DESC, id DESC LIMIT 1"
         ))
         .bind(key)
-        .fetch_optional(p).await?))
+        .fetch_optional(p)
+        .await?))
     }
 
     pub async fn platforms(
@@ -101,12 +107,14 @@ impl Store {
         limit: i64,
         before: Option<&str>,
     ) -> Result<Vec<PlatformRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+        Ok(on_pool!(self, |p| {
+            sqlx::query_as(&format!(
             "SELECT {PLATFORM_COLUMNS} FROM platforms WHERE ($1 IS NULL OR id < $1) ORDER BY id DESC LIMIT $2"
         ))
         .bind(before)
         .bind(limit)
-        .fetch_all(p).await?))
+        .fetch_all(p).await?
+        }))
     }
 
     /// The members of a platform with their models, in the order they were given.
@@ -118,7 +126,8 @@ impl Store {
             "SELECT {MEMBER_COLUMNS} FROM platform_members WHERE platform_id = $1 ORDER BY position"
         ))
         .bind(platform_id)
-        .fetch_all(p).await?);
+        .fetch_all(p)
+        .await?);
         let mut out = Vec::with_capacity(members.len());
         for m in members {
             // RESTRICT on the foreign key keeps every member's model present.
@@ -131,18 +140,24 @@ impl Store {
 
     /// Ids of the platforms a model belongs to (a model in a platform cannot be deleted).
     pub async fn platforms_of_model(&self, model_id: &str) -> Result<Vec<String>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_scalar(
+        Ok(on_pool!(self, |p| {
+            sqlx::query_scalar(
             "SELECT DISTINCT platform_id FROM platform_members WHERE model_id = $1 ORDER BY platform_id",
         )
         .bind(model_id)
-        .fetch_all(p).await?))
+        .fetch_all(p).await?
+        }))
     }
 
     /// Deletes a platform and its members (not the models); returns whether it existed.
     pub async fn delete_platform(&self, id: &str) -> Result<bool, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query("DELETE FROM platforms WHERE id = $1")
-            .bind(id)
-            .execute(p).await?.rows_affected())
-            > 0)
+        Ok(
+            on_pool!(self, |p| sqlx::query("DELETE FROM platforms WHERE id = $1")
+                .bind(id)
+                .execute(p)
+                .await?
+                .rows_affected())
+                > 0,
+        )
     }
 }

@@ -64,7 +64,8 @@ impl Store {
     pub async fn open_run(&self, new: &NewRun<'_>) -> Result<RunRow, StoreError> {
         let code_version = format!("{} ({})", build_info::VERSION, build_info::GIT_REVISION);
         let mut tx = self.write_tx().await?;
-        on_tx!(&mut tx, |c| sqlx::query(
+        on_tx!(&mut tx, |c| {
+            sqlx::query(
             "INSERT INTO runs (id, job_id, trial, kind, response, dataset_id, params, state, code_version, started_at) \
              VALUES ($1, $2, $3, $4, $5, $6, $7, 'running', $8, $9) ON CONFLICT (job_id, trial) DO UPDATE SET state = 'running'",
         )
@@ -77,23 +78,26 @@ impl Store {
         .bind(new.params.to_string())
         .bind(code_version)
         .bind(now_rfc3339())
-        .execute(c).await?.rows_affected());
+        .execute(c).await?.rows_affected()
+        });
         let run = on_tx!(&mut tx, |c| sqlx::query_as(&format!(
             "SELECT {RUN_COLUMNS} FROM runs WHERE job_id = $1 AND trial = $2"
         ))
         .bind(new.job_id)
         .bind(new.trial)
-        .fetch_one(c).await?);
+        .fetch_one(c)
+        .await?);
         tx.commit().await?;
         Ok(run)
     }
 
     pub async fn run(&self, id: &str) -> Result<Option<RunRow>, StoreError> {
-        Ok(
-            on_pool!(self, |p| sqlx::query_as(&format!("SELECT {RUN_COLUMNS} FROM runs WHERE id = $1"))
-                .bind(id)
-                .fetch_optional(p).await?),
-        )
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {RUN_COLUMNS} FROM runs WHERE id = $1"
+        ))
+        .bind(id)
+        .fetch_optional(p)
+        .await?))
     }
 
     /// Newest first, optionally only those of one job, kind, response, dataset or state.
@@ -102,7 +106,8 @@ impl Store {
         filter: &RunFilter<'_>,
         limit: i64,
     ) -> Result<Vec<RunRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+        Ok(on_pool!(self, |p| {
+            sqlx::query_as(&format!(
             "SELECT {RUN_COLUMNS} FROM runs WHERE ($1 IS NULL OR id < $1) AND ($2 IS NULL OR job_id = $2) \
              AND ($3 IS NULL OR kind = $3) AND ($4 IS NULL OR response = $4) AND ($5 IS NULL OR dataset_id = $5) \
              AND ($6 IS NULL OR state = $6) ORDER BY id DESC LIMIT $7"
@@ -114,7 +119,8 @@ impl Store {
         .bind(filter.dataset_id)
         .bind(filter.state)
         .bind(limit)
-        .fetch_all(p).await?))
+        .fetch_all(p).await?
+        }))
     }
 
     pub async fn runs_of_job(&self, job_id: &str) -> Result<Vec<RunRow>, StoreError> {
@@ -122,7 +128,8 @@ impl Store {
             "SELECT {RUN_COLUMNS} FROM runs WHERE job_id = $1 ORDER BY trial"
         ))
         .bind(job_id)
-        .fetch_all(p).await?))
+        .fetch_all(p)
+        .await?))
     }
 
     /// Writes metric values (name, step, value) in one transaction.
@@ -134,7 +141,8 @@ impl Store {
         let wall = now_ms();
         let mut tx = self.write_tx().await?;
         for (name, step, value) in points {
-            on_tx!(&mut tx, |c| sqlx::query(
+            on_tx!(&mut tx, |c| {
+                sqlx::query(
                 "INSERT INTO metrics (run_id, name, step, value, wall_ms) VALUES ($1, $2, $3, $4, $5) \
                  ON CONFLICT (run_id, name, step) DO UPDATE SET value = excluded.value, wall_ms = excluded.wall_ms",
             )
@@ -143,7 +151,8 @@ impl Store {
             .bind(step)
             .bind(value)
             .bind(wall)
-            .execute(c).await?.rows_affected());
+            .execute(c).await?.rows_affected()
+            });
         }
         tx.commit().await?;
         Ok(())
@@ -157,7 +166,8 @@ impl Store {
         since_step: Option<i64>,
         limit: i64,
     ) -> Result<Vec<MetricPoint>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(
+        Ok(on_pool!(self, |p| {
+            sqlx::query_as(
             "SELECT name, step, value, wall_ms FROM metrics WHERE run_id = $1 AND ($2 IS NULL OR name = $2) \
              AND ($3 IS NULL OR step > $3) ORDER BY step, name LIMIT $4",
         )
@@ -165,7 +175,8 @@ impl Store {
         .bind(name)
         .bind(since_step)
         .bind(limit)
-        .fetch_all(p).await?))
+        .fetch_all(p).await?
+        }))
     }
 
     pub async fn finish_run(
@@ -176,13 +187,15 @@ impl Store {
         train_seconds: Option<f64>,
     ) -> Result<(), StoreError> {
         let mut tx = self.write_tx().await?;
-        on_tx!(&mut tx, |c| sqlx::query("UPDATE runs SET state = $1, test_metrics = $2, train_seconds = $3, finished_at = $4 WHERE id = $5")
+        on_tx!(&mut tx, |c| {
+            sqlx::query("UPDATE runs SET state = $1, test_metrics = $2, train_seconds = $3, finished_at = $4 WHERE id = $5")
             .bind(state)
             .bind(test_metrics.map(|m| m.to_string()))
             .bind(train_seconds)
             .bind(now_rfc3339())
             .bind(id)
-            .execute(c).await?.rows_affected());
+            .execute(c).await?.rows_affected()
+        });
         tx.commit().await?;
         Ok(())
     }

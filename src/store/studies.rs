@@ -36,7 +36,8 @@ impl Store {
         if let Some(full) = queue_full(&mut tx, jobs.len() as i64, max_queued).await? {
             return Ok(Err(full));
         }
-        let study: StudyRow = on_tx!(&mut tx, |c| sqlx::query_as(&format!(
+        let study: StudyRow = on_tx!(&mut tx, |c| {
+            sqlx::query_as(&format!(
             "INSERT INTO studies (id, name, dataset_id, request, created_at) VALUES ($1, $2, $3, $4, $5) \
              RETURNING {STUDY_COLUMNS}"
         ))
@@ -45,11 +46,13 @@ impl Store {
         .bind(dataset_id)
         .bind(request.to_string())
         .bind(&now)
-        .fetch_one(c).await?);
+        .fetch_one(c).await?
+        });
         let mut rows = Vec::with_capacity(jobs.len());
         for job in jobs {
             let job_id = uuid::Uuid::now_v7().to_string();
-            let row: JobRow = on_tx!(&mut tx, |c| sqlx::query_as(&format!(
+            let row: JobRow = on_tx!(&mut tx, |c| {
+                sqlx::query_as(&format!(
                 "INSERT INTO jobs (id, kind, state, request, max_attempts, dataset_id, study_id, created_at, updated_at) \
                  VALUES ($1, 'train', 'queued', $2, $3, $4, $5, $6, $7) RETURNING {JOB_COLUMNS}"
             ))
@@ -60,7 +63,8 @@ impl Store {
             .bind(&id)
             .bind(&now)
             .bind(&now)
-            .fetch_one(c).await?);
+            .fetch_one(c).await?
+            });
             append_event(
                 &mut tx,
                 &job_id,
@@ -75,11 +79,12 @@ impl Store {
     }
 
     pub async fn study(&self, id: &str) -> Result<Option<StudyRow>, StoreError> {
-        Ok(
-            on_pool!(self, |p| sqlx::query_as(&format!("SELECT {STUDY_COLUMNS} FROM studies WHERE id = $1"))
-                .bind(id)
-                .fetch_optional(p).await?),
-        )
+        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+            "SELECT {STUDY_COLUMNS} FROM studies WHERE id = $1"
+        ))
+        .bind(id)
+        .fetch_optional(p)
+        .await?))
     }
 
     pub async fn studies(
@@ -87,12 +92,14 @@ impl Store {
         limit: i64,
         before: Option<&str>,
     ) -> Result<Vec<StudyRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
+        Ok(on_pool!(self, |p| {
+            sqlx::query_as(&format!(
             "SELECT {STUDY_COLUMNS} FROM studies WHERE ($1 IS NULL OR id < $1) ORDER BY id DESC LIMIT $2"
         ))
         .bind(before)
         .bind(limit)
-        .fetch_all(p).await?))
+        .fetch_all(p).await?
+        }))
     }
 
     pub async fn jobs_of_study(&self, study_id: &str) -> Result<Vec<JobRow>, StoreError> {
@@ -100,6 +107,7 @@ impl Store {
             "SELECT {JOB_COLUMNS} FROM jobs WHERE study_id = $1 ORDER BY created_at, id"
         ))
         .bind(study_id)
-        .fetch_all(p).await?))
+        .fetch_all(p)
+        .await?))
     }
 }

@@ -71,18 +71,33 @@ fn start() -> Result<PgServer, String> {
             .map(|s| s.success())
             .unwrap_or(false);
         if !ok {
-            return Err(format!("cannot give {} to the postgres user", dir.display()));
+            return Err(format!(
+                "cannot give {} to the postgres user",
+                dir.display()
+            ));
         }
     }
     let data = dir.join("data");
     let out = as_db_user(bin.join("initdb"))
         .arg("-D")
         .arg(&data)
-        .args(["-A", "trust", "-U", "seakeep", "-E", "UTF8", "--locale=C", "--no-sync"])
+        .args([
+            "-A",
+            "trust",
+            "-U",
+            "seakeep",
+            "-E",
+            "UTF8",
+            "--locale=C",
+            "--no-sync",
+        ])
         .output()
         .map_err(|e| format!("initdb: {e}"))?;
     if !out.status.success() {
-        return Err(format!("initdb failed: {}", String::from_utf8_lossy(&out.stderr)));
+        return Err(format!(
+            "initdb failed: {}",
+            String::from_utf8_lossy(&out.stderr)
+        ));
     }
     let port = std::net::TcpListener::bind("127.0.0.1:0")
         .and_then(|l| l.local_addr())
@@ -103,7 +118,10 @@ fn start() -> Result<PgServer, String> {
         .map_err(|e| format!("pg_ctl: {e}"))?;
     if !out.status.success() {
         let log = std::fs::read_to_string(dir.join("log")).unwrap_or_default();
-        return Err(format!("pg_ctl start failed: {}{log}", String::from_utf8_lossy(&out.stderr)));
+        return Err(format!(
+            "pg_ctl start failed: {}{log}",
+            String::from_utf8_lossy(&out.stderr)
+        ));
     }
     // The watchdog: when this test process exits, stop the server and remove its files.
     let stop = format!(
@@ -141,10 +159,32 @@ pub fn fresh_database() -> Option<String> {
     let name = format!("t{}", DATABASES.fetch_add(1, Ordering::SeqCst));
     let bin = bin_dir().expect("found before");
     let out = Command::new(bin.join("psql"))
-        .args(["-h", "127.0.0.1", "-p", &server.port.to_string(), "-U", "seakeep", "-d", "postgres"])
-        .args(["-v", "ON_ERROR_STOP=1", "-q", "-c", &format!("CREATE DATABASE {name}")])
+        .args([
+            "-h",
+            "127.0.0.1",
+            "-p",
+            &server.port.to_string(),
+            "-U",
+            "seakeep",
+            "-d",
+            "postgres",
+        ])
+        .args([
+            "-v",
+            "ON_ERROR_STOP=1",
+            "-q",
+            "-c",
+            &format!("CREATE DATABASE {name}"),
+        ])
         .output()
         .expect("psql");
-    assert!(out.status.success(), "CREATE DATABASE: {}", String::from_utf8_lossy(&out.stderr));
-    Some(format!("postgres://seakeep@127.0.0.1:{}/{name}", server.port))
+    assert!(
+        out.status.success(),
+        "CREATE DATABASE: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    Some(format!(
+        "postgres://seakeep@127.0.0.1:{}/{name}",
+        server.port
+    ))
 }
