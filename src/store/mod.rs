@@ -391,7 +391,7 @@ pub async fn open_for_node(location: &Location, data_dir: &Path) -> anyhow::Resu
 
 /// The key of the advisory lock that serialises submissions on Postgres (any fixed number unique to
 /// this application; the bytes of "seakeep" read as a number).
-const SUBMISSION_LOCK: i64 = 0x7365_616b_6565_70;
+const SUBMISSION_LOCK: i64 = 0x0073_6561_6b65_6570;
 
 fn create_data_dir(data_dir: &Path) -> Result<(), StoreError> {
     std::fs::create_dir_all(data_dir).map_err(|source| StoreError::DataDir {
