@@ -621,15 +621,14 @@ impl Store {
             .fetch_all(c)
             .await?);
             swept.run_ids.extend(runs.into_iter().map(|(r,)| r));
-            let datasets: Vec<(String, Option<String>)> =
-                on_tx!(&mut tx, |c| {
-                    sqlx::query_as(
+            let datasets: Vec<(String, Option<String>)> = on_tx!(&mut tx, |c| {
+                sqlx::query_as(
                 "DELETE FROM datasets WHERE job_id = $1 AND status = 'failed' RETURNING id, path",
             )
             .bind(&id)
             .fetch_all(c)
             .await?
-                });
+            });
             swept.datasets.extend(datasets);
             // Events, runs and metrics go by ON DELETE CASCADE.
             swept.jobs += on_tx!(&mut tx, |c| sqlx::query("DELETE FROM jobs WHERE id = $1")
