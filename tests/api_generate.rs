@@ -227,6 +227,7 @@ async fn simulator_options_are_recorded_and_bad_ones_named() {
         (json!({"line": {"segments": 1}}), "options.line.segments"),
         (json!({"line": {"dt_s": 0.05}}), "options.line.dt_s"),
         (json!({"line": {"dt_s": 0.003}}), "options.line.dt_s"),
+        (json!({"pretension_kn": 20000}), "options.pretension_kn"),
         (
             json!({"line": {"refined_top_m": 5000}}),
             "options.line.refined_top_m",

@@ -191,3 +191,45 @@ fn mooring_load_equals_the_sum_over_all_eight_lines() {
         assert!((got.tension_line1_n - t1).abs() < 1e-6 * t1);
     }
 }
+
+/// The pretension option (a platform variant): it reaches the mooring as the lines' top tension at rest,
+/// stiffens the mooring when raised (the anchors move out, the lines straighten), stays out of the
+/// options' record when it is the default, and is refused outside what the chain can hold.
+#[test]
+fn pretension_option_sets_the_lines_and_is_checked() {
+    let default = SimOptions::default();
+    assert_eq!(default.pretension_kn, 1000.0);
+    let text = serde_json::to_value(&default).unwrap();
+    assert!(text.get("pretension_kn").is_none(), "{text}");
+    let mooring_of = |o: &SimOptions| {
+        let c = o.to_config().unwrap().mooring.unwrap();
+        MooringSystem::new(c, 1025.0, 9.81).unwrap()
+    };
+    let taut = SimOptions {
+        pretension_kn: 1500.0,
+        ..SimOptions::default()
+    };
+    assert_eq!(
+        serde_json::to_value(&taut).unwrap()["pretension_kn"],
+        1500.0
+    );
+    let (m0, m1) = (mooring_of(&default), mooring_of(&taut));
+    assert!((m1.pretension_n().unwrap() / 1.5e6 - 1.0).abs() < 1e-6);
+    assert!(m1.span0_m > m0.span0_m, "{} vs {}", m1.span0_m, m0.span0_m);
+    let k = |m: &MooringSystem| {
+        let a = m.load_direct([-0.05, 0.0, 0.0]).unwrap().force[0];
+        let b = m.load_direct([0.05, 0.0, 0.0]).unwrap().force[0];
+        -(b - a) / 0.1
+    };
+    assert!(k(&m1) > 1.2 * k(&m0), "{} vs {}", k(&m1), k(&m0));
+    for bad in [0.0, -5.0, 1e6, f64::NAN] {
+        let o = SimOptions {
+            pretension_kn: bad,
+            ..SimOptions::default()
+        };
+        let err = o.to_config().unwrap_err().to_string();
+        assert!(err.contains("options.pretension_kn"), "{bad}: {err}");
+    }
+    let parsed: Result<SimOptions, _> = serde_json::from_str(r#"{"pretension": 1200}"#);
+    assert!(parsed.is_err(), "unknown fields are refused");
+}

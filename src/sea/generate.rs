@@ -68,6 +68,15 @@ pub struct SimOptions {
     pub hull_drag: HullDrag,
     /// Discretisation and coefficients of the dynamic lines.
     pub line: LumpedLineConfig,
+    /// Top tension of every line at rest, kN: sets the anchors' radius, hence the mooring's stiffness
+    /// (a platform variant). Left out of the provenance when it is the default, so the options of
+    /// datasets made before it existed read the same.
+    #[serde(skip_serializing_if = "is_default_pretension")]
+    pub pretension_kn: f64,
+}
+
+fn is_default_pretension(kn: &f64) -> bool {
+    *kn == MooringConfig::default().pretension_n / 1e3
 }
 
 impl Default for SimOptions {
@@ -80,6 +89,7 @@ impl Default for SimOptions {
             wave_drift_damping: c.wave_drift_damping,
             hull_drag: c.hull_drag,
             line: LumpedLineConfig::default(),
+            pretension_kn: MooringConfig::default().pretension_n / 1e3,
         }
     }
 }
@@ -127,8 +137,25 @@ impl SimOptions {
         let mooring = MooringConfig {
             model: self.mooring,
             dynamic: self.line.clone(),
+            pretension_n: self.pretension_kn * 1e3,
             ..MooringConfig::default()
         };
+        // the 1025 kg/m3 and 9.81 m/s2 of the hydrodynamic database (as for the line check below)
+        let (lo, hi) = mooring.pretension_range_n(1025.0, 9.81)?;
+        if !(self.pretension_kn.is_finite()
+            && self.pretension_kn * 1e3 >= lo
+            && self.pretension_kn * 1e3 <= hi)
+        {
+            return Err(SeaError::invalid(
+                "options.pretension_kn",
+                format!(
+                    "expected {:.0} to {:.0} kN (what the 1700 m chain can hold at rest in 234 m of water), got {}",
+                    (lo / 1e3).ceil(),
+                    (hi / 1e3).floor(),
+                    self.pretension_kn
+                ),
+            ));
+        }
         if self.mooring == MooringModel::Dynamic {
             // the line's own checks (ranges, stability bound of its step) without solving its statics
             let spec = mooring.line_spec(1025.0, 9.81);

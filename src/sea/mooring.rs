@@ -76,6 +76,32 @@ impl MooringConfig {
     }
 }
 
+/// The fairlead-anchor spans searched for the pretension's anchor radius: from nearly slack (1 m more
+/// than a line hanging straight down) to 1 % stretch (the 1700 m chain at 1000 kN stretches 0.1 %).
+fn span_bracket(line: &LineProperties, zf0: f64) -> (f64, f64) {
+    (
+        line.length_m - zf0 + 1.0,
+        (line.length_m * 1.01).min((line.length_m * line.length_m * 1.0201 - zf0 * zf0).sqrt()),
+    )
+}
+
+impl MooringConfig {
+    /// The pretensions (N) this line can hold at rest: the fairlead tension at the shortest and the
+    /// longest anchor span searched.
+    pub fn pretension_range_n(&self, rho_kg_m3: f64, g_m_s2: f64) -> Result<(f64, f64), SeaError> {
+        let area = std::f64::consts::PI * self.diameter_m * self.diameter_m / 4.0;
+        let line = LineProperties {
+            length_m: self.line_length_m,
+            weight_n_m: (self.mass_kg_m - rho_kg_m3 * area) * g_m_s2,
+            ea_n: self.ea_n,
+        };
+        let zf0 = self.water_depth_m - self.fairlead_depth_m;
+        let (lo, hi) = span_bracket(&line, zf0);
+        let tension_at = |x: f64| solve_catenary(&line, x, zf0, None).map(|e| e.tension_n());
+        Ok((tension_at(lo)?, tension_at(hi)?))
+    }
+}
+
 impl Default for MooringConfig {
     fn default() -> Self {
         MooringConfig {
@@ -216,18 +242,16 @@ impl MooringSystem {
         let zf0 = c.water_depth_m - c.fairlead_depth_m;
         // Anchor span for the requested pretension: tension grows monotonically with the span.
         let tension_at = |x: f64| solve_catenary(&line, x, zf0, None).map(|e| e.tension_n());
-        let (mut lo, mut hi) = (
-            line.length_m - zf0 + 1.0,
-            (line.length_m * 1.01).min((line.length_m * line.length_m * 1.0201 - zf0 * zf0).sqrt()),
-        );
-        if tension_at(hi)? < c.pretension_n || tension_at(lo)? > c.pretension_n {
+        let (mut lo, mut hi) = span_bracket(&line, zf0);
+        let (t_lo, t_hi) = config.pretension_range_n(rho_kg_m3, g_m_s2)?;
+        if t_hi < c.pretension_n || t_lo > c.pretension_n {
             return Err(SeaError::invalid(
                 "mooring.pretension_n",
                 format!(
                     "pretension {:.0} kN is outside what the line can give ({:.0}-{:.0} kN)",
                     c.pretension_n / 1e3,
-                    tension_at(lo)? / 1e3,
-                    tension_at(hi)? / 1e3
+                    t_lo / 1e3,
+                    t_hi / 1e3
                 ),
             ));
         }
