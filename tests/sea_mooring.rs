@@ -222,7 +222,7 @@ fn pretension_option_sets_the_lines_and_is_checked() {
         -(b - a) / 0.1
     };
     assert!(k(&m1) > 1.2 * k(&m0), "{} vs {}", k(&m1), k(&m0));
-    for bad in [0.0, -5.0, 1e6, f64::NAN] {
+    for bad in [0.0, -5.0, 8000.0, 1e6, f64::NAN] {
         let o = SimOptions {
             pretension_kn: bad,
             ..SimOptions::default()

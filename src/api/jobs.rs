@@ -16,7 +16,7 @@ use super::error::ApiError;
 use super::extract::ApiJson;
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
-use crate::jobs::train::{DatasetShape, TrainRequest};
+use crate::jobs::train::{load_parent, DatasetShape, Parent, TrainRequest};
 use crate::store::jobs::{is_terminal, CancelOutcome, Enqueued, GeneratedDataset, JobRow};
 
 pub fn router() -> Router<AppState> {
@@ -315,6 +315,20 @@ pub async fn trainable_dataset(
     Ok((dataset, shape))
 }
 
+/// The model a fine-tuning names, loaded (so a broken checkpoint is refused now, not by the worker).
+async fn parent_model(state: &AppState, id: &str) -> Result<Parent, ApiError> {
+    let row = state
+        .store
+        .model(id)
+        .await?
+        .ok_or_else(|| ApiError::Unprocessable(format!("from_model '{id}' names no model")))?;
+    let data_dir = state.store.data_dir().to_path_buf();
+    tokio::task::spawn_blocking(move || load_parent(&data_dir, &row))
+        .await
+        .map_err(|e| ApiError::Internal(e.into()))?
+        .map_err(|e| ApiError::Internal(anyhow::anyhow!(e)))
+}
+
 /// `POST /v1/jobs`: a training job. The request is checked against its dataset now (the dataset is ready
 /// and holds the response; the kind, preset or spec fits its records), so a bad job never reaches a worker.
 async fn create_job(
@@ -322,12 +336,17 @@ async fn create_job(
     headers: HeaderMap,
     ApiJson(body): ApiJson<Value>,
 ) -> Result<(StatusCode, Json<JobView>), ApiError> {
-    let request: TrainRequest = serde_json::from_value(body.clone())
+    // the error names the field's path (normalizer, training.budget, ...)
+    let request: TrainRequest = serde_path_to_error::deserialize(body.clone())
         .map_err(|e| ApiError::Unprocessable(format!("invalid training request: {e}")))?;
     let (dataset, shape) =
         trainable_dataset(&state, &request.dataset_id, &[request.response]).await?;
+    let parent = match &request.from_model {
+        None => None,
+        Some(id) => Some(parent_model(&state, id).await?),
+    };
     request
-        .resolve(shape, None)
+        .resolve_with(shape, None, parent.as_ref())
         .map_err(ApiError::Unprocessable)?;
     if let Some(name) = &request.name {
         super::datasets::check_name(name)?;

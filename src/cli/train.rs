@@ -9,7 +9,7 @@ use serde_json::json;
 
 use super::progress::Progress;
 use seakeep::dataset::{self, Response};
-use seakeep::jobs::train::{DatasetShape, TrainRequest};
+use seakeep::jobs::train::{DatasetShape, NormalizerMode, Parent, TrainRequest};
 use seakeep::operators::{self, Budget, ModelSpec, TrainOptions};
 
 #[derive(Debug, clap::Args)]
@@ -21,8 +21,14 @@ pub struct TrainArgs {
     #[arg(long)]
     pub response: String,
     /// Model kind: deeponet, pod-deeponet, deeponet-history, sa-deeponet, w-deeponet, fno, wno, sa-wno, gru, linear.
+    #[arg(long, required_unless_present = "from_model")]
+    pub model: Option<String>,
+    /// Fine-tune: start from this checkpoint directory's weights (its spec is trained).
     #[arg(long)]
-    pub model: String,
+    pub from_model: Option<PathBuf>,
+    /// With --from-model: keep its normaliser or refit one on --data.
+    #[arg(long, value_enum, requires = "from_model")]
+    pub normalizer: Option<NormalizerArg>,
     /// paper (the paper's tables), paper-caseN, or small.
     #[arg(long, default_value = "paper")]
     pub preset: String,
@@ -51,6 +57,12 @@ pub struct TrainArgs {
     pub threads: Option<usize>,
     #[arg(long)]
     pub out: PathBuf,
+}
+
+#[derive(Debug, Clone, Copy, clap::ValueEnum)]
+pub enum NormalizerArg {
+    Keep,
+    Refit,
 }
 
 pub fn run(args: TrainArgs) -> anyhow::Result<()> {
@@ -88,10 +100,18 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         ),
         None => None,
     };
+    let parent = match &args.from_model {
+        Some(dir) => Some(Parent {
+            id: dir.display().to_string(),
+            model: operators::load_checkpoint(dir)
+                .with_context(|| format!("--from-model {}", dir.display()))?,
+        }),
+        None => None,
+    };
     let request = TrainRequest {
         dataset_id: String::new(),
         response,
-        model: Some(args.model.clone()),
+        model: args.model.clone(),
         preset: args.preset.clone(),
         spec,
         training,
@@ -103,6 +123,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         seed: args.seed,
         trials: 1,
         name: None,
+        from_model: parent.as_ref().map(|p| p.id.clone()),
+        normalizer: args.normalizer.map(|n| match n {
+            NormalizerArg::Keep => NormalizerMode::Keep,
+            NormalizerArg::Refit => NormalizerMode::Refit,
+        }),
     };
     let threads = seakeep::config::or_cores(args.threads);
     let shape = DatasetShape {
@@ -110,7 +135,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         varying_ic: ds.ic.iter().any(|v| *v != 0.0),
     };
     let resolved = request
-        .resolve(shape, Some(threads))
+        .resolve_with(shape, Some(threads), parent.as_ref())
         .map_err(|e| anyhow::anyhow!(e))?;
     let total = match resolved.options.budget {
         Budget::Epochs(e) => e,
@@ -129,13 +154,19 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             &format!("train {:.3e} val {:.3e}", p.train_loss, p.val_loss),
         );
     };
-    let outcome = operators::train(
+    let warm = parent.as_ref().map(|p| operators::WarmStart {
+        from: &p.model,
+        keep_normalizer: request.normalizer.unwrap_or_default() == NormalizerMode::Keep,
+    });
+    let outcome = operators::train_from(
         &ds,
         response,
         &resolved.spec,
         &resolved.options,
         &mut progress,
         &cancel,
+        None,
+        warm.as_ref(),
     )?;
     bar.finish();
     operators::save_checkpoint(&outcome.model, &args.out)
@@ -160,6 +191,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         "split_sizes": outcome.split_sizes,
         "parameters": outcome.model.meta.parameters,
         "checkpoint": args.out,
+        "from_model": request.from_model.as_ref().map(|m| json!({
+            "checkpoint": m, "normalizer": request.normalizer.unwrap_or_default().name(),
+        })),
     });
     println!("{line}");
     Ok(())

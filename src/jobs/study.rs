@@ -145,6 +145,8 @@ impl StudyRequest {
                             .name
                             .as_ref()
                             .map(|n| format!("{n}-{kind}-{}", response.name())),
+                        from_model: None,
+                        normalizer: None,
                     };
                     if trial == 0 {
                         request

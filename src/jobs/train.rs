@@ -18,7 +18,7 @@ use crate::dataset::{Dataset, Response};
 use crate::operators::{
     self, Budget, EpochProgress, LrSchedule, ModelSpec, OperatorError, TrainOptions,
 };
-use crate::store::models::NewModel;
+use crate::store::models::{ModelRow, NewModel};
 use crate::store::runs::NewRun;
 
 pub const MODELS_DIR: &str = "models";
@@ -67,6 +67,58 @@ pub struct TrainRequest {
     /// Name of the registered models (default: kind-response-dataset prefix).
     #[serde(default)]
     pub name: Option<String>,
+    /// Fine-tuning: a registered model to start from. Its spec is trained (a `model` or `spec` given
+    /// beside it must agree); its response, record length and initial-condition form must be the
+    /// request's and the dataset's.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub from_model: Option<String>,
+    /// With `from_model`: keep its normaliser (the default) or refit one on this dataset.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub normalizer: Option<NormalizerMode>,
+}
+
+/// What a fine-tuned model's normaliser is.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum NormalizerMode {
+    /// The starting model's: the network sees the new records in the units it learnt.
+    #[default]
+    Keep,
+    /// Fitted on the new training split, as a fresh training does.
+    Refit,
+}
+
+impl NormalizerMode {
+    pub fn name(self) -> &'static str {
+        match self {
+            NormalizerMode::Keep => "keep",
+            NormalizerMode::Refit => "refit",
+        }
+    }
+}
+
+/// The model a fine-tuning starts from, loaded (weights and description).
+pub struct Parent {
+    pub id: String,
+    pub model: operators::TrainedModel,
+}
+
+/// Loads the checkpoint of `row` as a fine-tuning's starting point.
+pub fn load_parent(data_dir: &Path, row: &ModelRow) -> Result<Parent, String> {
+    operators::load_checkpoint(&data_dir.join(&row.checkpoint_path))
+        .map(|model| Parent {
+            id: row.id.clone(),
+            model,
+        })
+        .map_err(|e| format!("from_model: cannot load model {}: {e}", row.id))
+}
+
+fn ic_form(varying: bool) -> &'static str {
+    if varying {
+        "varying initial conditions"
+    } else {
+        "zero initial conditions"
+    }
 }
 
 /// What the dataset tells the resolution: record length and whether its initial conditions vary.
@@ -86,14 +138,97 @@ pub struct Resolved {
 impl TrainRequest {
     /// Checks the request against the dataset's shape and returns the spec and options of trial 0.
     pub fn resolve(&self, shape: DatasetShape, threads: Option<usize>) -> Result<Resolved, String> {
+        self.resolve_with(shape, threads, None)
+    }
+
+    /// The spec a fine-tuning trains: the starting model's, checked against the request and the
+    /// dataset (kind, response, record length, initial-condition form), each mismatch named.
+    fn parent_spec(&self, shape: DatasetShape, parent: &Parent) -> Result<ModelSpec, String> {
+        let spec = parent.model.spec();
+        let id = &parent.id;
+        if let Some(m) = &self.model {
+            if m != spec.kind() {
+                return Err(format!(
+                    "from_model: model {id} is a {} model; the request asks for '{m}' (leave model out to fine-tune it)",
+                    spec.kind()
+                ));
+            }
+        }
+        if let Some(s) = &self.spec {
+            if s != spec {
+                return Err(format!(
+                    "from_model: the request's spec ({}) differs from model {id}'s ({}); fine-tuning keeps the architecture, leave spec out",
+                    s.kind(),
+                    spec.kind()
+                ));
+            }
+        }
+        let response = parent.model.meta.response;
+        if response != self.response {
+            return Err(format!(
+                "from_model: model {id} predicts {}, not {}",
+                response.name(),
+                self.response.name()
+            ));
+        }
+        if spec.io().nt != shape.nt {
+            return Err(format!(
+                "from_model: model {id} takes records of {} points but the dataset's have {}",
+                spec.io().nt,
+                shape.nt
+            ));
+        }
+        if spec.io().initial_conditions != shape.varying_ic {
+            return Err(format!(
+                "from_model: model {id} was trained with {} but the dataset has {}",
+                ic_form(spec.io().initial_conditions),
+                ic_form(shape.varying_ic)
+            ));
+        }
+        if matches!(spec, ModelSpec::Linear(_)) {
+            return Err(format!(
+                "from_model: model {id} is linear, fitted in closed form; train a new one instead"
+            ));
+        }
+        Ok(spec.clone())
+    }
+
+    /// As `resolve`, for a fine-tuning with its starting model loaded (`parent`, required exactly when
+    /// `from_model` is set).
+    pub fn resolve_with(
+        &self,
+        shape: DatasetShape,
+        threads: Option<usize>,
+        parent: Option<&Parent>,
+    ) -> Result<Resolved, String> {
         if self.trials == 0 || self.trials > MAX_TRIALS {
             return Err(format!(
                 "trials must be between 1 and {MAX_TRIALS}, got {}",
                 self.trials
             ));
         }
-        let (spec, preset_options) = match (&self.spec, &self.model) {
-            (Some(spec), model) => {
+        if self.normalizer.is_some() && self.from_model.is_none() {
+            return Err("normalizer (keep or refit) applies only with from_model".into());
+        }
+        let parent_spec = match (&self.from_model, parent) {
+            (None, _) => None,
+            (Some(id), Some(p)) if *id == p.id => Some(self.parent_spec(shape, p)?),
+            (Some(id), _) => return Err(format!("from_model: model {id} is not loaded")),
+        };
+        let (spec, preset_options) = match (parent_spec, &self.spec, &self.model) {
+            // fine-tuning: the preset of the starting model's kind gives the training options
+            (Some(spec), _, _) => {
+                let p = operators::preset(
+                    spec.kind(),
+                    &self.preset,
+                    self.response,
+                    shape.nt,
+                    shape.varying_ic,
+                )
+                .map_err(|e| e.to_string())?;
+                (spec, Some(p.options))
+            }
+            (None, Some(spec), model) => {
                 if let Some(m) = model {
                     if m != spec.kind() {
                         return Err(format!(
@@ -111,7 +246,7 @@ impl TrainRequest {
                 }
                 (spec.clone(), None)
             }
-            (None, Some(kind)) => {
+            (None, None, Some(kind)) => {
                 let p = operators::preset(
                     kind,
                     &self.preset,
@@ -122,7 +257,12 @@ impl TrainRequest {
                 .map_err(|e| e.to_string())?;
                 (p.spec, Some(p.options))
             }
-            (None, None) => return Err("give a model kind (`model`) or a full `spec`".into()),
+            (None, None, None) => {
+                return Err(
+                    "give a model kind (`model`), a full `spec`, or a model to fine-tune (`from_model`)"
+                        .into(),
+                )
+            }
         };
         let mut options = match (&self.training, preset_options) {
             (Some(t), _) => t.clone(),
@@ -266,10 +406,29 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
         nt: dataset.nt(),
         varying_ic: dataset.ic.iter().any(|v| *v != 0.0),
     };
-    let resolved = match request.resolve(shape, Some(ctx.threads)) {
+    let parent = match &request.from_model {
+        None => None,
+        Some(id) => match ctx.block_on(ctx.store.model(id)) {
+            Ok(Some(row)) => match load_parent(&data_dir, &row) {
+                Ok(p) => Some(p),
+                Err(e) => return JobOutcome::Failed(e),
+            },
+            Ok(None) => return JobOutcome::Failed(format!("from_model {id} no longer exists")),
+            Err(e) => return JobOutcome::Failed(format!("reading model {id} failed: {e}")),
+        },
+    };
+    let resolved = match request.resolve_with(shape, Some(ctx.threads), parent.as_ref()) {
         Ok(r) => r,
         Err(e) => return JobOutcome::Failed(e),
     };
+    let normalizer = request.normalizer.unwrap_or_default();
+    let lineage = parent
+        .as_ref()
+        .map(|p| json!({"model_id": p.id, "normalizer": normalizer.name()}));
+    let warm = parent.as_ref().map(|p| operators::WarmStart {
+        from: &p.model,
+        keep_normalizer: normalizer == NormalizerMode::Keep,
+    });
     let dt = dataset.t.get(1).copied().unwrap_or(0.0) - dataset.t.first().copied().unwrap_or(0.0);
     let existing = match ctx.block_on(ctx.store.runs_of_job(&ctx.job.id)) {
         Ok(r) => r,
@@ -293,7 +452,10 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
         }
         let mut options = resolved.options.clone();
         options.seed = request.seed + trial as u64;
-        let params = json!({"spec": resolved.spec, "options": options, "seed": options.seed});
+        let mut params = json!({"spec": resolved.spec, "options": options, "seed": options.seed});
+        if let Some(l) = &lineage {
+            params["from_model"] = l.clone();
+        }
         let new_run = NewRun {
             job_id: &ctx.job.id,
             trial: trial as i64,
@@ -323,7 +485,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             dir: resume_dir(&data_dir, &run.id),
             interval: ctx.resume_interval,
         };
-        let trained = operators::train_resumable(
+        let trained = operators::train_from(
             &dataset,
             request.response,
             &resolved.spec,
@@ -331,6 +493,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             &mut progress,
             &ctx.stop,
             Some(&resume),
+            warm.as_ref(),
         );
         // Keep the saved state only for a run that will be resumed (stopped by shutdown or a lost
         // lease), and for a finished one until its model is registered: a crash in between resumes at
@@ -374,7 +537,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             let _ = std::fs::remove_dir_all(&resume.dir);
             return JobOutcome::Failed(format!("saving the checkpoint failed: {e}"));
         }
-        let test = json!({
+        let mut test = json!({
             "test_mse": outcome.test.mse,
             "test_rel_l2": outcome.test.rel_l2,
             "trivial_test_mse": outcome.trivial_test.mse,
@@ -389,6 +552,10 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             "parameters": outcome.model.meta.parameters,
             "inference_ms_per_record": inference_ms,
         });
+        // lineage: a fine-tuned model names the model it started from (GET /v1/models/{id}.metrics)
+        if let Some(l) = &lineage {
+            test["from_model"] = l.clone();
+        }
         let name = request.name.clone().unwrap_or_else(|| {
             format!(
                 "{}-{}-{}",

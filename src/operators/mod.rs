@@ -30,8 +30,8 @@ pub use presets::{preset, Preset};
 pub use spec::*;
 pub use split::dataset_fingerprint;
 pub use trainer::{
-    train, train_resumable, Budget, CancelFlag, EpochProgress, Loss, LrSchedule, TrainOptions,
-    TrainOutcome,
+    train, train_from, train_resumable, Budget, CancelFlag, EpochProgress, Loss, LrSchedule,
+    TrainOptions, TrainOutcome, WarmStart,
 };
 
 use tch::{nn, Tensor};

@@ -231,10 +231,53 @@ pub fn train_resumable(
     cancel: &CancelFlag,
     resume: Option<&ResumeConfig>,
 ) -> Result<TrainOutcome> {
+    train_from(
+        dataset, response, spec, options, progress, cancel, resume, None,
+    )
+}
+
+/// Fine-tuning: the trained model a training starts from instead of a fresh initialisation. Its spec
+/// must be the one trained (same kind, sizes, nt, initial-condition form) and its response the same.
+pub struct WarmStart<'a> {
+    pub from: &'a TrainedModel,
+    /// Keep `from`'s normaliser (the network sees the new data in the units it learnt) or refit it
+    /// on the new training split.
+    pub keep_normalizer: bool,
+}
+
+/// As `train_resumable`, starting from `warm`'s weights (data-derived buffers included) when given.
+#[allow(clippy::too_many_arguments)]
+pub fn train_from(
+    dataset: &Dataset,
+    response: Response,
+    spec: &ModelSpec,
+    options: &TrainOptions,
+    progress: &mut dyn FnMut(&EpochProgress),
+    cancel: &CancelFlag,
+    resume: Option<&ResumeConfig>,
+    warm: Option<&WarmStart>,
+) -> Result<TrainOutcome> {
     if options.batch_size == 0 {
         return Err(OperatorError::InvalidOptions(
             "batch_size must be at least 1".into(),
         ));
+    }
+    if let Some(w) = warm {
+        if w.from.spec() != spec || w.from.meta.response != response {
+            return Err(OperatorError::InvalidOptions(format!(
+                "fine-tuning needs the starting model's own spec and response ({} for {}); got {} for {}",
+                w.from.spec().kind(),
+                w.from.meta.response.name(),
+                spec.kind(),
+                response.name()
+            )));
+        }
+        if matches!(spec, ModelSpec::Linear(_)) {
+            return Err(OperatorError::InvalidOptions(
+                "a linear model is fitted in closed form: it cannot start from another's weights"
+                    .into(),
+            ));
+        }
     }
     check_dataset(dataset, response, spec)?;
     if let Some(t) = options.threads {
@@ -255,7 +298,10 @@ pub fn train_resumable(
         }
     };
     let (raw_train, raw_val, raw_test) = (take(&idx[0]), take(&idx[1]), take(&idx[2]));
-    let norm = Normalizer::fit(&raw_train.eta, &raw_train.y, &raw_train.ic);
+    let norm = match warm {
+        Some(w) if w.keep_normalizer => w.from.meta.normalizer.clone(),
+        _ => Normalizer::fit(&raw_train.eta, &raw_train.y, &raw_train.ic),
+    };
     let encode = |s: &Split| Split {
         eta: norm.eta.encode(&s.eta.unsqueeze(2)).squeeze_dim(2),
         y: norm.response.encode(&s.y.unsqueeze(2)).squeeze_dim(2),
@@ -287,6 +333,9 @@ pub fn train_resumable(
     model
         .net_mut()
         .fit_training_data(&train_s.eta, &train_s.y)?;
+    if let Some(w) = warm {
+        model.restore(&w.from.snapshot())?;
+    }
     if let ModelSpec::Linear(linear) = spec {
         drop(init_guard);
         let ic = |s: &Split| with_ic.then(|| s.ic.shallow_clone());

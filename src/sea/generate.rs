@@ -142,6 +142,7 @@ impl SimOptions {
         };
         // the 1025 kg/m3 and 9.81 m/s2 of the hydrodynamic database (as for the line check below)
         let (lo, hi) = mooring.pretension_range_n(1025.0, 9.81)?;
+        let hi = hi.min(mooring.mbl_n);
         if !(self.pretension_kn.is_finite()
             && self.pretension_kn * 1e3 >= lo
             && self.pretension_kn * 1e3 <= hi)
@@ -149,7 +150,7 @@ impl SimOptions {
             return Err(SeaError::invalid(
                 "options.pretension_kn",
                 format!(
-                    "expected {:.0} to {:.0} kN (what the 1700 m chain can hold at rest in 234 m of water), got {}",
+                    "expected {:.0} to {:.0} kN (what the 1700 m chain can hold at rest in 234 m of water, at most its MBL), got {}",
                     (lo / 1e3).ceil(),
                     (hi / 1e3).floor(),
                     self.pretension_kn
