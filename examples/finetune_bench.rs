@@ -14,7 +14,7 @@ use std::time::Instant;
 use clap::Parser;
 use serde_json::{json, Value};
 
-use seakeep::dataset::{Dataset, Response, SPLIT_TEST, SPLIT_TRAIN};
+use seakeep::dataset::{select_rows, select_split, Dataset, Response, SPLIT_TEST, SPLIT_TRAIN};
 use seakeep::operators::{self, Budget, TrainOptions, TrainedModel, WarmStart};
 use seakeep::sea::{generate, SeaStateCount, SimOptions, SimulateRequest, SplitFractions};
 
@@ -67,35 +67,8 @@ fn dataset(args: &Args, pretension_kn: f64, seed: u64) -> anyhow::Result<Dataset
     Ok(generate(&req, &|_, _| {}, &AtomicBool::new(false))?)
 }
 
-/// The records `keep` of `ds`, in order.
-fn select(ds: &Dataset, keep: &[usize]) -> Dataset {
-    let nt = ds.nt();
-    let rows = |a: &[f32], w: usize| -> Vec<f32> {
-        keep.iter()
-            .flat_map(|&i| a[i * w..(i + 1) * w].iter().copied())
-            .collect()
-    };
-    Dataset {
-        t: ds.t.clone(),
-        eta: rows(&ds.eta, nt),
-        responses: ds
-            .responses
-            .iter()
-            .map(|(r, v)| (*r, rows(v, nt)))
-            .collect(),
-        ic: rows(&ds.ic, 6),
-        hs: keep.iter().map(|&i| ds.hs[i]).collect(),
-        tz: keep.iter().map(|&i| ds.tz[i]).collect(),
-        seed: keep.iter().map(|&i| ds.seed[i]).collect(),
-        split: ds
-            .split
-            .as_ref()
-            .map(|s| keep.iter().map(|&i| s[i]).collect()),
-    }
-}
-
 /// The first `fraction` of each sea state's training records, and every validation and test record.
-fn subset(ds: &Dataset, fraction: f64) -> Dataset {
+fn subset(ds: &Dataset, fraction: f64) -> anyhow::Result<Dataset> {
     let split = ds.split.as_ref().expect("generated with a split");
     let mut keep = Vec::new();
     let mut states: Vec<(u64, u64)> = Vec::new();
@@ -124,14 +97,12 @@ fn subset(ds: &Dataset, fraction: f64) -> Dataset {
         );
     }
     keep.sort_unstable();
-    select(ds, &keep)
+    Ok(select_rows(ds, &keep)?)
 }
 
 /// Test MSE and relative L2 of `model` on `ds`'s test split, physical units.
 fn test_error(model: &TrainedModel, ds: &Dataset, response: Response) -> anyhow::Result<Value> {
-    let split = ds.split.as_ref().expect("split");
-    let test: Vec<usize> = (0..ds.len()).filter(|&i| split[i] == SPLIT_TEST).collect();
-    let t = select(ds, &test);
+    let t = select_split(ds, SPLIT_TEST)?;
     let pred = operators::predict(model, &t.eta, t.len(), None)?;
     let truth = &t.responses[&response];
     let se: f64 = pred
@@ -177,7 +148,7 @@ fn main() -> anyhow::Result<()> {
             dataset(&args, args.pretension_kn, 12)?,
         ))
     })?;
-    let small = subset(&variant, args.fraction);
+    let small = subset(&variant, args.fraction)?;
     let count = |d: &Dataset, c: u8| {
         d.split
             .as_ref()

@@ -6,7 +6,9 @@ mod common;
 
 use std::time::Duration;
 
-use common::twin::{assert_close, floats, four_response_npz, platform_of, train};
+use common::twin::{
+    assert_close, floats, four_response_npz, model_predict, platform_of, train, window,
+};
 use common::{expect_error, spawn_app, TestApp};
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{json, Value};
@@ -40,23 +42,6 @@ async fn next_json(ws: &mut Ws) -> Value {
 
 async fn send(ws: &mut Ws, text: String) {
     ws.send(Message::Text(text.into())).await.expect("send");
-}
-
-/// The last `nt` samples of the zero-padded stream ending at `end`.
-fn window(record: &[f32], end: usize) -> Vec<f32> {
-    (end as i64 - NT as i64..end as i64)
-        .map(|i| if i < 0 { 0.0 } else { record[i as usize] })
-        .collect()
-}
-
-async fn model_predict(app: &TestApp, model: &str, body: Value) -> Vec<f32> {
-    let v: Value = app
-        .post_json(&format!("/v1/models/{model}/predict"), &body)
-        .await
-        .json()
-        .await
-        .unwrap();
-    floats(&v["prediction"])
 }
 
 #[tokio::test]
@@ -134,7 +119,8 @@ async fn each_chunk_is_answered_with_the_prediction_of_its_window_and_bad_frames
         if k % 4 == 0 || k == 19 {
             for r in ["heave", "tension"] {
                 let own =
-                    model_predict(&app, &models[r], json!({"eta": window(&record, sent)})).await;
+                    model_predict(&app, &models[r], json!({"eta": window(&record, sent, NT)}))
+                        .await;
                 assert_close(
                     &floats(&a["responses"][r]["values"]),
                     &own[NT - 5..],
@@ -232,7 +218,7 @@ async fn a_varying_ic_window_starts_from_the_measured_motions() {
             let own = model_predict(
                 &app,
                 &pitch,
-                json!({"eta": window(&record, sent), "ic": ic}),
+                json!({"eta": window(&record, sent, NT), "ic": ic}),
             )
             .await;
             let got = floats(&a["responses"]["pitch"]["values"]);
@@ -387,7 +373,7 @@ async fn concurrent_streams_batched_together_each_get_their_own_window() {
             let own = model_predict(
                 &app,
                 &models["heave"],
-                json!({"eta": window(rec, 4 * k + 4)}),
+                json!({"eta": window(rec, 4 * k + 4, NT)}),
             )
             .await;
             assert_close(got, &own[NT - 4..], &format!("chunk {k}"));

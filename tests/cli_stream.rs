@@ -7,8 +7,8 @@ mod common;
 
 use std::process::Command;
 
-use common::twin::{floats, four_response_npz, platform_of};
-use common::{spawn_app, TestApp};
+use common::spawn_app;
+use common::twin::{four_response_npz, model_predict, platform_of, window};
 use serde_json::{json, Value};
 
 const NT: usize = 64;
@@ -26,23 +26,6 @@ async fn seakeep_stream(args: Vec<String>) -> std::process::Output {
     })
     .await
     .unwrap()
-}
-
-/// The last `NT` samples of the zero-padded stream ending at `end`.
-fn window(record: &[f32], end: usize) -> Vec<f32> {
-    (end as i64 - NT as i64..end as i64)
-        .map(|i| if i < 0 { 0.0 } else { record[i as usize] })
-        .collect()
-}
-
-async fn model_predict(app: &TestApp, model: &str, eta: &[f32]) -> Vec<f32> {
-    let v: Value = app
-        .post_json(&format!("/v1/models/{model}/predict"), &json!({"eta": eta}))
-        .await
-        .json()
-        .await
-        .unwrap();
-    floats(&v["prediction"])
 }
 
 #[tokio::test]
@@ -95,7 +78,7 @@ async fn seakeep_stream_prints_the_error_against_the_records_truth() {
         let (mut se, mut norm) = (0.0f64, 0.0f64);
         for k in 0..chunks {
             let end = (k + 1) * CHUNK;
-            let p = model_predict(&app, model, &window(eta, end)).await;
+            let p = model_predict(&app, model, json!({"eta": window(eta, end, NT)})).await;
             for j in 0..CHUNK {
                 let (pred, true_value) = (p[NT - CHUNK + j] as f64, truth[end - CHUNK + j] as f64);
                 se += (pred - true_value).powi(2);

@@ -128,3 +128,21 @@ pub fn assert_close(a: &[f32], b: &[f32], what: &str) {
         "{what}: differ by up to {worst:e} (scale {scale})"
     );
 }
+
+/// The last `nt` samples of the zero-padded stream ending at `end` (the window a stream predicts).
+pub fn window(record: &[f32], end: usize, nt: usize) -> Vec<f32> {
+    (end as i64 - nt as i64..end as i64)
+        .map(|i| if i < 0 { 0.0 } else { record[i as usize] })
+        .collect()
+}
+
+/// A model's own prediction over HTTP of `body` (`{"eta": [...], "ic"?: [...]}`).
+pub async fn model_predict(app: &TestApp, model: &str, body: Value) -> Vec<f32> {
+    let v: Value = app
+        .post_json(&format!("/v1/models/{model}/predict"), &body)
+        .await
+        .json()
+        .await
+        .unwrap();
+    floats(&v["prediction"])
+}
