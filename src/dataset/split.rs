@@ -11,7 +11,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use super::error::{DatasetError, Result};
-use super::{SPLIT_TEST, SPLIT_TRAIN, SPLIT_VALIDATION};
+use super::{Dataset, SPLIT_TEST, SPLIT_TRAIN, SPLIT_VALIDATION};
 
 /// Fractions of the records given to validation and test; the rest is training.
 #[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
@@ -55,4 +55,48 @@ pub fn assign_splits(n: usize, fractions: SplitFractions, seed: u64) -> Result<V
         }
     }
     Ok(codes)
+}
+
+/// The given rows of `ds`, in the given order, as a new dataset (a subset for fine-tuning on a
+/// fraction of the records, as `examples/finetune_bench.rs` does).
+pub fn select_rows(ds: &Dataset, rows: &[usize]) -> Result<Dataset> {
+    super::validate(ds)?;
+    let (n, nt) = (ds.len(), ds.nt());
+    if let Some(&bad) = rows.iter().find(|&&i| i >= n) {
+        return Err(DatasetError::Invalid(format!(
+            "row {bad} selected from a dataset of {n} records"
+        )));
+    }
+    let pick = |a: &[f32], w: usize| -> Vec<f32> {
+        rows.iter()
+            .flat_map(|&i| a[i * w..(i + 1) * w].iter().copied())
+            .collect()
+    };
+    Ok(Dataset {
+        t: ds.t.clone(),
+        eta: pick(&ds.eta, nt),
+        responses: ds
+            .responses
+            .iter()
+            .map(|(r, a)| (*r, pick(a, nt)))
+            .collect(),
+        ic: pick(&ds.ic, 6),
+        hs: rows.iter().map(|&i| ds.hs[i]).collect(),
+        tz: rows.iter().map(|&i| ds.tz[i]).collect(),
+        seed: rows.iter().map(|&i| ds.seed[i]).collect(),
+        split: ds
+            .split
+            .as_ref()
+            .map(|s| rows.iter().map(|&i| s[i]).collect()),
+    })
+}
+
+/// The rows whose split code is `code`, in their original order, as a new dataset (possibly with
+/// zero records). Errors if the dataset has no `split`.
+pub fn select_split(ds: &Dataset, code: u8) -> Result<Dataset> {
+    let split = ds.split.as_ref().ok_or_else(|| {
+        DatasetError::Invalid("the dataset has no split; assign one first".into())
+    })?;
+    let rows: Vec<usize> = (0..split.len()).filter(|&i| split[i] == code).collect();
+    select_rows(ds, &rows)
 }

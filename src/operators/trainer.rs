@@ -277,7 +277,9 @@ pub fn train_multi(
     progress: &mut dyn FnMut(&EpochProgress),
     cancel: &CancelFlag,
 ) -> Result<TrainOutcome> {
-    train_stacked(dataset, responses, spec, options, progress, cancel, None)
+    train_stacked(
+        dataset, responses, spec, options, progress, cancel, None, None,
+    )
 }
 
 /// As `train`, saving its state in `resume.dir` at epoch boundaries (at most every `resume.interval`)
@@ -292,6 +294,32 @@ pub fn train_resumable(
     cancel: &CancelFlag,
     resume: Option<&ResumeConfig>,
 ) -> Result<TrainOutcome> {
+    train_from(
+        dataset, response, spec, options, progress, cancel, resume, None,
+    )
+}
+
+/// Fine-tuning: the trained model a training starts from instead of a fresh initialisation. Its spec
+/// must be the one trained (same kind, sizes, nt, initial-condition form) and its responses the same.
+pub struct WarmStart<'a> {
+    pub from: &'a TrainedModel,
+    /// Keep `from`'s normaliser (the network sees the new data in the units it learnt) or refit it
+    /// on the new training split.
+    pub keep_normalizer: bool,
+}
+
+/// As `train_resumable`, starting from `warm`'s weights (data-derived buffers included) when given.
+#[allow(clippy::too_many_arguments)]
+pub fn train_from(
+    dataset: &Dataset,
+    response: Response,
+    spec: &ModelSpec,
+    options: &TrainOptions,
+    progress: &mut dyn FnMut(&EpochProgress),
+    cancel: &CancelFlag,
+    resume: Option<&ResumeConfig>,
+    warm: Option<&WarmStart>,
+) -> Result<TrainOutcome> {
     train_stacked(
         dataset,
         &[response],
@@ -300,9 +328,11 @@ pub fn train_resumable(
         progress,
         cancel,
         resume,
+        warm,
     )
 }
 
+#[allow(clippy::too_many_arguments)]
 fn train_stacked(
     dataset: &Dataset,
     responses: &[Response],
@@ -311,6 +341,7 @@ fn train_stacked(
     progress: &mut dyn FnMut(&EpochProgress),
     cancel: &CancelFlag,
     resume: Option<&ResumeConfig>,
+    warm: Option<&WarmStart>,
 ) -> Result<TrainOutcome> {
     let Some(&response) = responses.first() else {
         return Err(OperatorError::InvalidOptions(
@@ -351,6 +382,23 @@ fn train_stacked(
             "batch_size must be at least 1".into(),
         ));
     }
+    if let Some(w) = warm {
+        if w.from.spec() != spec || w.from.responses() != responses {
+            return Err(OperatorError::InvalidOptions(format!(
+                "fine-tuning needs the starting model's own spec and response ({} for {}); got {} for {}",
+                w.from.spec().kind(),
+                w.from.meta.response.name(),
+                spec.kind(),
+                response.name()
+            )));
+        }
+        if matches!(spec, ModelSpec::Linear(_)) {
+            return Err(OperatorError::InvalidOptions(
+                "a linear model is fitted in closed form: it cannot start from another's weights"
+                    .into(),
+            ));
+        }
+    }
     for &r in responses {
         check_dataset(dataset, r, spec)?;
     }
@@ -378,8 +426,10 @@ fn train_stacked(
         }
     };
     let (raw_train, raw_val, raw_test) = (take(&idx[0]), take(&idx[1]), take(&idx[2]));
-    let norm =
-        Normalizer::fit_stacked(&raw_train.eta, &raw_train.y, responses.len(), &raw_train.ic);
+    let norm = match warm {
+        Some(w) if w.keep_normalizer => w.from.meta.normalizer.clone(),
+        _ => Normalizer::fit_stacked(&raw_train.eta, &raw_train.y, responses.len(), &raw_train.ic),
+    };
     let encode = |s: &Split| Split {
         eta: norm.eta.encode(&s.eta.unsqueeze(2)).squeeze_dim(2),
         y: norm.encode_response(&s.y),
@@ -414,6 +464,9 @@ fn train_stacked(
     model
         .net_mut()
         .fit_training_data(&train_s.eta, &train_s.y)?;
+    if let Some(w) = warm {
+        model.restore(&w.from.snapshot())?;
+    }
     if let ModelSpec::Linear(linear) = spec {
         drop(init_guard);
         let ic = |s: &Split| with_ic.then(|| s.ic.shallow_clone());
