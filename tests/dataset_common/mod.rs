@@ -36,26 +36,7 @@ pub fn sorted_by_split(ds: &Dataset) -> Dataset {
     let s = ds.split.as_ref().expect("split");
     let mut rows: Vec<usize> = (0..ds.len()).collect();
     rows.sort_by_key(|&i| s[i]);
-    let nt = ds.nt();
-    let pick = |a: &[f32], w: usize| -> Vec<f32> {
-        rows.iter()
-            .flat_map(|&i| a[i * w..(i + 1) * w].iter().copied())
-            .collect()
-    };
-    Dataset {
-        t: ds.t.clone(),
-        eta: pick(&ds.eta, nt),
-        responses: ds
-            .responses
-            .iter()
-            .map(|(r, a)| (*r, pick(a, nt)))
-            .collect(),
-        ic: pick(&ds.ic, 6),
-        hs: rows.iter().map(|&i| ds.hs[i]).collect(),
-        tz: rows.iter().map(|&i| ds.tz[i]).collect(),
-        seed: rows.iter().map(|&i| ds.seed[i]).collect(),
-        split: Some(rows.iter().map(|&i| s[i]).collect()),
-    }
+    seakeep::dataset::select_rows(ds, &rows).expect("a valid dataset")
 }
 
 /// A fresh empty directory under the system temp dir, unique to this test.
