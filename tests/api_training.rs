@@ -336,6 +336,11 @@ async fn bad_training_jobs_are_refused_and_enqueue_nothing() {
             422,
             "500",
         ),
+        (
+            json!({"dataset_id": dataset_id, "response": "heave", "spec": {"kind": "fno", "nt": 1000, "outputs": 2, "width": 8, "layers": 1, "modes": 4}}),
+            422,
+            "spec.outputs is 2",
+        ),
     ];
     for (body, status, needle) in cases {
         let r = submit(&app, body.clone()).await;

@@ -244,6 +244,14 @@ impl TrainRequest {
                         shape.nt
                     ));
                 }
+                if spec.io().outputs != 1 {
+                    return Err(format!(
+                        "spec.outputs is {}: a training job trains one network for its `response`; \
+                         multi-response networks are trained through the library (operators::train_multi) \
+                         and `seakeep bench accuracy --multi`",
+                        spec.io().outputs
+                    ));
+                }
                 (spec.clone(), None)
             }
             (None, None, Some(kind)) => {
