@@ -48,6 +48,10 @@ fn main() {
         .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
         .unwrap_or_else(|| "unknown".to_string());
     println!("cargo:rustc-env=SEAKEEP_GIT_REV={rev}");
+    // The simulator's own sources and platform data, digested: the paper benches cache simulated datasets
+    // under this key, so a change anywhere else (operators, server, docs) reuses them and a change of the
+    // simulator never does.
+    println!("cargo:rustc-env=SEAKEEP_SIMULATOR_SOURCE={}", simulator_source_digest());
     // sqlx::migrate! embeds migrations/ at compile time: a new migration must rebuild the crate.
     println!("cargo:rerun-if-changed=migrations");
     embed_dashboard();
@@ -89,4 +93,41 @@ fn collect(root: &std::path::Path, dir: &std::path::Path, files: &mut Vec<(Strin
             files.push((rel, path.display().to_string()));
         }
     }
+}
+
+/// FNV-1a (64 bit) over the relative paths and bytes of `src/sea/` and `data/platforms/`, in path order.
+fn simulator_source_digest() -> String {
+    fn walk(dir: &std::path::Path, files: &mut Vec<std::path::PathBuf>) {
+        let Ok(entries) = std::fs::read_dir(dir) else {
+            return;
+        };
+        for e in entries.flatten() {
+            let p = e.path();
+            if p.is_dir() {
+                walk(&p, files);
+            } else {
+                files.push(p);
+            }
+        }
+    }
+    let root = std::path::Path::new(env!("CARGO_MANIFEST_DIR"));
+    let mut files = Vec::new();
+    for sub in ["src/sea", "data/platforms"] {
+        println!("cargo:rerun-if-changed={}", root.join(sub).display());
+        walk(&root.join(sub), &mut files);
+    }
+    files.sort();
+    let mut h: u64 = 0xcbf2_9ce4_8422_2325;
+    let mut eat = |bytes: &[u8]| {
+        for b in bytes {
+            h ^= u64::from(*b);
+            h = h.wrapping_mul(0x0100_0000_01b3);
+        }
+    };
+    for f in &files {
+        let rel = f.strip_prefix(root).unwrap_or(f);
+        eat(rel.to_string_lossy().as_bytes());
+        eat(&std::fs::read(f).unwrap_or_default());
+    }
+    format!("{h:016x}")
 }

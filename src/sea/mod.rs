@@ -14,6 +14,7 @@
 // Matrix and tap loops are written with indices so they read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
 mod cases;
+pub mod ceiling;
 mod catenary;
 mod drift;
 mod error;

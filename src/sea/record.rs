@@ -396,20 +396,52 @@ impl Simulator {
         if self.config.build_up_s <= 0.0 {
             return comps.clone();
         }
+        self.windowed_components(comps, None, simulated_s)
+    }
+
+    /// `comps` synthesised over one period, the part after output sample `end` replaced by `other`'s sea
+    /// conditioned on the 100 s up to `end` (when given), multiplied by the build-up window and
+    /// transformed back onto the band of `comps`.
+    fn windowed_components(
+        &self,
+        comps: &WaveComponents,
+        other: Option<(&WaveComponents, usize)>,
+        simulated_s: f64,
+    ) -> WaveComponents {
         let n = self.coarse_plan.len();
         let mut buf = vec![Complex::ZERO; n];
         let mut eta = vec![0.0; n];
-        let mut unused = vec![0.0; n];
+        let mut alt = vec![0.0; n];
         let zeros = vec![Complex::ZERO; comps.amplitude.len()];
         synthesize_real_pair(
             &self.coarse_plan,
             comps.first_bin,
             &comps.amplitude,
-            &zeros,
+            other.map_or(&zeros[..], |(o, _)| &o.amplitude[..]),
             &mut buf,
             &mut eta,
-            &mut unused,
+            &mut alt,
         );
+        if let Some((_, end)) = other {
+            // R(t_j) = sum |a|^2 / 2 cos(w t_j): the sea's autocovariance on the grid's lags
+            let power: Vec<Complex> = comps
+                .amplitude
+                .iter()
+                .map(|a| Complex::new(0.5 * a.norm_sqr(), 0.0))
+                .collect();
+            let mut cov = vec![0.0; n];
+            let mut unused = vec![0.0; n];
+            synthesize_real_pair(
+                &self.coarse_plan,
+                comps.first_bin,
+                &power,
+                &zeros,
+                &mut buf,
+                &mut cov,
+                &mut unused,
+            );
+            super::ceiling::splice_conditioned(&mut eta, &alt, end, &cov, self.config.output_dt_s);
+        }
         let window = self.build_up_window(simulated_s);
         for (z, (e, w)) in buf.iter_mut().zip(eta.iter().zip(&window)) {
             *z = Complex::new(e * w, 0.0);
@@ -540,6 +572,36 @@ impl Simulator {
         initial: InitialConditions,
         spectrum: &SpectrumOptions,
     ) -> Result<Record, SeaError> {
+        self.record_with(hs_m, tz_s, seed, None, initial, spectrum)
+    }
+
+    /// The record of `seed` with another future: the same sea up to the record's last sample, after it
+    /// the sea of `other_seed` conditioned on the record's last 100 s (`ceiling::splice_conditioned`), so
+    /// the waves after the record are a second draw from their distribution given the record. Its eta
+    /// and the motion it drives up to the record's end differ from `record`'s only through the
+    /// excitation's non-causal reach into the future (and the band-limiting of the splice, below 1e-3 of
+    /// eta's norm). `sea::ceiling` uses the pair to bound what any model of the record can predict.
+    pub fn record_with_other_future(
+        &self,
+        hs_m: f64,
+        tz_s: f64,
+        seed: u64,
+        other_seed: u64,
+        initial: InitialConditions,
+        spectrum: &SpectrumOptions,
+    ) -> Result<Record, SeaError> {
+        self.record_with(hs_m, tz_s, seed, Some(other_seed), initial, spectrum)
+    }
+
+    fn record_with(
+        &self,
+        hs_m: f64,
+        tz_s: f64,
+        seed: u64,
+        other_seed: Option<u64>,
+        initial: InitialConditions,
+        spectrum: &SpectrumOptions,
+    ) -> Result<Record, SeaError> {
         let sea = SeaState::from_hs_tz(hs_m, tz_s, spectrum)?;
         let full = self.components(&sea, seed);
         let every = self.output_every;
@@ -551,7 +613,14 @@ impl Simulator {
         };
         let n_steps = start_step + (self.config.nt - 1) * every;
         let simulated_s = n_steps as f64 * self.config.dt_s;
-        let comps = self.built_up_components(&full, simulated_s);
+        let comps = match other_seed {
+            None => self.built_up_components(&full, simulated_s),
+            Some(s) => {
+                let other = self.components(&sea, s);
+                let end = start_step / every + self.config.nt - 1;
+                self.windowed_components(&full, Some((&other, end)), simulated_s)
+            }
+        };
         let (eta, mut force) = self.wave_forcing(&comps, n_steps);
         let b11 = self.wave_drift_damping_n_s_m(&full);
         if b11 > 0.0 {

@@ -24,6 +24,7 @@ use anyhow::Context;
 use seakeep::dataset::Response;
 use seakeep::figures::{self, Panel, Series};
 use seakeep::operators::{self, preset, Budget, EpochProgress, KINDS, MULTI_RESPONSE_KINDS};
+use seakeep::sea;
 
 use super::{
     case_data, default_cache, list, mean_std, parse_response, predict_1000, CaseAt, CaseData,
@@ -75,6 +76,10 @@ pub struct AccuracyArgs {
     /// Python with torch and neuraloperator (bench/peers/setup.sh makes it).
     #[arg(long, default_value = "bench/peers/.venv/bin/python")]
     pub peer_python: PathBuf,
+    /// Records of the held-out sea state simulated twice, with two futures, to measure the ceiling
+    /// (`sea::ceiling`); 0 skips it.
+    #[arg(long, default_value_t = 40)]
+    pub ceiling_records: usize,
     #[arg(long, default_value = "bench/results/accuracy")]
     pub out: PathBuf,
     #[arg(long)]
@@ -116,10 +121,12 @@ pub struct Row {
 
 /// Validation relative L2 of one response against the budget's clock (trial 0, for the figures).
 type Curve = Vec<(f64, f64)>;
-/// A case dataset with what a linear filter explains of each response.
+/// A case dataset with what a linear filter explains of each response, and the ceiling of its held-out
+/// sea state (`sea::ceiling`; `None` with `--ceiling-records 0`).
 type CaseWithPredictability = (
     CaseData,
     Vec<(Response, Result<operators::Predictability, String>)>,
+    Option<Result<sea::ceiling::Ceiling, String>>,
 );
 /// (case, response, model): the key of a summary cell.
 type CellKey = (u8, String, String);
@@ -197,6 +204,33 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
                 )
             })
             .collect();
+        let ceiling = (args.ceiling_records > 0).then(|| {
+            let t = Instant::now();
+            let c = pool
+                .install(|| case_ceiling(case, responses[0], &args))
+                .map_err(|e| e.to_string());
+            match &c {
+                Ok(c) => eprintln!(
+                    "case {case}: ceiling of Hs {} m / Tz {} s from {} record pairs in {:.1} s: {}",
+                    c.hs_m,
+                    c.tz_s,
+                    c.records,
+                    t.elapsed().as_secs_f64(),
+                    c.responses
+                        .iter()
+                        .map(|r| format!(
+                            "{} skill <= {:.4}, rel L2 >= {:.4}",
+                            r.response.name(),
+                            r.skill_ceiling,
+                            r.min_rel_l2
+                        ))
+                        .collect::<Vec<_>>()
+                        .join("; ")
+                ),
+                Err(e) => eprintln!("case {case}: no ceiling: {e}"),
+            }
+            c
+        });
         for &response in &responses {
             for kind in &kinds {
                 for trial in 0..args.trials {
@@ -249,7 +283,7 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
                 }
             }
         }
-        data.push((d, predictability));
+        data.push((d, predictability, ceiling));
     }
     write_figures(&args, &curves)?;
     let meta = Meta {
@@ -564,6 +598,30 @@ fn summarise(rows: &[Row]) -> Vec<Cell> {
         .collect()
 }
 
+/// The ceiling of a case's held-out sea state, on the simulator the case data came from.
+fn case_ceiling(
+    case: u8,
+    response: Response,
+    args: &AccuracyArgs,
+) -> anyhow::Result<sea::ceiling::Ceiling> {
+    let recipe = sea::case_recipe_with(case, response, args.scale, args.min_eval)?;
+    let held = recipe
+        .held_out
+        .first()
+        .context("the case has no held-out sea state")?;
+    let options = sea::SimOptions::default();
+    let sim = sea::Simulator::new(sea::HydroDatabase::mss_semisub()?, options.to_config()?)?;
+    Ok(sea::ceiling::ceiling(
+        &sim,
+        held.hs,
+        held.tz,
+        args.ceiling_records,
+        args.seed,
+        recipe.initial,
+        &sea::SpectrumOptions::default(),
+    )?)
+}
+
 fn write_csv(path: &Path, rows: &[Row]) -> anyhow::Result<()> {
     let mut s = String::from(
         "case,response,model,trial,seed,params,epochs,iterations,best_epoch,train_s,cpu_s,rel_l2,skill,fluct_rel_l2,mse,trivial_rel_l2,reach_0_1_s,reach_0_05_s,predict_1000_s,error\n",
@@ -750,15 +808,19 @@ fn report(
          only the budget (or the preset's early stopping) ends it; the weights of the best validation \
          epoch are tested on the held-out sea state. **Floor**: the trivial predictor (the training \
          records' mean response at each time step) and `linear` (a ridge least-squares FIR of the \
-         whole record, fitted in closed form). **Ceiling**: the share of the held-out variance a linear \
-         filter explains (`operators::predictability`); what it leaves is nonlinear or not explained \
-         by the wave record at all. Skill = 1 - MSE / MSE of the trivial predictor. Tension is also \
+         whole record, fitted in closed form), and the share of the held-out variance that filter explains \
+         (`operators::predictability`). **Ceiling**: what no model of the record can predict, measured \
+         on the held-out sea state by simulating each of its records twice, the waves after the record \
+         redrawn given the record (`sea::ceiling`: the excitation reaches a few seconds into the \
+         future; a varying-IC record also depends on a history its `ic` carries only in part, which \
+         this does not redraw, so there the ceiling is an upper bound). \"best possible\" is the \
+         relative L2 (tension: fluctuation) of the best predictor given the record. Skill = 1 - MSE / MSE of the trivial predictor. Tension is also \
          scored by the relative L2 of its fluctuation about each record's mean, since the 1,000 kN \
          pretension makes its plain relative L2 small whatever the model. \"reach\" is the median \
          time ({clock}) at which the validation relative L2 (tension: fluctuation relative L2) first fell to 0.1 / 0.05, over the trials \
          that got there (their count in brackets).\n"
     );
-    for (d, pred) in data {
+    for (d, pred, ceiling) in data {
         let _ = writeln!(
             s,
             "## Case {}: {} / {} / {} records, {} sea states{}\n",
@@ -775,14 +837,26 @@ fn report(
         );
         let _ = writeln!(
             s,
-            "| response | variance a linear filter explains | linear filter rel. L2 | trivial rel. L2 |\n|---|---|---|---|"
+            "| response | variance a linear filter explains | linear filter rel. L2 | trivial rel. L2 | skill ceiling | best possible rel. L2 |\n|---|---|---|---|---|---|"
         );
+        let ceiling_of = |r: &Response| match ceiling {
+            Some(Ok(c)) => c.responses.iter().find(|x| x.response == *r).map(|x| {
+                let best = if *r == Response::Tension {
+                    format!("{:.4} (fluct.)", x.min_fluct_rel_l2)
+                } else {
+                    format!("{:.4}", x.min_rel_l2)
+                };
+                (format!("{:.4}", x.skill_ceiling), best)
+            }),
+            _ => None,
+        };
         for (r, p) in pred {
+            let (ceil, best) = ceiling_of(r).unwrap_or_else(|| ("-".into(), "-".into()));
             match p {
                 Ok(p) => {
                     let _ = writeln!(
                         s,
-                        "| {} | {:.4} | {:.4} | {:.4} |",
+                        "| {} | {:.4} | {:.4} | {:.4} | {ceil} | {best} |",
                         r.name(),
                         p.explained_variance,
                         p.linear_rel_l2,
@@ -790,11 +864,25 @@ fn report(
                     );
                 }
                 Err(e) => {
-                    let _ = writeln!(s, "| {} | not computed: {e} | | |", r.name());
+                    let _ = writeln!(s, "| {} | not computed: {e} | | | {ceil} | {best} |", r.name());
                 }
             }
         }
         s.push('\n');
+        match ceiling {
+            Some(Ok(c)) => {
+                let _ = writeln!(
+                    s,
+                    "Ceiling from {} records of the held-out sea state (Hs {} m, Tz {} s), each simulated \
+                     twice; eta within the record changed by at most {:.1e} of its norm between the two.\n",
+                    c.records, c.hs_m, c.tz_s, c.eta_change
+                );
+            }
+            Some(Err(e)) => {
+                let _ = writeln!(s, "No ceiling: {e}.\n");
+            }
+            None => {}
+        }
         for (r, p) in pred {
             let here: Vec<&Cell> = cells
                 .iter()
@@ -841,7 +929,17 @@ fn report(
                 );
             }
             s.push('\n');
-            s.push_str(&reading(d.case, r.name(), p.as_ref().ok(), &here));
+            let best_possible = match ceiling {
+                Some(Ok(c)) => c.responses.iter().find(|x| x.response == *r).map(|x| {
+                    if *r == Response::Tension {
+                        x.min_fluct_rel_l2
+                    } else {
+                        x.min_rel_l2
+                    }
+                }),
+                _ => None,
+            };
+            s.push_str(&reading(d.case, r.name(), p.as_ref().ok(), best_possible, &here));
             if curves.contains_key(&(d.case, r.name().to_string())) {
                 let _ = writeln!(
                     s,
@@ -861,6 +959,7 @@ fn reading(
     case: u8,
     response: &str,
     pred: Option<&operators::Predictability>,
+    best_possible: Option<f64>,
     cells: &[&Cell],
 ) -> String {
     let mut s = String::new();
@@ -907,6 +1006,14 @@ fn reading(
                 "Best neural kind by {what}: **{}** at {bv:.4}, which {verdict}.{why}",
                 b.model
             );
+            if let Some(c) = best_possible.filter(|c| c.is_finite() && lv > *c) {
+                let _ = write!(
+                    s,
+                    " The best possible given the record is {c:.4}: the best neural kind has closed \
+                     {:.0} % of the gap from `linear` to it.",
+                    100.0 * ((lv - bv) / (lv - c)).clamp(-9.99, 1.0)
+                );
+            }
         }
     }
     if case == 2 {

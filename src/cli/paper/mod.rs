@@ -1,5 +1,5 @@
 //! `seakeep bench paper`: the study of Cao et al. (2023) end to end on this machine. For each case and
-//! response it simulates the case's dataset (cached by request, seed and code revision), trains every
+//! response it simulates the case's dataset (cached by request, seed and simulator sources), trains every
 //! model kind with its paper preset (`paper-caseN`) for `--trials` seeds, evaluates on the held-out sea
 //! state, times prediction of 1,000 records, draws figures, optionally runs the PyTorch peer on the same
 //! exported data, and writes `report.md`, `results.csv` and `summary.csv` (see `report`).
@@ -307,7 +307,7 @@ pub struct CaseAt {
     pub seed: u64,
 }
 
-/// The case's dataset, from the cache when the same request was simulated by the same code revision.
+/// The case's dataset, from the cache when the same request was simulated by the same simulator sources.
 fn case_data(cache: &Path, at: CaseAt) -> anyhow::Result<CaseData> {
     let CaseAt { case, response, .. } = at;
     let req = SimulateRequest {
@@ -320,16 +320,25 @@ fn case_data(cache: &Path, at: CaseAt) -> anyhow::Result<CaseData> {
         seed: at.seed,
         ..Default::default()
     };
-    // the request carries the model's options; the simulator and code revisions keep data of different
-    // simulators apart
+    // the request carries the model's options; the simulator's revision and the digest of its sources keep
+    // data of different simulators apart (a commit that leaves src/sea/ and the platform data alone reuses
+    // the cache)
+    // Keyed by what is simulated (the recipe's sea states and counts), not by the response asked for:
+    // every dataset holds all four responses, so the responses of a case whose sizes agree (all of cases
+    // 2-5 and 7-10, heave and pitch in cases 1 and 6) share one simulation.
+    let recipe = sea::case_recipe_with(case, response, at.scale, at.min_eval)?;
     let key = serde_json::json!({
-        "request": &req,
+        "case": case,
+        "initial": recipe.initial,
+        "train": recipe.train,
+        "held_out": recipe.held_out,
+        "sizes": recipe.sizes,
+        "seed": req.seed,
         "simulator": req.options.provenance(),
-        "version": seakeep::build_info::VERSION,
-        "revision": seakeep::build_info::GIT_REVISION,
+        "simulator_source": seakeep::build_info::SIMULATOR_SOURCE,
     });
     let digest = dataset::summary::sha256_hex(key.to_string().as_bytes());
-    let stem = format!("case{case}-{}-{}", response.name(), &digest[..12]);
+    let stem = format!("case{case}-{}", &digest[..12]);
     let path = cache.join(format!("{stem}.npz"));
     let info = cache.join(format!("{stem}.json"));
     let (ds, sim_seconds, cached) =

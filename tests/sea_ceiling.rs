@@ -1,0 +1,90 @@
+//! The ceiling (`sea::ceiling`): a record simulated a second time with another future, the waves after
+//! its end redrawn given the record. What may change, and what may not:
+//! - eta within the record: not at all, up to the band-limiting of the splice (< 1e-3 of its norm);
+//! - the response in the record's first 150 s: only by the splice's band-limiting (a few 1e-3), while
+//!   its last 10 s change ten times more: the excitation's non-causal reach is felt at the end;
+//! - the measured ceiling: a skill just below 1 for heave and pitch of a zero-IC sea, finite everywhere.
+use seakeep::dataset::Response;
+use seakeep::sea::ceiling::ceiling;
+use seakeep::sea::{InitialConditions, Simulator, SpectrumOptions};
+
+fn norm(v: &[f64]) -> f64 {
+    v.iter().map(|x| x * x).sum::<f64>().sqrt()
+}
+
+fn rel_diff(a: &[f64], b: &[f64]) -> f64 {
+    let d: Vec<f64> = a.iter().zip(b).map(|(x, y)| x - y).collect();
+    norm(&d) / norm(a)
+}
+
+#[test]
+fn another_future_changes_only_the_end_of_a_record() {
+    let sim = Simulator::mss_default().unwrap();
+    let spectrum = SpectrumOptions::default();
+    let zero = InitialConditions::Zero;
+    let a = sim.record(3.5, 8.5, 5, zero, &spectrum).unwrap();
+    let b = sim
+        .record_with_other_future(3.5, 8.5, 5, 6, zero, &spectrum)
+        .unwrap();
+    let eta = rel_diff(&a.eta_m, &b.eta_m);
+    assert!(eta < 1e-3, "eta in the record changed by {eta}");
+    let nt = a.heave_m.len();
+    let early = 750; // 150 s
+    for (name, ya, yb) in [
+        ("heave", &a.heave_m, &b.heave_m),
+        ("pitch", &a.pitch_deg, &b.pitch_deg),
+    ] {
+        // the first 150 s change only through the splice's band-limiting (2-3e-3 of the norm: eta's
+        // 3e-4 change, near heave's and pitch's resonances), the last 10 s by ten times more
+        let head = rel_diff(&ya[..early], &yb[..early]);
+        assert!(head < 5e-3, "{name}: the first 150 s changed by {head}");
+        let tail = rel_diff(&ya[nt - 50..], &yb[nt - 50..]);
+        assert!(
+            tail > 5.0 * head && tail > 1e-2,
+            "{name}: the last 10 s should feel the future ({tail} vs {head} early)"
+        );
+    }
+    // a different `other` seed is a different future
+    let c = sim
+        .record_with_other_future(3.5, 8.5, 5, 7, zero, &spectrum)
+        .unwrap();
+    assert!(rel_diff(&b.heave_m[nt - 50..], &c.heave_m[nt - 50..]) > 1e-3);
+}
+
+#[test]
+fn the_ceiling_of_a_zero_ic_sea_is_just_below_one() {
+    let sim = Simulator::mss_default().unwrap();
+    let c = ceiling(
+        &sim,
+        3.5,
+        8.5,
+        6,
+        1,
+        InitialConditions::Zero,
+        &SpectrumOptions::default(),
+    )
+    .unwrap();
+    assert_eq!(c.records, 6);
+    assert!(c.eta_change < 1e-3, "{}", c.eta_change);
+    assert_eq!(c.responses.len(), 4);
+    for r in &c.responses {
+        assert!(
+            r.skill_ceiling.is_finite() && r.skill_ceiling <= 1.0,
+            "{r:?}"
+        );
+        assert!(r.min_rel_l2 > 0.0 && r.min_rel_l2 < 0.5, "{r:?}");
+        if matches!(r.response, Response::Heave | Response::Pitch) {
+            assert!(r.skill_ceiling > 0.9, "{r:?}");
+        }
+    }
+    assert!(ceiling(
+        &sim,
+        3.5,
+        8.5,
+        1,
+        1,
+        InitialConditions::Zero,
+        &SpectrumOptions::default()
+    )
+    .is_err());
+}
