@@ -51,7 +51,10 @@ fn main() {
     // The simulator's own sources and platform data, digested: the paper benches cache simulated datasets
     // under this key, so a change anywhere else (operators, server, docs) reuses them and a change of the
     // simulator never does.
-    println!("cargo:rustc-env=SEAKEEP_SIMULATOR_SOURCE={}", simulator_source_digest());
+    println!(
+        "cargo:rustc-env=SEAKEEP_SIMULATOR_SOURCE={}",
+        simulator_source_digest()
+    );
     // sqlx::migrate! embeds migrations/ at compile time: a new migration must rebuild the crate.
     println!("cargo:rerun-if-changed=migrations");
     embed_dashboard();

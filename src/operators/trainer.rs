@@ -343,6 +343,141 @@ fn train_stacked(
     resume: Option<&ResumeConfig>,
     warm: Option<&WarmStart>,
 ) -> Result<TrainOutcome> {
+    check_request(dataset, responses, spec, options, warm)?;
+    if let Some(t) = options.threads {
+        tch::set_num_threads(t.max(1) as i32);
+    }
+    let clock = Clock::start(options);
+    let data = Prepared::new(dataset, responses, options, warm)?;
+    let with_ic = spec.io().initial_conditions;
+
+    // libtorch's generator is process-global: hold a lock from seeding to the end of initialisation so
+    // concurrent trainings (a worker pool, parallel tests) cannot interleave draws and break determinism.
+    let init_guard = SEED_LOCK
+        .lock()
+        .unwrap_or_else(|poisoned| poisoned.into_inner());
+    tch::manual_seed(options.seed as i64);
+    let fingerprint = dataset_fingerprint(dataset);
+    let mut model = init_model(dataset, responses, spec, &data, &fingerprint, warm)?;
+    let k = model.net().prefix_len() as i64;
+    if let ModelSpec::Linear(linear) = spec {
+        drop(init_guard);
+        return fit_linear(model, linear, &data, with_ic, &clock, progress, cancel);
+    }
+    let lr0 = options.schedule.at(0, 0);
+    let mut opt = nn::Adam {
+        wd: options.weight_decay,
+        ..Default::default()
+    }
+    .build(model.var_store(), lr0)?;
+    let mut sa = spec
+        .self_adaptive()
+        .map(|s| SelfAdaptive::new(&model, &data.train, with_ic, s.lr))
+        .transpose()?;
+    drop(init_guard);
+
+    let mut run = Progress::fresh(&model, data.train.len() as usize, options.seed);
+    if let Some(saved) = resume
+        .map(|r| super::resume::load(&r.dir, spec, options, &fingerprint))
+        .transpose()?
+        .flatten()
+    {
+        run.restore(saved, &mut model, sa.as_mut())?;
+    }
+    let mut saver = resume.map(|config| Saver {
+        config,
+        last: Instant::now(),
+    });
+    let batch = BatchStep {
+        options,
+        with_ic,
+        k,
+        clock: &clock,
+        cancel,
+    };
+    // At least one step always runs, so a spent cap still yields a (barely) trained model.
+    let mut stepped = false;
+    while !(run.done(options.budget) || stepped && clock.out_of_time()) {
+        let (train_loss, lr) = batch.epoch(
+            &model,
+            &mut opt,
+            sa.as_mut(),
+            &data.train,
+            &mut run,
+            &mut stepped,
+        )?;
+        run.epoch += 1;
+        let (val_loss, val_rel_l2, val_fluct_rel_l2) = if data.val.len() > 0 {
+            eval_loss(&model, &data.val, with_ic, k)
+        } else {
+            (f64::NAN, vec![], vec![])
+        };
+        if !train_loss.is_finite() {
+            return Err(OperatorError::Diverged(train_loss, run.epoch));
+        }
+        // the best epoch by validation loss; by training loss when there is no validation split
+        let score = if val_loss.is_finite() {
+            val_loss
+        } else {
+            train_loss
+        };
+        run.best.offer(score, run.epoch, &model);
+        let p = EpochProgress {
+            epoch: run.epoch,
+            iteration: run.iteration,
+            train_loss,
+            val_loss,
+            lr,
+            seconds: clock.seconds(),
+            best_epoch: run.best.epoch,
+            cpu_seconds: clock.cpu_used(),
+            val_rel_l2,
+            val_fluct_rel_l2,
+        };
+        progress(&p);
+        run.history.push(p);
+        let stopping = options
+            .patience
+            .is_some_and(|patience| run.epoch - run.best.epoch >= patience);
+        if let Some(s) = saver.as_mut() {
+            if !stopping && !run.done(options.budget) {
+                s.maybe_save(spec, options, &fingerprint, &run, &model, sa.as_ref())?;
+            }
+        }
+        if stopping {
+            break;
+        }
+    }
+    model.restore(&run.best.weights)?;
+    let train_seconds = clock.seconds();
+    let per_response = test_metrics(&model, &data.raw_train, &data.raw_test, with_ic, k)?;
+    let point_weights = sa.as_ref().map(SelfAdaptive::weights).transpose()?;
+    Ok(TrainOutcome {
+        point_weights,
+        model,
+        test: per_response[0].test.clone(),
+        trivial_test: per_response[0].trivial_test.clone(),
+        per_response,
+        cpu_seconds: clock.cpu_used(),
+        best_epoch: run.best.epoch,
+        epochs: run.epoch,
+        iterations: run.iteration,
+        train_seconds,
+        history: run.history,
+        split_sizes: data.sizes,
+    })
+}
+
+/// Refuses, before any work, a request the trainer cannot honour: responses that disagree with the
+/// spec's outputs or are named twice, caps that are not seconds, a zero batch, a warm start from another
+/// spec, data the spec cannot read.
+fn check_request(
+    dataset: &Dataset,
+    responses: &[Response],
+    spec: &ModelSpec,
+    options: &TrainOptions,
+    warm: Option<&WarmStart>,
+) -> Result<()> {
     let Some(&response) = responses.first() else {
         return Err(OperatorError::InvalidOptions(
             "name at least one response to train on".into(),
@@ -402,50 +537,122 @@ fn train_stacked(
     for &r in responses {
         check_dataset(dataset, r, spec)?;
     }
-    if let Some(t) = options.threads {
-        tch::set_num_threads(t.max(1) as i32);
-    }
-    let started = Instant::now();
-    let cpu0 = process_cpu_seconds();
-    let cpu_used = || Some(process_cpu_seconds()? - cpu0?);
-    let (n, nt) = (dataset.len() as i64, dataset.nt() as i64);
-    let eta_all = Tensor::from_slice(&dataset.eta).view([n, nt]);
-    let blocks: Vec<Tensor> = responses
-        .iter()
-        .map(|r| Tensor::from_slice(&dataset.responses[r]).view([n, nt]))
-        .collect();
-    let y_all = Tensor::cat(&blocks, 1);
-    let ic_all = Tensor::from_slice(&dataset.ic).view([n, 6]);
-    let idx = split_indices(dataset, options.split_fractions, options.seed)?;
-    let take = |i: &Vec<i64>| {
-        let i = Tensor::from_slice(i);
-        Split {
-            eta: eta_all.index_select(0, &i),
-            y: y_all.index_select(0, &i),
-            ic: ic_all.index_select(0, &i),
-        }
-    };
-    let (raw_train, raw_val, raw_test) = (take(&idx[0]), take(&idx[1]), take(&idx[2]));
-    let norm = match warm {
-        Some(w) if w.keep_normalizer => w.from.meta.normalizer.clone(),
-        _ => Normalizer::fit_stacked(&raw_train.eta, &raw_train.y, responses.len(), &raw_train.ic),
-    };
-    let encode = |s: &Split| Split {
-        eta: norm.eta.encode(&s.eta.unsqueeze(2)).squeeze_dim(2),
-        y: norm.encode_response(&s.y),
-        ic: norm.ic.encode(&s.ic),
-    };
-    let (train_s, val_s) = (encode(&raw_train), encode(&raw_val));
-    let with_ic = spec.io().initial_conditions;
+    Ok(())
+}
 
-    // libtorch's generator is process-global: hold a lock from seeding to the end of initialisation so
-    // concurrent trainings (a worker pool, parallel tests) cannot interleave draws and break determinism.
-    let init_guard = SEED_LOCK
-        .lock()
-        .unwrap_or_else(|poisoned| poisoned.into_inner());
-    tch::manual_seed(options.seed as i64);
-    let fingerprint = dataset_fingerprint(dataset);
-    let mut model = TrainedModel::new(spec, response, norm.clone(), fingerprint.clone())?;
+/// The clock a training's caps are counted on: wall time since the start, and the process's CPU time.
+struct Clock {
+    started: Instant,
+    cpu0: Option<f64>,
+    max_seconds: Option<f64>,
+    max_cpu_seconds: Option<f64>,
+}
+
+impl Clock {
+    fn start(options: &TrainOptions) -> Clock {
+        Clock {
+            started: Instant::now(),
+            cpu0: process_cpu_seconds(),
+            max_seconds: options.max_seconds,
+            max_cpu_seconds: options.max_cpu_seconds,
+        }
+    }
+
+    fn seconds(&self) -> f64 {
+        self.started.elapsed().as_secs_f64()
+    }
+
+    fn cpu_used(&self) -> Option<f64> {
+        Some(process_cpu_seconds()? - self.cpu0?)
+    }
+
+    /// A cap is spent (an unreadable CPU clock counts as spent, so a CPU cap never runs unbounded).
+    fn out_of_time(&self) -> bool {
+        self.max_seconds.is_some_and(|s| self.seconds() >= s)
+            || self
+                .max_cpu_seconds
+                .is_some_and(|s| self.cpu_used().is_none_or(|used| used >= s))
+    }
+}
+
+/// The seeded split, in physical units (for the test metrics) and normalised (what the network sees),
+/// with the normaliser fitted on the training split (or a warm start's, kept).
+struct Prepared {
+    raw_train: Split,
+    raw_test: Split,
+    train: Split,
+    val: Split,
+    norm: Normalizer,
+    sizes: (usize, usize, usize),
+}
+
+impl Prepared {
+    fn new(
+        dataset: &Dataset,
+        responses: &[Response],
+        options: &TrainOptions,
+        warm: Option<&WarmStart>,
+    ) -> Result<Prepared> {
+        let (n, nt) = (dataset.len() as i64, dataset.nt() as i64);
+        let eta_all = Tensor::from_slice(&dataset.eta).view([n, nt]);
+        let blocks: Vec<Tensor> = responses
+            .iter()
+            .map(|r| Tensor::from_slice(&dataset.responses[r]).view([n, nt]))
+            .collect();
+        let y_all = Tensor::cat(&blocks, 1);
+        let ic_all = Tensor::from_slice(&dataset.ic).view([n, 6]);
+        let idx = split_indices(dataset, options.split_fractions, options.seed)?;
+        let take = |i: &Vec<i64>| {
+            let i = Tensor::from_slice(i);
+            Split {
+                eta: eta_all.index_select(0, &i),
+                y: y_all.index_select(0, &i),
+                ic: ic_all.index_select(0, &i),
+            }
+        };
+        let (raw_train, raw_val, raw_test) = (take(&idx[0]), take(&idx[1]), take(&idx[2]));
+        let norm = match warm {
+            Some(w) if w.keep_normalizer => w.from.meta.normalizer.clone(),
+            _ => Normalizer::fit_stacked(
+                &raw_train.eta,
+                &raw_train.y,
+                responses.len(),
+                &raw_train.ic,
+            ),
+        };
+        let encode = |s: &Split| Split {
+            eta: norm.eta.encode(&s.eta.unsqueeze(2)).squeeze_dim(2),
+            y: norm.encode_response(&s.y),
+            ic: norm.ic.encode(&s.ic),
+        };
+        let (train, val) = (encode(&raw_train), encode(&raw_val));
+        Ok(Prepared {
+            raw_train,
+            raw_test,
+            train,
+            val,
+            norm,
+            sizes: (idx[0].len(), idx[1].len(), idx[2].len()),
+        })
+    }
+}
+
+/// A fresh model of `spec` (under the caller's seed lock) with its metadata and data-derived buffers
+/// (POD bases and the like), or a warm start's weights over them.
+fn init_model(
+    dataset: &Dataset,
+    responses: &[Response],
+    spec: &ModelSpec,
+    data: &Prepared,
+    fingerprint: &str,
+    warm: Option<&WarmStart>,
+) -> Result<TrainedModel> {
+    let mut model = TrainedModel::new(
+        spec,
+        responses[0],
+        data.norm.clone(),
+        fingerprint.to_string(),
+    )?;
     if responses.len() > 1 {
         model.meta.responses = responses.to_vec();
     }
@@ -455,168 +662,313 @@ fn train_stacked(
         1.0
     };
     let k = model.net().prefix_len() as i64;
-    model.meta.prefix_mean =
-        Vec::<f64>::try_from(raw_train.y.narrow(1, 0, k).to_kind(Kind::Double).mean_dim(
-            0,
-            false,
-            Kind::Double,
-        ))?;
+    model.meta.prefix_mean = Vec::<f64>::try_from(
+        data.raw_train
+            .y
+            .narrow(1, 0, k)
+            .to_kind(Kind::Double)
+            .mean_dim(0, false, Kind::Double),
+    )?;
     model
         .net_mut()
-        .fit_training_data(&train_s.eta, &train_s.y)?;
+        .fit_training_data(&data.train.eta, &data.train.y)?;
     if let Some(w) = warm {
         model.restore(&w.from.snapshot())?;
     }
-    if let ModelSpec::Linear(linear) = spec {
-        drop(init_guard);
-        let ic = |s: &Split| with_ic.then(|| s.ic.shallow_clone());
-        let (tic, vic) = (ic(&train_s), ic(&val_s));
-        let (tried, kept) = super::linear::fit_model(
-            model.var_store(),
-            linear,
-            (&train_s.eta, tic.as_ref(), &train_s.y),
-            (&val_s.eta, vic.as_ref(), &val_s.y),
-            cancel,
-        )?;
-        // One "epoch" per ridge strength tried: its validation MSE, the learning rate field holding
-        // the relative ridge strength.
-        let seconds = started.elapsed().as_secs_f64();
-        let history: Vec<EpochProgress> = tried
-            .iter()
-            .enumerate()
-            .map(|(i, &(ridge, val_loss))| EpochProgress {
-                epoch: i + 1,
-                iteration: i + 1,
-                train_loss: f64::NAN,
-                val_loss,
-                lr: ridge,
-                seconds,
-                best_epoch: kept + 1,
-                cpu_seconds: cpu_used(),
-                val_rel_l2: vec![],
-                val_fluct_rel_l2: vec![],
-            })
-            .collect();
-        for p in &history {
-            progress(p);
-        }
-        let per_response = test_metrics(&model, &raw_train, &raw_test, with_ic, k)?;
-        return Ok(TrainOutcome {
-            point_weights: None,
-            model,
-            test: per_response[0].test.clone(),
-            trivial_test: per_response[0].trivial_test.clone(),
-            per_response,
-            cpu_seconds: cpu_used(),
+    Ok(model)
+}
+
+/// The `linear` kind: fitted in closed form, one "epoch" per ridge strength tried (its validation MSE,
+/// the learning-rate field holding the relative ridge strength).
+fn fit_linear(
+    model: TrainedModel,
+    linear: &super::spec::LinearSpec,
+    data: &Prepared,
+    with_ic: bool,
+    clock: &Clock,
+    progress: &mut dyn FnMut(&EpochProgress),
+    cancel: &CancelFlag,
+) -> Result<TrainOutcome> {
+    let ic = |s: &Split| with_ic.then(|| s.ic.shallow_clone());
+    let (tic, vic) = (ic(&data.train), ic(&data.val));
+    let (tried, kept) = super::linear::fit_model(
+        model.var_store(),
+        linear,
+        (&data.train.eta, tic.as_ref(), &data.train.y),
+        (&data.val.eta, vic.as_ref(), &data.val.y),
+        cancel,
+    )?;
+    let seconds = clock.seconds();
+    let history: Vec<EpochProgress> = tried
+        .iter()
+        .enumerate()
+        .map(|(i, &(ridge, val_loss))| EpochProgress {
+            epoch: i + 1,
+            iteration: i + 1,
+            train_loss: f64::NAN,
+            val_loss,
+            lr: ridge,
+            seconds,
             best_epoch: kept + 1,
-            epochs: history.len(),
-            iterations: history.len(),
-            train_seconds: started.elapsed().as_secs_f64(),
-            history,
-            split_sizes: (idx[0].len(), idx[1].len(), idx[2].len()),
-        });
+            cpu_seconds: clock.cpu_used(),
+            val_rel_l2: vec![],
+            val_fluct_rel_l2: vec![],
+        })
+        .collect();
+    for p in &history {
+        progress(p);
     }
+    let k = model.net().prefix_len() as i64;
+    let per_response = test_metrics(&model, &data.raw_train, &data.raw_test, with_ic, k)?;
+    Ok(TrainOutcome {
+        point_weights: None,
+        model,
+        test: per_response[0].test.clone(),
+        trivial_test: per_response[0].trivial_test.clone(),
+        per_response,
+        cpu_seconds: clock.cpu_used(),
+        best_epoch: kept + 1,
+        epochs: history.len(),
+        iterations: history.len(),
+        train_seconds: clock.seconds(),
+        history,
+        split_sizes: data.sizes,
+    })
+}
 
-    let lr0 = options.schedule.at(0, 0);
-    let mut opt = nn::Adam {
-        wd: options.weight_decay,
-        ..Default::default()
-    }
-    .build(model.var_store(), lr0)?;
-    let inputs_of = |s: &Split, rows: &Tensor| -> (Tensor, Option<Tensor>, Tensor) {
-        let eta = s.eta.index_select(0, rows);
-        let ic = with_ic.then(|| s.ic.index_select(0, rows));
-        (eta, ic, s.y.index_select(0, rows))
-    };
-    // Self-adaptive point weights: lam in their own store, weight sin^2(2 pi lam) in [0, 1] (the paper's
-    // SA-WNO code), plain gradient ascent so a point's weight rises in proportion to its error (Adam
-    // would move every point at the same rate whatever its error).
-    let mut sa = match spec.self_adaptive() {
-        Some(sa_spec) => {
-            let points = tch::no_grad(|| {
-                let rows = Tensor::from_slice(&[0i64]);
-                let (e, c, y) = inputs_of(&train_s, &rows);
-                let p = (k > 0).then(|| y.narrow(1, 0, k));
-                let inputs = Inputs {
-                    eta: &e,
-                    ic: c.as_ref(),
-                    prefix: p.as_ref(),
-                };
-                model.net().pointwise_error(&inputs, &y, false).size()[0]
-            });
-            let vs = nn::VarStore::new(tch::Device::Cpu);
-            let lambda = vs.root().var("lambda", &[points], nn::Init::Const(SA_LAM0));
-            let opt = nn::Sgd::default().build(&vs, sa_spec.lr)?;
-            Some((vs, lambda, opt, points))
-        }
-        None => None,
-    };
-    drop(init_guard);
+/// Self-adaptive point weights: lam in their own store, weight sin^2(2 pi lam) in [0, 1] (the paper's
+/// SA-WNO code), plain gradient ascent so a point's weight rises in proportion to its error (Adam
+/// would move every point at the same rate whatever its error).
+struct SelfAdaptive {
+    _store: nn::VarStore,
+    lambda: Tensor,
+    opt: nn::Optimizer,
+    points: i64,
+}
 
-    let n_train = train_s.len() as usize;
-    let bs = options.batch_size.min(n_train);
-    let mut rng = ChaCha8Rng::seed_from_u64(options.seed);
-    let mut order: Vec<i64> = (0..n_train as i64).collect();
-    let mut best = (f64::INFINITY, 0usize, model.snapshot());
-    let mut history = Vec::new();
-    let mut iteration = 0usize;
-    let mut epoch = 0usize;
-    let done = |epoch: usize, iteration: usize| match options.budget {
-        Budget::Epochs(e) => epoch >= e,
-        Budget::Iterations(i) => iteration >= i,
-    };
-    if let Some(saved) = resume
-        .map(|r| super::resume::load(&r.dir, spec, options, &fingerprint))
-        .transpose()?
-        .flatten()
-    {
-        model.restore(&saved.current)?;
-        if let (Some((_, lambda, _, _)), Some(l)) = (sa.as_mut(), saved.lambda.as_ref()) {
-            tch::no_grad(|| lambda.f_copy_(l))?;
-        }
-        // Replay the batch orders of the epochs already run, so the rest sees the same batches.
-        for _ in 0..saved.epoch {
-            order.shuffle(&mut rng);
-        }
-        epoch = saved.epoch;
-        iteration = saved.iteration;
-        best = (saved.best_score, saved.best_epoch, saved.best);
-        history = saved.history;
-    }
-    let out_of_time = || {
-        options
-            .max_seconds
-            .is_some_and(|s| started.elapsed().as_secs_f64() >= s)
-            || options
-                .max_cpu_seconds
-                .is_some_and(|s| cpu_used().is_none_or(|used| used >= s))
-    };
-    let mut last_save = Instant::now();
-    // At least one step always runs, so a spent cap still yields a (barely) trained model.
-    let mut stepped = false;
-    while !(done(epoch, iteration) || stepped && out_of_time()) {
-        order.shuffle(&mut rng);
-        let perm = Tensor::from_slice(&order);
-        let mut loss_sum = Tensor::zeros([], (Kind::Float, tch::Device::Cpu));
-        let mut batches = 0;
-        let mut lr = lr0;
-        for start in (0..n_train).step_by(bs) {
-            if cancel.load(Ordering::Relaxed) {
-                return Err(OperatorError::Cancelled);
-            }
-            lr = options.schedule.at(epoch, iteration);
-            opt.set_lr(lr);
-            let rows = perm.narrow(0, start as i64, bs.min(n_train - start) as i64);
-            let (e, c, y) = inputs_of(&train_s, &rows);
+impl SelfAdaptive {
+    fn new(model: &TrainedModel, train: &Split, with_ic: bool, lr: f64) -> Result<SelfAdaptive> {
+        let k = model.net().prefix_len() as i64;
+        let points = tch::no_grad(|| {
+            let rows = Tensor::from_slice(&[0i64]);
+            let (e, y) = (
+                train.eta.index_select(0, &rows),
+                train.y.index_select(0, &rows),
+            );
+            let c = with_ic.then(|| train.ic.index_select(0, &rows));
             let p = (k > 0).then(|| y.narrow(1, 0, k));
             let inputs = Inputs {
                 eta: &e,
                 ic: c.as_ref(),
                 prefix: p.as_ref(),
             };
+            model.net().pointwise_error(&inputs, &y, false).size()[0]
+        });
+        let store = nn::VarStore::new(tch::Device::Cpu);
+        let lambda = store
+            .root()
+            .var("lambda", &[points], nn::Init::Const(SA_LAM0));
+        let opt = nn::Sgd::default().build(&store, lr)?;
+        Ok(SelfAdaptive {
+            _store: store,
+            lambda,
+            opt,
+            points,
+        })
+    }
+
+    fn weigh(&self, err: Tensor) -> Tensor {
+        err * sa_weight(&self.lambda)
+    }
+
+    /// Ascent on lam after the loss's backward pass: negate its gradient, then an ordinary descent
+    /// step. The loss is a mean over points; scaling by their number makes the step per unit of a
+    /// point's own error (the authors' code sums over time).
+    fn ascend(&mut self) {
+        let scale = -(self.points as f64);
+        tch::no_grad(|| {
+            let _ = self.lambda.grad().g_mul_scalar_(scale);
+        });
+        self.opt.step();
+    }
+
+    fn weights(&self) -> Result<Vec<f64>> {
+        Ok(Vec::<f64>::try_from(
+            sa_weight(&self.lambda).to_kind(Kind::Double),
+        )?)
+    }
+}
+
+/// The best epoch so far by validation loss, and a copy of its weights (the model tested at the end).
+struct BestEpoch {
+    score: f64,
+    epoch: usize,
+    weights: std::collections::HashMap<String, Tensor>,
+}
+
+impl BestEpoch {
+    fn offer(&mut self, score: f64, epoch: usize, model: &TrainedModel) {
+        if score < self.score {
+            *self = BestEpoch {
+                score,
+                epoch,
+                weights: model.snapshot(),
+            };
+        }
+    }
+}
+
+/// Where a training stands: epochs and optimiser steps run, the best epoch, the history, and the batch
+/// order's generator (replayed on resume so the remaining epochs see the same batches).
+struct Progress {
+    epoch: usize,
+    iteration: usize,
+    best: BestEpoch,
+    history: Vec<EpochProgress>,
+    rng: ChaCha8Rng,
+    order: Vec<i64>,
+}
+
+impl Progress {
+    fn fresh(model: &TrainedModel, n_train: usize, seed: u64) -> Progress {
+        Progress {
+            epoch: 0,
+            iteration: 0,
+            best: BestEpoch {
+                score: f64::INFINITY,
+                epoch: 0,
+                weights: model.snapshot(),
+            },
+            history: Vec::new(),
+            rng: ChaCha8Rng::seed_from_u64(seed),
+            order: (0..n_train as i64).collect(),
+        }
+    }
+
+    fn done(&self, budget: Budget) -> bool {
+        match budget {
+            Budget::Epochs(e) => self.epoch >= e,
+            Budget::Iterations(i) => self.iteration >= i,
+        }
+    }
+
+    fn restore(
+        &mut self,
+        saved: super::resume::Saved,
+        model: &mut TrainedModel,
+        sa: Option<&mut SelfAdaptive>,
+    ) -> Result<()> {
+        model.restore(&saved.current)?;
+        if let (Some(sa), Some(l)) = (sa, saved.lambda.as_ref()) {
+            tch::no_grad(|| sa.lambda.f_copy_(l))?;
+        }
+        for _ in 0..saved.epoch {
+            self.order.shuffle(&mut self.rng);
+        }
+        self.epoch = saved.epoch;
+        self.iteration = saved.iteration;
+        self.best = BestEpoch {
+            score: saved.best_score,
+            epoch: saved.best_epoch,
+            weights: saved.best,
+        };
+        self.history = saved.history;
+        Ok(())
+    }
+}
+
+/// Saves the resumable state at epoch boundaries, at most every `config.interval`.
+struct Saver<'a> {
+    config: &'a ResumeConfig,
+    last: Instant,
+}
+
+impl Saver<'_> {
+    fn maybe_save(
+        &mut self,
+        spec: &ModelSpec,
+        options: &TrainOptions,
+        fingerprint: &str,
+        run: &Progress,
+        model: &TrainedModel,
+        sa: Option<&SelfAdaptive>,
+    ) -> Result<()> {
+        if self.last.elapsed() < self.config.interval {
+            return Ok(());
+        }
+        let current = model.snapshot();
+        super::resume::save(
+            &self.config.dir,
+            &super::resume::ToSave {
+                spec,
+                options,
+                fingerprint,
+                epoch: run.epoch,
+                iteration: run.iteration,
+                best_score: run.best.score,
+                best_epoch: run.best.epoch,
+                history: &run.history,
+                current: &current,
+                best: &run.best.weights,
+                lambda: sa.map(|s| &s.lambda),
+            },
+        )?;
+        self.last = Instant::now();
+        Ok(())
+    }
+}
+
+/// One epoch of mini-batch steps: what every epoch shares.
+struct BatchStep<'a> {
+    options: &'a TrainOptions,
+    with_ic: bool,
+    /// Prefix length of autoregressive kinds (their first k true values are inputs).
+    k: i64,
+    clock: &'a Clock,
+    cancel: &'a CancelFlag,
+}
+
+impl BatchStep<'_> {
+    /// Runs one pass over the shuffled training split (cut short by an iteration budget or a spent
+    /// cap); returns the mean training loss and the last learning rate.
+    fn epoch(
+        &self,
+        model: &TrainedModel,
+        opt: &mut nn::Optimizer,
+        mut sa: Option<&mut SelfAdaptive>,
+        train: &Split,
+        run: &mut Progress,
+        stepped: &mut bool,
+    ) -> Result<(f64, f64)> {
+        let options = self.options;
+        let n_train = train.len() as usize;
+        let bs = options.batch_size.min(n_train);
+        run.order.shuffle(&mut run.rng);
+        let perm = Tensor::from_slice(&run.order);
+        let mut loss_sum = Tensor::zeros([], (Kind::Float, tch::Device::Cpu));
+        let mut batches = 0;
+        let mut lr = options.schedule.at(run.epoch, run.iteration);
+        for start in (0..n_train).step_by(bs) {
+            if self.cancel.load(Ordering::Relaxed) {
+                return Err(OperatorError::Cancelled);
+            }
+            lr = options.schedule.at(run.epoch, run.iteration);
+            opt.set_lr(lr);
+            let rows = perm.narrow(0, start as i64, bs.min(n_train - start) as i64);
+            let (e, y) = (
+                train.eta.index_select(0, &rows),
+                train.y.index_select(0, &rows),
+            );
+            let c = self.with_ic.then(|| train.ic.index_select(0, &rows));
+            let p = (self.k > 0).then(|| y.narrow(1, 0, self.k));
+            let inputs = Inputs {
+                eta: &e,
+                ic: c.as_ref(),
+                prefix: p.as_ref(),
+            };
             let (err, target) = model.net().sample_error(&inputs, &y, true);
-            let err = match &sa {
-                Some((_, lambda, _, _)) => err * sa_weight(lambda),
+            let err = match sa.as_deref() {
+                Some(s) => s.weigh(err),
                 None => err,
             };
             let loss = match options.loss {
@@ -630,119 +982,29 @@ fn train_stacked(
                 .mean(Kind::Float),
             };
             opt.zero_grad();
-            if let Some((_, _, o, _)) = sa.as_mut() {
-                o.zero_grad();
+            if let Some(s) = sa.as_deref_mut() {
+                s.opt.zero_grad();
             }
             loss.backward();
             if let Some(c) = options.grad_clip {
                 opt.clip_grad_norm(c);
             }
             opt.step();
-            if let Some((_, lambda, o, points)) = sa.as_mut() {
-                // Ascent on lam: negate its gradient, then an ordinary descent step. The loss is a mean
-                // over points; scaling by their number makes the step per unit of a point's own error
-                // (the authors' code sums over time).
-                let scale = -(*points as f64);
-                tch::no_grad(|| {
-                    let _ = lambda.grad().g_mul_scalar_(scale);
-                });
-                o.step();
+            if let Some(s) = sa.as_deref_mut() {
+                s.ascend();
             }
             loss_sum += loss.detach();
             batches += 1;
-            iteration += 1;
-            stepped = true;
-            if matches!(options.budget, Budget::Iterations(max) if iteration >= max)
-                || out_of_time()
+            run.iteration += 1;
+            *stepped = true;
+            if matches!(options.budget, Budget::Iterations(max) if run.iteration >= max)
+                || self.clock.out_of_time()
             {
                 break;
             }
         }
-        epoch += 1;
-        let train_loss = loss_sum.double_value(&[]) / batches.max(1) as f64;
-        let (val_loss, val_rel_l2, val_fluct_rel_l2) = if val_s.len() > 0 {
-            eval_loss(&model, &val_s, with_ic, k)
-        } else {
-            (f64::NAN, vec![], vec![])
-        };
-        if !train_loss.is_finite() {
-            return Err(OperatorError::Diverged(train_loss, epoch));
-        }
-        let score = if val_loss.is_finite() {
-            val_loss
-        } else {
-            train_loss
-        };
-        if score < best.0 {
-            best = (score, epoch, model.snapshot());
-        }
-        let p = EpochProgress {
-            epoch,
-            iteration,
-            train_loss,
-            val_loss,
-            lr,
-            seconds: started.elapsed().as_secs_f64(),
-            best_epoch: best.1,
-            cpu_seconds: cpu_used(),
-            val_rel_l2,
-            val_fluct_rel_l2,
-        };
-        progress(&p);
-        history.push(p);
-        let stopping = options
-            .patience
-            .is_some_and(|patience| epoch - best.1 >= patience);
-        if let Some(r) = resume {
-            if last_save.elapsed() >= r.interval && !stopping && !done(epoch, iteration) {
-                let current = model.snapshot();
-                super::resume::save(
-                    &r.dir,
-                    &super::resume::ToSave {
-                        spec,
-                        options,
-                        fingerprint: &fingerprint,
-                        epoch,
-                        iteration,
-                        best_score: best.0,
-                        best_epoch: best.1,
-                        history: &history,
-                        current: &current,
-                        best: &best.2,
-                        lambda: sa.as_ref().map(|(_, l, _, _)| l),
-                    },
-                )?;
-                last_save = Instant::now();
-            }
-        }
-        if stopping {
-            break;
-        }
+        Ok((loss_sum.double_value(&[]) / batches.max(1) as f64, lr))
     }
-    model.restore(&best.2)?;
-    let train_seconds = started.elapsed().as_secs_f64();
-
-    let per_response = test_metrics(&model, &raw_train, &raw_test, with_ic, k)?;
-    let point_weights = match &sa {
-        Some((_, lambda, _, _)) => Some(Vec::<f64>::try_from(
-            sa_weight(lambda).to_kind(Kind::Double),
-        )?),
-        None => None,
-    };
-    Ok(TrainOutcome {
-        point_weights,
-        model,
-        test: per_response[0].test.clone(),
-        trivial_test: per_response[0].trivial_test.clone(),
-        per_response,
-        cpu_seconds: cpu_used(),
-        best_epoch: best.1,
-        epochs: epoch,
-        iterations: iteration,
-        train_seconds,
-        history,
-        split_sizes: (idx[0].len(), idx[1].len(), idx[2].len()),
-    })
 }
 
 /// The model's and the trivial predictor's (the training mean at each time step) test metrics of each

@@ -51,7 +51,13 @@ const NUGGET: f64 = 1e-8;
 /// `eta[j] = other[j] + sum_i cov[j - p_i] alpha_i` for j > end, with `Sigma_PP alpha = (eta - other)_P`.
 /// `other` is an independent realisation of the same sea on the same periodic grid; `cov[k]` its
 /// autocovariance at lag k samples (k = 0..n). Samples up to `end` are left as they are.
-pub(crate) fn splice_conditioned(eta: &mut [f64], other: &[f64], end: usize, cov: &[f64], dt_s: f64) {
+pub(crate) fn splice_conditioned(
+    eta: &mut [f64],
+    other: &[f64],
+    end: usize,
+    cov: &[f64],
+    dt_s: f64,
+) {
     let n = eta.len();
     let p = ((CONDITIONING_S / dt_s).round() as usize).clamp(1, end + 1);
     let first = end + 1 - p;
@@ -192,7 +198,8 @@ pub fn ceiling(
                     Response::Tension => r.tension_kn.clone(),
                 }
             };
-            let ys: Vec<(Vec<f64>, Vec<f64>)> = pairs.iter().map(|(a, b)| (get(a), get(b))).collect();
+            let ys: Vec<(Vec<f64>, Vec<f64>)> =
+                pairs.iter().map(|(a, b)| (get(a), get(b))).collect();
             response_ceiling(response, &ys)
         })
         .collect();
@@ -274,7 +281,12 @@ mod tests {
         let mut b = [2.0, 1.0];
         assert!(cholesky_solve(&a, &mut b, 2, 0.0));
         assert!((b[0] - 0.5).abs() < 1e-12 && b[1].abs() < 1e-12, "{b:?}");
-        assert!(!cholesky_solve(&[1.0, 2.0, 2.0, 1.0], &mut [1.0, 1.0], 2, 0.0));
+        assert!(!cholesky_solve(
+            &[1.0, 2.0, 2.0, 1.0],
+            &mut [1.0, 1.0],
+            2,
+            0.0
+        ));
     }
 
     #[test]
@@ -289,8 +301,13 @@ mod tests {
         let other: Vec<f64> = (0..n).map(|k| (w * k as f64 * dt + 2.0).cos()).collect();
         splice_conditioned(&mut eta, &other, 999, &cov, dt);
         assert_eq!(eta[..1000], truth[..1000]);
-        let err = (1000..1500).map(|k| (eta[k] - truth[k]).abs()).fold(0.0, f64::max);
-        assert!(err < 1e-4, "a deterministic sea continues itself: error {err}");
+        let err = (1000..1500)
+            .map(|k| (eta[k] - truth[k]).abs())
+            .fold(0.0, f64::max);
+        assert!(
+            err < 1e-4,
+            "a deterministic sea continues itself: error {err}"
+        );
     }
 
     #[test]
@@ -304,7 +321,10 @@ mod tests {
         let amp = |k: usize| (-(((k as f64 * dw) - 0.8) / 0.25).powi(2)).exp();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
         let mut sea = |rng: &mut rand_chacha::ChaCha8Rng| -> Vec<f64> {
-            let phases: Vec<f64> = bins.iter().map(|_| rng.gen::<f64>() * 6.283_185_3).collect();
+            let phases: Vec<f64> = bins
+                .iter()
+                .map(|_| rng.gen::<f64>() * 6.283_185_3)
+                .collect();
             (0..n)
                 .map(|j| {
                     bins.iter()
@@ -336,6 +356,10 @@ mod tests {
         assert!(ms(&next) < 1e-4 * cov[0], "{} vs {}", ms(&next), cov[0]);
         // ... 300 s ahead it is forgotten: the draws spread with the sea's own variance
         let v = ms(&far);
-        assert!((0.6 * cov[0]..1.5 * cov[0]).contains(&v), "{v} vs {}", cov[0]);
+        assert!(
+            (0.6 * cov[0]..1.5 * cov[0]).contains(&v),
+            "{v} vs {}",
+            cov[0]
+        );
     }
 }

@@ -14,8 +14,8 @@
 // Matrix and tap loops are written with indices so they read like the equations they implement.
 #![allow(clippy::needless_range_loop)]
 mod cases;
-pub mod ceiling;
 mod catenary;
+pub mod ceiling;
 mod drift;
 mod error;
 mod excitation;

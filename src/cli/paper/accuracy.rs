@@ -864,7 +864,11 @@ fn report(
                     );
                 }
                 Err(e) => {
-                    let _ = writeln!(s, "| {} | not computed: {e} | | | {ceil} | {best} |", r.name());
+                    let _ = writeln!(
+                        s,
+                        "| {} | not computed: {e} | | | {ceil} | {best} |",
+                        r.name()
+                    );
                 }
             }
         }
@@ -939,7 +943,13 @@ fn report(
                 }),
                 _ => None,
             };
-            s.push_str(&reading(d.case, r.name(), p.as_ref().ok(), best_possible, &here));
+            s.push_str(&reading(
+                d.case,
+                r.name(),
+                p.as_ref().ok(),
+                best_possible,
+                &here,
+            ));
             if curves.contains_key(&(d.case, r.name().to_string())) {
                 let _ = writeln!(
                     s,
