@@ -28,6 +28,8 @@ enum Command {
     Simulate(cli::simulate::SimulateArgs),
     /// Line tension histories for a prescribed platform or fairlead motion (CSV/JSON in, CSV/NPZ out).
     Mooring(cli::mooring::MooringArgs),
+    /// How much of each response any model of the wave record can predict, for one sea state.
+    Ceiling(cli::ceiling::CeilingArgs),
     /// Train a neural operator on a dataset file and write its checkpoint directory.
     Train(cli::train::TrainArgs),
     /// Predict responses for wave records with a checkpoint.
@@ -50,6 +52,7 @@ fn main() -> std::process::ExitCode {
         Command::Worker(config) => worker(config),
         Command::Simulate(args) => cli::simulate::run(args),
         Command::Mooring(args) => cli::mooring::run(args),
+        Command::Ceiling(args) => cli::ceiling::run(args),
         Command::Train(args) => cli::train::run(args),
         Command::Predict(args) => cli::predict::run(args),
         Command::Study(args) => cli::study::run(args),

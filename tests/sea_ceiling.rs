@@ -88,3 +88,52 @@ fn the_ceiling_of_a_zero_ic_sea_is_just_below_one() {
     )
     .is_err());
 }
+
+#[test]
+fn seakeep_ceiling_prints_the_figures_and_refuses_bad_input() {
+    let bin = env!("CARGO_BIN_EXE_seakeep");
+    let out = std::process::Command::new(bin)
+        .args([
+            "ceiling",
+            "--hs",
+            "3.5",
+            "--tz",
+            "8.5",
+            "--records",
+            "3",
+            "--threads",
+            "1",
+            "--json",
+        ])
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["records"], 3);
+    let responses = v["responses"].as_array().unwrap();
+    assert_eq!(responses.len(), 4);
+    for r in responses {
+        let skill = r["skill_ceiling"].as_f64().unwrap();
+        assert!(skill > 0.5 && skill <= 1.0, "{r}");
+    }
+    for bad in [
+        vec!["--hs=-1", "--tz", "8.5"],
+        vec!["--hs", "3.5", "--tz", "8.5", "--records", "1"],
+    ] {
+        let out = std::process::Command::new(bin)
+            .arg("ceiling")
+            .args(&bad)
+            .output()
+            .unwrap();
+        assert!(!out.status.success(), "{bad:?} was accepted");
+        let err = String::from_utf8_lossy(&out.stderr);
+        assert!(
+            err.contains("hs") || err.contains("records"),
+            "{bad:?}: {err}"
+        );
+    }
+}

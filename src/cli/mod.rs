@@ -2,6 +2,7 @@
 //! the server's jobs call.
 
 pub mod bench;
+pub mod ceiling;
 pub mod mooring;
 pub mod paper;
 pub mod plot;

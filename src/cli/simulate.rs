@@ -66,17 +66,13 @@ pub struct SimulateArgs {
     pub out: PathBuf,
 }
 
-pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
-    let spectrum = SpectrumOptions {
-        gamma: args.gamma,
-        dnv_gamma: args.dnv_gamma,
-    };
-    let initial = match args.initial.as_deref() {
-        Some("varying") => Some(InitialConditions::Varying),
-        Some(_) => Some(InitialConditions::Zero),
-        None => None,
-    };
-    let mut options: SimOptions = match args.options.as_deref() {
+/// The simulator's options from `--options` (JSON inline or @FILE), then `--mooring` and `--build-up-s`.
+pub fn sim_options(
+    json: Option<&str>,
+    mooring: Option<&str>,
+    build_up_s: Option<f64>,
+) -> anyhow::Result<SimOptions> {
+    let mut options: SimOptions = match json {
         None => SimOptions::default(),
         Some(text) => {
             let text = match text.strip_prefix('@') {
@@ -87,16 +83,34 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
             serde_json::from_str(&text).context("--options is not a valid options object")?
         }
     };
-    if let Some(m) = args.mooring.as_deref() {
+    if let Some(m) = mooring {
         options.mooring = if m == "quasi-static" {
             MooringModel::QuasiStatic
         } else {
             MooringModel::Dynamic
         };
     }
-    if let Some(b) = args.build_up_s {
+    if let Some(b) = build_up_s {
         options.build_up_s = b;
     }
+    Ok(options)
+}
+
+pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
+    let spectrum = SpectrumOptions {
+        gamma: args.gamma,
+        dnv_gamma: args.dnv_gamma,
+    };
+    let initial = match args.initial.as_deref() {
+        Some("varying") => Some(InitialConditions::Varying),
+        Some(_) => Some(InitialConditions::Zero),
+        None => None,
+    };
+    let options = sim_options(
+        args.options.as_deref(),
+        args.mooring.as_deref(),
+        args.build_up_s,
+    )?;
     let request = match (args.case, args.hs) {
         (Some(case), _) => {
             let response = Response::parse(&args.response).with_context(|| {

@@ -19,7 +19,8 @@
 //! - `min_rel_l2`: the relative L2 error of that best predictor, per record, averaged.
 //!
 //! The second record's sea is projected back onto the simulator's band (0.05-4 rad/s) like every built-up
-//! sea; the splice's out-of-band part moves eta within the record by 2-8e-4 of its norm and the motions
+//! sea; the splice's out-of-band part moves eta within the record by 2-8e-4 of its norm (case 2's
+//! Tz 8.5 s; up to 4e-3 at Tz 13.5 s, whose longer waves leak more below 0.05 rad/s) and the motions
 //! by a few 1e-3 throughout, a floor that adds about a tenth to the conditional variance measured on
 //! case 2's sea (the last 10 s, where the future is felt, change ten times more). The figures are
 //! therefore slightly pessimistic: the true ceiling is, if anything, a little higher.
