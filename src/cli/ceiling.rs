@@ -3,7 +3,7 @@
 
 use anyhow::Context;
 
-use seakeep::sea::{self, InitialConditions, SpectrumOptions};
+use seakeep::sea::{self, InitialConditions};
 
 #[derive(Debug, clap::Args)]
 pub struct CeilingArgs {
@@ -20,12 +20,8 @@ pub struct CeilingArgs {
     /// before the window is not redrawn, so the figures bound the predictable share from above).
     #[arg(long, default_value = "zero", value_parser = ["zero", "varying"])]
     pub initial: String,
-    /// JONSWAP peak enhancement; 1 is Pierson-Moskowitz.
-    #[arg(long, default_value_t = 3.3)]
-    pub gamma: f64,
-    /// Use DNV-RP-C205's gamma from Tp/sqrt(Hs) instead of --gamma.
-    #[arg(long)]
-    pub dnv_gamma: bool,
+    #[command(flatten)]
+    pub spectrum: super::simulate::SpectrumArgs,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// Simulation threads (default: all cores).
@@ -47,10 +43,7 @@ pub fn run(args: CeilingArgs) -> anyhow::Result<()> {
     } else {
         InitialConditions::Zero
     };
-    let spectrum = SpectrumOptions {
-        gamma: args.gamma,
-        dnv_gamma: args.dnv_gamma,
-    };
+    let spectrum = args.spectrum.options();
     let threads = seakeep::config::or_cores(args.threads);
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))

@@ -39,12 +39,8 @@ pub struct SimulateArgs {
     /// With --case: at least this many validation and test records each, whatever the scale.
     #[arg(long, default_value_t = 0)]
     pub min_eval: usize,
-    /// JONSWAP peak enhancement; 1 is Pierson-Moskowitz.
-    #[arg(long, default_value_t = 3.3)]
-    pub gamma: f64,
-    /// Use DNV-RP-C205's gamma from Tp/sqrt(Hs) instead of --gamma.
-    #[arg(long)]
-    pub dnv_gamma: bool,
+    #[command(flatten)]
+    pub spectrum: SpectrumArgs,
     /// Base RNG seed; record i uses a seed derived from (seed, i), whatever the thread count.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -64,6 +60,26 @@ pub struct SimulateArgs {
     pub options: Option<String>,
     #[arg(long)]
     pub out: PathBuf,
+}
+
+/// The wave spectrum's flags, shared by the commands that synthesise a sea.
+#[derive(Debug, clap::Args)]
+pub struct SpectrumArgs {
+    /// JONSWAP peak enhancement; 1 is Pierson-Moskowitz.
+    #[arg(long, default_value_t = 3.3)]
+    pub gamma: f64,
+    /// Use DNV-RP-C205's gamma from Tp/sqrt(Hs) instead of --gamma.
+    #[arg(long)]
+    pub dnv_gamma: bool,
+}
+
+impl SpectrumArgs {
+    pub fn options(&self) -> SpectrumOptions {
+        SpectrumOptions {
+            gamma: self.gamma,
+            dnv_gamma: self.dnv_gamma,
+        }
+    }
 }
 
 /// The simulator's options from `--options` (JSON inline or @FILE), then `--mooring` and `--build-up-s`.
@@ -97,10 +113,7 @@ pub fn sim_options(
 }
 
 pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
-    let spectrum = SpectrumOptions {
-        gamma: args.gamma,
-        dnv_gamma: args.dnv_gamma,
-    };
+    let spectrum = args.spectrum.options();
     let initial = match args.initial.as_deref() {
         Some("varying") => Some(InitialConditions::Varying),
         Some(_) => Some(InitialConditions::Zero),
