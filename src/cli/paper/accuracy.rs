@@ -1017,12 +1017,20 @@ fn reading(
                 b.model
             );
             if let Some(c) = best_possible.filter(|c| c.is_finite() && lv > *c) {
-                let _ = write!(
-                    s,
-                    " The best possible given the record is {c:.4}: the best neural kind has closed \
-                     {:.0} % of the gap from `linear` to it.",
-                    100.0 * ((lv - bv) / (lv - c)).clamp(-9.99, 1.0)
-                );
+                let _ = if bv < lv {
+                    write!(
+                        s,
+                        " The best possible given the record is {c:.4}: the best neural kind has \
+                         closed {:.0} % of the gap from `linear` to it.",
+                        100.0 * ((lv - bv) / (lv - c)).min(1.0)
+                    )
+                } else {
+                    write!(
+                        s,
+                        " The best possible given the record is {c:.4}: the whole gap from `linear` \
+                         to it is still open."
+                    )
+                };
             }
         }
     }
