@@ -1,5 +1,6 @@
 //! Prediction latency over HTTP on loopback:
-//! `cargo run --release --example http_bench [requests] [kind] [prediction slots] [threads per prediction]`.
+//! `cargo run --release --example http_bench [requests] [kind] [prediction slots] [threads per prediction] [seq]`
+//! (`seq`: the sequential one-record phase only).
 //! Starts the server in-process on a temporary data directory, generates a small dataset, trains one
 //! epoch of the kind's paper preset (the network's size is what matters for latency, not its accuracy),
 //! then measures: sequential single-record predictions (p50/p99), a batch of 1,000 records, and
@@ -9,6 +10,15 @@ use std::time::{Duration, Instant};
 use seakeep::config::ServeConfig;
 use seakeep::server::Application;
 use serde_json::{json, Value};
+
+fn loadavg() -> String {
+    std::fs::read_to_string("/proc/loadavg")
+        .unwrap_or_default()
+        .split(' ')
+        .take(3)
+        .collect::<Vec<_>>()
+        .join(" ")
+}
 
 fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p).round() as usize]
@@ -80,7 +90,13 @@ async fn main() {
             .await
             .unwrap();
     }
+    eprintln!(
+        "sequential phase: {requests} requests (pid {})",
+        std::process::id()
+    );
     let mut lat = Vec::with_capacity(requests);
+    let mut compute = Vec::with_capacity(requests);
+    let mut bodies = Vec::with_capacity(requests);
     for _ in 0..requests {
         let s = Instant::now();
         let r = client
@@ -91,13 +107,26 @@ async fn main() {
             .await
             .unwrap();
         assert_eq!(r.status(), 200);
-        r.bytes().await.unwrap();
+        bodies.push(r.bytes().await.unwrap());
         lat.push(s.elapsed().as_secs_f64() * 1e3);
     }
+    // The server's own model time per request (`compute_ms`: the blocking-pool closure), read after the
+    // timed loop so that parsing the answers is not timed.
+    for b in &bodies {
+        let v: Value = serde_json::from_slice(b).unwrap();
+        compute.push(v["compute_ms"].as_f64().unwrap());
+    }
     lat.sort_by(|a, b| a.total_cmp(b));
-    println!("{kind} paper preset, one 1000-point record, sequential over HTTP: p50 {:.2} ms, p99 {:.2} ms ({requests} requests)",
-        percentile(&lat, 0.5), percentile(&lat, 0.99));
+    compute.sort_by(|a, b| a.total_cmp(b));
+    println!("{kind} paper preset, one 1000-point record, sequential over HTTP: p50 {:.2} ms, p99 {:.2} ms ({requests} requests); \
+        server model compute p50 {:.2} ms, p99 {:.2} ms; answer {} bytes; loadavg {}",
+        percentile(&lat, 0.5), percentile(&lat, 0.99), percentile(&compute, 0.5), percentile(&compute, 0.99),
+        bodies[0].len(), loadavg());
+    eprintln!("sequential phase done");
 
+    if args.get(5).map(String::as_str) == Some("seq") {
+        return;
+    }
     let batch = serde_json::to_vec(&json!({"eta": vec![eta.clone(); 1000]})).unwrap();
     let mut times = Vec::new();
     for _ in 0..3 {

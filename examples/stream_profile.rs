@@ -1,9 +1,12 @@
 //! Where a live stream's update spends its time (issue #17, part 2): one-record predictions of the
 //! paper-preset FNOs the twin bench uses (50 modes; 501 for surge), timed alone, per libtorch thread
-//! count, and against the same records batched: `cargo run --release --example stream_profile`.
+//! count, and against the same records batched, with the spectral weight blocks rebuilt on every call and
+//! prepared once (`TrainedModel::prepare_for_inference`, as the server loads a model):
+//! `cargo run --release --example stream_profile`.
 use std::time::Instant;
 
 use seakeep::dataset::Response;
+use seakeep::operators::spectral_conv::SpectralConv1d;
 use seakeep::operators::{self, Normalizer, TrainedModel};
 
 fn median(mut v: Vec<f64>) -> f64 {
@@ -34,8 +37,16 @@ fn main() -> anyhow::Result<()> {
     let eta: Vec<f32> = (0..nt).map(|i| (0.3 * i as f32).sin()).collect();
     for response in [Response::Heave, Response::Surge] {
         let p = operators::preset("fno", "paper", response, nt, false)?;
-        let model = TrainedModel::new(&p.spec, response, norm.clone(), String::new())?;
-        for threads in [1, 2] {
+        let mut model = TrainedModel::new(&p.spec, response, norm.clone(), String::new())?;
+        for (form, threads) in [
+            ("rebuilt per call", 1),
+            ("rebuilt per call", 2),
+            ("prepared", 1),
+            ("prepared", 2),
+        ] {
+            if form == "prepared" && !model.is_prepared() {
+                model.prepare_for_inference();
+            }
             tch::set_num_threads(threads);
             for batch in [1usize, 4] {
                 let input: Vec<f32> = eta.iter().copied().cycle().take(nt * batch).collect();
@@ -48,7 +59,7 @@ fn main() -> anyhow::Result<()> {
                     })
                     .collect();
                 println!(
-                    "{} ({} modes) threads {threads} batch {batch}: median {:.2} ms per call",
+                    "{} ({} modes) {form}, threads {threads} batch {batch}: median {:.2} ms per call",
                     response.name(),
                     match &p.spec {
                         operators::ModelSpec::Fno(f) => f.modes,
@@ -112,6 +123,23 @@ fn main() -> anyhow::Result<()> {
         time("pointwise conv1d 32 -> 32", &|| {
             x.conv1d(&conv, None::<tch::Tensor>, [1], [0], [1], 1)
         });
+        // The whole spectral convolution, prepared, on both of its paths, by batch: the time-major call
+        // the FNO makes (the DFT as matmuls at 50 modes, rfft at 501) against the rfft path.
+        let vs = tch::nn::VarStore::new(tch::Device::Cpu);
+        let mut layer = SpectralConv1d::new(&vs.root(), w as usize, w as usize, m as usize)?;
+        layer.prepare_inference(n, tch::Kind::Float);
+        for batch in [1i64, 4, 16] {
+            let h = tch::Tensor::rand([n, batch, w], opts);
+            let hb = h.permute([1, 2, 0]).contiguous();
+            time(
+                &format!("spectral conv, prepared, time-major call, batch {batch}"),
+                &|| layer.forward_inference_time_major(&h, tch::Kind::Float),
+            );
+            time(
+                &format!("spectral conv, rfft path [b, c, n], batch {batch}"),
+                &|| layer.forward(&hb),
+            );
+        }
     }
     println!(
         "loadavg {}",

@@ -247,12 +247,16 @@ impl Inference {
             Some(m) => m,
             None => {
                 let dir = self.data_dir.join(&row.checkpoint_path);
-                let loaded = tokio::task::spawn_blocking(move || operators::load_checkpoint(&dir))
-                    .await
-                    .map_err(|e| InferenceError::Internal(e.to_string()))?
-                    .map_err(|e| {
-                        InferenceError::Internal(format!("loading the checkpoint: {e}"))
-                    })?;
+                // A served model's weights never change: its inference form is built once here.
+                let loaded = tokio::task::spawn_blocking(move || {
+                    operators::load_checkpoint(&dir).map(|mut m| {
+                        m.prepare_for_inference();
+                        m
+                    })
+                })
+                .await
+                .map_err(|e| InferenceError::Internal(e.to_string()))?
+                .map_err(|e| InferenceError::Internal(format!("loading the checkpoint: {e}")))?;
                 let loaded = Arc::new(Mutex::new(loaded));
                 self.insert(&row.id, loaded.clone());
                 loaded

@@ -47,6 +47,8 @@ pub struct TrainedModel {
     net: Box<dyn NeuralOperator>,
     /// Arithmetic of `predict_tensor` (f32 unless the caller asks for bf16).
     precision: Precision,
+    /// Whether `prepare_for_inference` ran (a later `set_precision` or `restore` prepares again).
+    prepared: bool,
 }
 
 impl std::fmt::Debug for TrainedModel {
@@ -89,6 +91,7 @@ impl TrainedModel {
             vs,
             net,
             precision: Precision::F32,
+            prepared: false,
         })
     }
 
@@ -125,6 +128,22 @@ impl TrainedModel {
     /// Sets the arithmetic of later predictions (see `Precision`).
     pub fn set_precision(&mut self, precision: Precision) {
         self.precision = precision;
+        if self.prepared {
+            self.net.prepare_inference(precision);
+        }
+    }
+
+    /// The inference form: what every prediction would rebuild from the weights (an FNO's spectral weight
+    /// blocks and DFT bases) is built once, here. For a model that is only predicted with from now on, a
+    /// checkpoint loaded for serving: weights changed later (an optimiser step) are not seen by
+    /// predictions, while training's forward pass never uses this form.
+    pub fn prepare_for_inference(&mut self) {
+        self.net.prepare_inference(self.precision);
+        self.prepared = true;
+    }
+
+    pub fn is_prepared(&self) -> bool {
+        self.prepared
     }
 
     pub fn precision(&self) -> Precision {
@@ -257,7 +276,11 @@ impl TrainedModel {
                 }
             }
             Ok(())
-        })
+        })?;
+        if self.prepared {
+            self.net.prepare_inference(self.precision);
+        }
+        Ok(())
     }
 }
 

@@ -18,6 +18,8 @@ pub struct Fno {
     out: nn::Linear,
     activation: Activation,
     pad: i64,
+    /// Record length of the spec (the prepared DFT bases are for `nt + 2 pad`).
+    nt: i64,
 }
 
 /// Input channels of the grid-based kinds: record + time grid (+ 6 ICs).
@@ -90,6 +92,7 @@ impl Fno {
             out,
             activation: spec.activation,
             pad,
+            nt: spec.io.nt as i64,
         })
     }
 }
@@ -99,8 +102,9 @@ impl Fno {
     /// outputs * nt]` f32. Activations are laid out `[time, batch, channels]` throughout, so that the lift, each 1x1
     /// convolution, both DFTs of the spectral convolution and the head are plain matrix products with no
     /// permutation of a full activation (the reference layout, `[batch, channels, time]`, needed four per
-    /// layer). The lift runs in f32 so that the record is not rounded.
-    fn run(&self, inputs: &Inputs, kind: Kind) -> Tensor {
+    /// layer). The lift runs in f32 so that the record is not rounded. `inference`: the spectral layers
+    /// use their prepared form where they have one (`prepare_inference`).
+    fn run(&self, inputs: &Inputs, kind: Kind, inference: bool) -> Tensor {
         let nt = inputs.eta.size()[1];
         let cast = |t: &Tensor| t.to_kind(kind);
         let linear = |h: &Tensor, l: &nn::Linear| h.linear(&cast(&l.ws), l.bs.as_ref().map(cast));
@@ -111,7 +115,12 @@ impl Fno {
         let last = self.spectral.len() - 1;
         for (l, (k, w)) in self.spectral.iter().zip(&self.pointwise).enumerate() {
             let pointwise = h.linear(&cast(&w.ws.squeeze_dim(2)), w.bs.as_ref().map(cast));
-            h = k.forward_time_major(&h, kind) + pointwise;
+            let spectral = if inference {
+                k.forward_inference_time_major(&h, kind)
+            } else {
+                k.forward_time_major(&h, kind)
+            };
+            h = spectral + pointwise;
             if l < last {
                 h = activate(&h, self.activation);
             }
@@ -127,11 +136,20 @@ impl Fno {
 
 impl NeuralOperator for Fno {
     fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
-        self.run(inputs, Kind::Float)
+        self.run(inputs, Kind::Float, false)
     }
 
     fn forward_inference(&self, inputs: &Inputs, precision: Precision) -> Tensor {
-        self.run(inputs, precision.kind())
+        self.run(inputs, precision.kind(), true)
+    }
+
+    /// Each spectral layer's weight block (8 MB per layer at the surge preset's 501 modes, rebuilt per
+    /// call otherwise: bench/results/twin.md) and DFT bases, for the padded record length.
+    fn prepare_inference(&mut self, precision: Precision) {
+        let n = self.nt + 2 * self.pad;
+        for k in &mut self.spectral {
+            k.prepare_inference(n, precision.kind());
+        }
     }
 
     /// A `[1000, 16, 32]` f32 activation is 2 MB, one core's L2 here. Measured (libtorch 2.13, 1 thread,

@@ -139,6 +139,12 @@ pub trait NeuralOperator: Send {
         self.forward(inputs, false)
     }
 
+    /// Builds, once, what `forward_inference` in `precision` would otherwise derive from the weights on
+    /// every call (an FNO's spectral weight blocks and DFT bases). Only for a model whose weights no longer
+    /// change, a checkpoint loaded for serving: nothing invalidates it, and `forward` (training) never
+    /// reads it. Kinds with nothing to prepare keep this default.
+    fn prepare_inference(&mut self, _precision: Precision) {}
+
     /// Records per forward pass at prediction time, per libtorch thread: bounds memory for long inputs.
     /// 256 for most kinds (a recurrent kind's per-step cost hardly grows with the batch); the FNO
     /// overrides it to stay in cache.

@@ -4,6 +4,8 @@
 //! `forward` is the reference (rfft, mix, irfft on `[batch, channels, time]`); `forward_time_major` is the
 //! fast path the FNO runs on `[time, batch, channels]`: with few modes the truncated DFT and its inverse
 //! are two plain matrix products against precomputed bases, which beat rfft/irfft on the CPU (bench/peers).
+//! A served model is prepared once (`prepare_inference`): the per-bin weight block, and the bases in the
+//! prediction arithmetic, are built at load instead of on every call; training never uses that form.
 use std::sync::OnceLock;
 
 use tch::{nn, Kind, Tensor};
@@ -17,6 +19,16 @@ pub struct SpectralConv1d {
     /// Truncated DFT bases for the record length of the first time-major call (not variables: they are
     /// rebuilt from `modes` and the length, so checkpoints do not change).
     dft: OnceLock<Dft>,
+    /// The inference form (`prepare_inference`), used by `forward_inference_time_major` only.
+    prepared: Option<Prepared>,
+}
+
+/// What a call would otherwise derive from the weights: the block of `block()` in the prediction
+/// arithmetic, and for the DFT path the bases for the record length the model runs on, in it too.
+struct Prepared {
+    kind: Kind,
+    block: Tensor,
+    dft: Option<(i64, Tensor, Tensor)>,
 }
 
 /// `forward`: `[2 modes, n]`, rows cos then -sin, so `forward @ x` is `[Re X_k; Im X_k]` of the rfft.
@@ -90,6 +102,7 @@ impl SpectralConv1d {
             weight,
             modes: modes as i64,
             dft: OnceLock::new(),
+            prepared: None,
         })
     }
 
@@ -106,6 +119,10 @@ impl SpectralConv1d {
     /// The complex product sum_i x[b, i, k] W[i, o, k] is done as one real batched matmul per bin,
     /// `[re, im] @ [[Wr, Wi], [-Wi, Wr]]`, which libtorch's CPU kernels run far faster than a complex einsum.
     pub fn forward(&self, x: &Tensor) -> Tensor {
+        self.forward_with(x, &self.block())
+    }
+
+    fn forward_with(&self, x: &Tensor, block: &Tensor) -> Tensor {
         let (b, _, n) = x
             .size3()
             .expect("spectral convolution input is [batch, channels, time]");
@@ -117,10 +134,9 @@ impl SpectralConv1d {
             .view_as_real()
             .permute([2, 0, 3, 1])
             .reshape([m, b, 2 * i]);
-        let block = self.block();
         // [m, batch, 2 * out] -> [batch, out, m, 2] -> complex [batch, out, m].
         let mixed = xr
-            .bmm(&block)
+            .bmm(block)
             .view([m, b, 2, o])
             .permute([1, 3, 0, 2])
             .contiguous()
@@ -147,38 +163,105 @@ impl SpectralConv1d {
     /// `[n, batch, in]` -> `[n, batch, out]` in `kind` (Float, or BFloat16 for inference), the same map as
     /// `forward`. With few modes (see `dft_pays`) every step is one matrix product on memory laid out for
     /// it: `[2m, n] @ [n, batch * in]`, the per-bin block product, `[n, 2m] @ [2m, batch * out]`; only the
-    /// small spectra are permuted. Otherwise it goes through `forward` and back.
+    /// small spectra are permuted. Otherwise it goes through `forward` and back. The training path: the
+    /// block is built from the weights on every call, so gradients reach them.
     pub fn forward_time_major(&self, h: &Tensor, kind: Kind) -> Tensor {
+        let n = h.size()[0];
+        if !dft_pays(self.modes, n) {
+            return self.rfft_time_major(h, &self.block(), kind);
+        }
+        let fresh;
+        let dft = match self.dft.get_or_init(|| Dft::new(n, self.modes)) {
+            d if d.n == n => d,
+            _ => {
+                fresh = Dft::new(n, self.modes);
+                &fresh
+            }
+        };
+        self.dft_time_major(
+            h,
+            &dft.forward.to_kind(kind),
+            &self.block().to_kind(kind),
+            &dft.inverse.to_kind(kind),
+        )
+    }
+
+    /// `forward_time_major` for predictions (under no-grad): with the prepared form of
+    /// `prepare_inference` (same arithmetic, same length) nothing is rebuilt from the weights; without it,
+    /// or for another length or arithmetic, it is `forward_time_major`.
+    pub fn forward_inference_time_major(&self, h: &Tensor, kind: Kind) -> Tensor {
+        let n = h.size()[0];
+        let Some(p) = self.prepared.as_ref().filter(|p| p.kind == kind) else {
+            return self.forward_time_major(h, kind);
+        };
+        match &p.dft {
+            Some((len, forward, inverse)) if *len == n => {
+                self.dft_time_major(h, forward, &p.block, inverse)
+            }
+            None if !dft_pays(self.modes, n) => self.rfft_time_major(h, &p.block, kind),
+            _ => self.forward_time_major(h, kind),
+        }
+    }
+
+    /// Builds the inference form for records of `n` points (the padded length the model runs on) in
+    /// `kind`: the weight block, and the DFT bases where the DFT path is taken. For a model whose weights
+    /// no longer change (a checkpoint loaded for serving): nothing invalidates it, and training's
+    /// `forward_time_major` never reads it. Preparing again replaces it (another arithmetic).
+    pub fn prepare_inference(&mut self, n: i64, kind: Kind) {
+        let prepared = tch::no_grad(|| {
+            // The rfft path runs its product in f32 whatever the arithmetic (see `rfft_time_major`).
+            let block_kind = if dft_pays(self.modes, n) {
+                kind
+            } else {
+                Kind::Float
+            };
+            let block = self.block().to_kind(block_kind).contiguous();
+            let dft = dft_pays(self.modes, n).then(|| {
+                let d = Dft::new(n, self.modes);
+                (n, d.forward.to_kind(kind), d.inverse.to_kind(kind))
+            });
+            Prepared { kind, block, dft }
+        });
+        self.prepared = Some(prepared);
+    }
+
+    /// Whether `prepare_inference` has run.
+    pub fn is_prepared(&self) -> bool {
+        self.prepared.is_some()
+    }
+
+    /// The rfft path in the time-major layout (f32 FFTs; the result in `kind`).
+    fn rfft_time_major(&self, h: &Tensor, block: &Tensor, kind: Kind) -> Tensor {
+        self.forward_with(
+            &h.permute([1, 2, 0]).to_kind(Kind::Float),
+            &block.to_kind(Kind::Float),
+        )
+        .permute([2, 0, 1])
+        .to_kind(kind)
+    }
+
+    /// The DFT path with its three operands in the arithmetic of `h`'s products.
+    fn dft_time_major(
+        &self,
+        h: &Tensor,
+        forward: &Tensor,
+        block: &Tensor,
+        inverse: &Tensor,
+    ) -> Tensor {
         let (n, b, i) = h
             .size3()
             .expect("spectral convolution input is [time, batch, channels]");
         let (o, m) = (self.weight.size()[1], self.modes);
-        if !dft_pays(m, n) {
-            return self
-                .forward(&h.permute([1, 2, 0]).to_kind(Kind::Float))
-                .permute([2, 0, 1])
-                .to_kind(kind);
-        }
-        let fresh;
-        let dft = match self.dft.get_or_init(|| Dft::new(n, m)) {
-            d if d.n == n => d,
-            _ => {
-                fresh = Dft::new(n, m);
-                &fresh
-            }
-        };
-        let x = dft
-            .forward
-            .to_kind(kind)
+        let x = forward
             .matmul(&h.reshape([n, b * i]))
             .view([2, m, b, i])
             .permute([1, 2, 0, 3])
             .reshape([m, b, 2 * i]);
         let y = x
-            .bmm(&self.block().to_kind(kind))
+            .bmm(block)
             .view([m, b, 2, o])
             .permute([2, 0, 1, 3])
             .reshape([2 * m, b * o]);
-        dft.inverse.to_kind(kind).matmul(&y).view([n, b, o])
+        inverse.matmul(&y).view([n, b, o])
     }
 }
