@@ -321,7 +321,7 @@ mod tests {
         let bins: Vec<usize> = (0..60).map(|i| 52 + 2 * i).collect();
         let amp = |k: usize| (-(((k as f64 * dw) - 0.8) / 0.25).powi(2)).exp();
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
-        let mut sea = |rng: &mut rand_chacha::ChaCha8Rng| -> Vec<f64> {
+        let sea = |rng: &mut rand_chacha::ChaCha8Rng| -> Vec<f64> {
             let phases: Vec<f64> = bins
                 .iter()
                 .map(|_| rng.gen::<f64>() * 6.283_185_3)
