@@ -241,3 +241,81 @@ async fn platform_responses_fit_their_schemas() {
     let done = common::wait_for_job(&app, v["id"].as_str().unwrap(), 120).await;
     assert_eq!(done["state"], "succeeded", "{done}");
 }
+
+#[tokio::test]
+async fn multi_response_answers_fit_their_schemas() {
+    let app = spawn_app().await;
+    let doc = document();
+    let ds = app
+        .upload(common::twin::four_response_npz(20, 32, false, 2), "multi")
+        .await;
+    let r = app
+        .post_json(
+            "/v1/jobs",
+            &json!({"dataset_id": ds, "responses": ["heave", "tension"], "model": "gru",
+                    "preset": "small", "epochs": 1}),
+        )
+        .await;
+    assert_eq!(r.status(), 202);
+    let job: Value = r.json().await.unwrap();
+    let done = common::wait_for_job(&app, job["id"].as_str().unwrap(), 300).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    let id = done["result"]["trials"][0]["model_id"].as_str().unwrap();
+    let schema = |path: &str, method: &str, status: &str| -> Value {
+        doc["paths"][path][method]["responses"][status]["content"]["application/json"]["schema"]
+            .clone()
+    };
+    let model = app.get_json(&format!("/v1/models/{id}")).await;
+    check(
+        &schema("/v1/models/{id}", "get", "200"),
+        &model,
+        &doc,
+        "model",
+    )
+    .unwrap();
+    for body in [
+        json!({"eta": vec![0.1f32; 32]}),
+        json!({"eta": vec![vec![0.1f32; 32]; 2]}),
+    ] {
+        let r = app
+            .post_json(&format!("/v1/models/{id}/predict"), &body)
+            .await;
+        assert_eq!(r.status(), 200);
+        let v: Value = r.json().await.unwrap();
+        let s = schema("/v1/models/{id}/predict", "post", "200");
+        check(&s, &v, &doc, "multi prediction").unwrap();
+        // it is the multi-response form, not the single one
+        check(
+            &doc["components"]["schemas"]["MultiPrediction"],
+            &v,
+            &doc,
+            "multi",
+        )
+        .unwrap();
+        assert!(check(
+            &doc["components"]["schemas"]["SinglePrediction"],
+            &v,
+            &doc,
+            "single"
+        )
+        .is_err());
+    }
+    let r = app.post_json("/v1/platforms", &json!({"model": id})).await;
+    assert_eq!(r.status(), 201);
+    let v: Value = r.json().await.unwrap();
+    check(
+        &schema("/v1/platforms", "post", "201"),
+        &v,
+        &doc,
+        "platform",
+    )
+    .unwrap();
+    let v = app.get_json(&format!("/v2/models/{id}")).await;
+    check(
+        &schema("/v2/models/{name}", "get", "200"),
+        &v,
+        &doc,
+        "oip model",
+    )
+    .unwrap();
+}

@@ -160,7 +160,7 @@ function progressBar(p) {
 
 function describe(job) {
   const r = job.request ?? {};
-  if (job.kind === 'train') return `${r.model ?? r.spec?.kind ?? '?'} · ${r.response} · ${r.preset ?? (r.spec ? 'spec' : 'paper')}${r.epochs ? ` · ${r.epochs} epochs` : ''}`;
+  if (job.kind === 'train') return `${r.model ?? r.spec?.kind ?? '?'} · ${r.response ?? (r.responses ?? []).join('+')} · ${r.preset ?? (r.spec ? 'spec' : 'paper')}${r.epochs ? ` · ${r.epochs} epochs` : ''}`;
   if (job.kind === 'generate') return `simulate ${r.name ?? ''}`.trim();
   return '';
 }

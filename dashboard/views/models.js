@@ -1,6 +1,7 @@
 // Models: the list, and one model's page where a test record of its dataset is predicted through
 // POST /v1/models/{id}/predict and drawn against the simulator's response, with the pointwise error
-// (predicted − true) and the record's MSE.
+// (predicted − true) and the record's MSE. A multi-response model lists all its responses; its page
+// draws its first (`response`).
 
 import { api, listAll, withQuery } from '../api.js';
 import { PALETTE, timeChart } from '../charts.js';
@@ -12,7 +13,7 @@ export async function render(main, { id, query }) {
   const columns = [
     { label: 'name', cell: (m) => h('a', { href: `#/models/${m.id}` }, m.name) },
     { label: 'kind', cell: (m) => m.kind },
-    { label: 'response', cell: (m) => m.response },
+    { label: 'response', cell: (m) => (m.responses ?? [m.response]).join(', ') },
     { label: 'nt', cls: 'num', cell: (m) => m.nt },
     { label: 'dt (s)', cls: 'num', cell: (m) => num(m.dt) },
     { label: 'initial conditions', cell: (m) => (m.varying_ic ? 'varying' : 'zero') },
@@ -54,6 +55,7 @@ async function renderModel(main, id, query) {
         ['id', h('code', {}, model.id)],
         ['kind', model.kind],
         ['response', `${model.response} (${unit})`],
+        ...((model.responses?.length ?? 1) > 1 ? [['responses (one network)', model.responses.join(', ')]] : []),
         ['record', `${model.nt} points at ${num(model.dt)} s`],
         ['initial conditions', model.varying_ic ? 'varying (sent with each record)' : 'zero'],
         ['dataset', model.dataset_id ? h('a', { href: `#/datasets/${model.dataset_id}` }, shortId(model.dataset_id)) : '–'],
@@ -118,11 +120,13 @@ async function renderModel(main, id, query) {
       if (model.varying_ic) body.ic = rec.ic;
       if (history > 0) body.prefix = truth.slice(0, history);
       const p = await api(`/v1/models/${encodeURIComponent(id)}/predict`, { method: 'POST', body });
-      const pred = Array.isArray(p.prediction[0]) ? p.prediction[0] : p.prediction;
+      // a multi-response model answers every response: draw the page's one
+      const out = p.responses ? p.responses[model.response] : p;
+      const pred = Array.isArray(out.prediction[0]) ? out.prediction[0] : out.prediction;
       const err = pred.map((v, k) => v - truth[k]);
       const mse = err.reduce((s, e) => s + e * e, 0) / err.length;
       const l2 = Math.sqrt(err.reduce((s, e) => s + e * e, 0) / truth.reduce((s, v) => s + v * v, 0));
-      const u = p.unit || unit;
+      const u = out.unit || unit;
       clear(
         stats,
         kv([

@@ -330,7 +330,8 @@ async fn parent_model(state: &AppState, id: &str) -> Result<Parent, ApiError> {
 }
 
 /// `POST /v1/jobs`: a training job. The request is checked against its dataset now (the dataset is ready
-/// and holds the response; the kind, preset or spec fits its records), so a bad job never reaches a worker.
+/// and holds the response, or each of `responses`; the kind, preset or spec fits its records), so a bad
+/// job never reaches a worker.
 async fn create_job(
     State(state): State<AppState>,
     headers: HeaderMap,
@@ -339,8 +340,8 @@ async fn create_job(
     // the error names the field's path (normalizer, training.budget, ...)
     let request: TrainRequest = serde_path_to_error::deserialize(body.clone())
         .map_err(|e| ApiError::Unprocessable(format!("invalid training request: {e}")))?;
-    let (dataset, shape) =
-        trainable_dataset(&state, &request.dataset_id, &[request.response]).await?;
+    let targets = request.targets().map_err(ApiError::Unprocessable)?;
+    let (dataset, shape) = trainable_dataset(&state, &request.dataset_id, &targets).await?;
     let parent = match &request.from_model {
         None => None,
         Some(id) => Some(parent_model(&state, id).await?),

@@ -1,4 +1,6 @@
 //! Registered models over HTTP: list, get, delete, and download of the checkpoint directory as a zip.
+//! A model's `responses` lists what it answers for (several for a multi-response model; `response` is
+//! the first), and `?response=X` lists every model that answers for X.
 
 use axum::extract::{Path, Query, State};
 use axum::http::header;
@@ -26,6 +28,7 @@ pub fn model_view(m: &ModelRow) -> Value {
         "name": m.name,
         "kind": m.kind,
         "response": m.response,
+        "responses": m.responses(),
         "run_id": m.run_id,
         "dataset_id": m.dataset_id,
         "varying_ic": m.varying_ic,

@@ -1,8 +1,9 @@
 //! Platforms over HTTP: `POST /v1/platforms` bundles registered models (one or an ensemble per
-//! response) into a digital twin; list, get, delete; `POST /v1/platforms/{id}/predict` answers every
-//! response for one wave record or a batch. The streaming route lives in `api/platform_stream.rs`, the
-//! extreme-tension assessment in `api/assess.rs`; the Open Inference Protocol routes of `api/predict.rs`
-//! serve a platform as a model with one output per response.
+//! response, or one multi-response model for all its responses) into a digital twin; list, get,
+//! delete; `POST /v1/platforms/{id}/predict` answers every response for one wave record or a batch.
+//! The streaming route lives in `api/platform_stream.rs`, the extreme-tension assessment in
+//! `api/assess.rs`; the Open Inference Protocol routes of `api/predict.rs` serve a platform as a model
+//! with one output per response.
 
 use axum::extract::{Path, Query, State};
 use axum::http::{HeaderMap, StatusCode};
@@ -46,7 +47,12 @@ struct CreatePlatform {
     #[serde(default)]
     name: Option<String>,
     /// Response name → models.
+    #[serde(default)]
     models: Map<String, Value>,
+    /// A model that answers for every response it predicts (a multi-response model: one member row
+    /// per response); `models` may add the responses it lacks.
+    #[serde(default)]
+    model: Option<String>,
 }
 
 async fn resolve_choice(
@@ -99,15 +105,22 @@ async fn resolve_choice(
 pub fn platform_view(p: &Platform) -> Value {
     let mut responses = Map::new();
     for (r, models) in &p.responses {
-        responses.insert(
-            r.name().to_string(),
-            json!({
-                "unit": r.unit(),
-                "model_ids": models.iter().map(|m| m.id.clone()).collect::<Vec<_>>(),
-                "kinds": models.iter().map(|m| m.kind.clone()).collect::<Vec<_>>(),
-                "ensemble": models.len() > 1,
-            }),
-        );
+        let mut entry = json!({
+            "unit": r.unit(),
+            "model_ids": models.iter().map(|m| m.id.clone()).collect::<Vec<_>>(),
+            "kinds": models.iter().map(|m| m.kind.clone()).collect::<Vec<_>>(),
+            "ensemble": models.len() > 1,
+        });
+        // which models answer through one output of several (multi-response models)
+        let multi: Vec<&str> = models
+            .iter()
+            .filter(|m| m.outputs() > 1)
+            .map(|m| m.id.as_str())
+            .collect();
+        if !multi.is_empty() {
+            entry["multi_response_model_ids"] = json!(multi);
+        }
+        responses.insert(r.name().to_string(), entry);
     }
     json!({
         "id": p.row.id,
@@ -126,13 +139,35 @@ async fn create_platform(
 ) -> Result<(StatusCode, Json<Value>), ApiError> {
     let request: CreatePlatform = serde_json::from_value(body).map_err(|e| {
         ApiError::Unprocessable(format!(
-            "invalid platform request: {e} (expected {{\"name\": ..., \"models\": {{\"heave\": MODEL_ID, ...}}}})"
+            "invalid platform request: {e} (expected {{\"name\": ..., \"models\": {{\"heave\": MODEL_ID, ...}}}} \
+             or {{\"model\": MULTI_RESPONSE_MODEL_ID}})"
         ))
     })?;
     if let Some(name) = &request.name {
         super::datasets::check_name(name)?;
     }
     let mut chosen: Vec<(Response, Vec<ModelRow>)> = Vec::new();
+    if let Some(id) = &request.model {
+        let m = state
+            .store
+            .model(id)
+            .await?
+            .ok_or_else(|| ApiError::Unprocessable(format!("model: '{id}' names no model")))?;
+        for name in m.responses() {
+            let response = Response::parse(&name).ok_or_else(|| {
+                ApiError::Internal(anyhow::anyhow!("model {id} names response {name:?}"))
+            })?;
+            // A response is answered by one model or one ensemble: never by two sources at once.
+            if request.models.contains_key(response.name()) {
+                return Err(ApiError::Unprocessable(format!(
+                    "models.{0}: model {id} (given as model) already answers for {0}; two members cannot \
+                     answer the same response (give an ensemble under models.{0} instead)",
+                    response.name()
+                )));
+            }
+            chosen.push((response, vec![m.clone()]));
+        }
+    }
     for (key, value) in request.models {
         let response = Response::parse(&key).ok_or_else(|| {
             ApiError::Unprocessable(format!(
@@ -151,13 +186,14 @@ async fn create_platform(
     let name = request
         .name
         .unwrap_or_else(|| format!("platform-{}", &id[id.len() - 8..]));
+    // A multi-response model's row names the output it answers through; a single-response one's is NULL.
     let members: Vec<NewMember> = chosen
         .iter()
         .flat_map(|(r, ms)| {
             ms.iter().map(move |m| NewMember {
                 response: r.name(),
                 model_id: &m.id,
-                output: None,
+                output: (m.outputs() > 1).then_some(r.name()),
             })
         })
         .collect();
@@ -387,6 +423,14 @@ async fn assess(
     let request: AssessRequest = serde_json::from_value(body.clone())
         .map_err(|e| ApiError::Unprocessable(format!("invalid assessment request: {e}")))?;
     let p = find_platform(&state, &id).await?;
+    if let Some(m) = p.responses.values().flatten().find(|m| m.outputs() > 1) {
+        return Err(ApiError::Unprocessable(format!(
+            "platform {id} answers through multi-response model {} ({}); an assessment takes \
+             single-response models (one per response) for now",
+            m.id,
+            m.responses().join(", ")
+        )));
+    }
     if !p.responses.contains_key(&Response::Tension) {
         return Err(ApiError::Unprocessable(format!(
             "platform {id} has no tension model: an assessment predicts line #1 tension"

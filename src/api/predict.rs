@@ -1,6 +1,8 @@
 //! `POST /v1/models/{id}/predict`: one wave record or a batch in, the predicted response and its time
 //! grid out. Also the Open Inference Protocol (KServe v2) under `/v2`, so KServe and Triton clients work
 //! unchanged: `/v2/health/{live,ready}`, `/v2/models/{name}[/ready]`, `/v2/models/{name}/infer`.
+//! A multi-response model answers every response it has (`responses`, as a platform does; one OIP
+//! output each).
 
 use axum::extract::{Path, State};
 use axum::response::{IntoResponse, Response as HttpResponse};
@@ -15,6 +17,7 @@ use super::state::AppState;
 use crate::build_info;
 use crate::dataset::Response;
 use crate::jobs::inference::{InferenceError, PredictInput};
+use crate::jobs::platform::output_block;
 use crate::store::models::ModelRow;
 
 pub fn router() -> Router<AppState> {
@@ -109,6 +112,15 @@ async fn predict(
         .await
         .map_err(inference_error)?;
     let t: Vec<f64> = (0..nt).map(|i| i as f64 * model.dt).collect();
+    if model.outputs() > 1 {
+        return Ok(Json(json!({
+            "model_id": model.id,
+            "records": n,
+            "t": t,
+            "responses": responses_json(&model, &prediction.values, n, single)?,
+            "compute_ms": prediction.seconds * 1e3,
+        })));
+    }
     let unit = Response::parse(&model.response)
         .map(|r| r.unit())
         .unwrap_or("");
@@ -123,6 +135,28 @@ async fn predict(
         "prediction": predicted,
         "compute_ms": prediction.seconds * 1e3,
     })))
+}
+
+/// Each output of a multi-response model's prediction (`[n, outputs * nt]`), by response name: its
+/// unit and values (one record or a batch), in the shape of a platform's prediction.
+fn responses_json(
+    model: &ModelRow,
+    values: &[f32],
+    n: usize,
+    single: bool,
+) -> Result<Value, ApiError> {
+    let nt = model.nt as usize;
+    let mut out = serde_json::Map::new();
+    for (o, name) in model.responses().iter().enumerate() {
+        let block = output_block(values, n, model.outputs(), nt, o).map_err(inference_error)?;
+        let rows: Vec<&[f32]> = block.chunks(nt).collect();
+        let unit = Response::parse(name).map(|r| r.unit()).unwrap_or("");
+        out.insert(
+            name.clone(),
+            json!({"unit": unit, "prediction": if single { json!(rows[0]) } else { json!(rows) }}),
+        );
+    }
+    Ok(Value::Object(out))
 }
 
 /// Errors in the Open Inference Protocol's shape: `{"error": "message"}` with the same status codes.
@@ -215,7 +249,9 @@ async fn oip_model(
         "versions": [m.id],
         "platform": "seakeep-libtorch",
         "inputs": inputs,
-        "outputs": [{"name": m.response, "datatype": "FP32", "shape": [-1, m.nt]}],
+        "outputs": m.responses().iter()
+            .map(|r| json!({"name": r, "datatype": "FP32", "shape": [-1, m.nt]}))
+            .collect::<Vec<_>>(),
     })))
 }
 
@@ -327,10 +363,24 @@ async fn oip_infer(
         )
         .await
         .map_err(|e| OipError(inference_error(e)))?;
+    let id = request
+        .id
+        .unwrap_or_else(|| uuid::Uuid::new_v4().to_string());
+    if m.outputs() > 1 {
+        let mut outputs = Vec::with_capacity(m.outputs());
+        for (o, r) in m.responses().iter().enumerate() {
+            let data = output_block(&prediction.values, n, m.outputs(), m.nt as usize, o)
+                .map_err(|e| OipError(inference_error(e)))?;
+            outputs.push(json!({"name": r, "datatype": "FP32", "shape": [n, m.nt], "data": data}));
+        }
+        return Ok(Json(json!({
+            "model_name": m.name, "model_version": m.id, "id": id, "outputs": outputs,
+        })));
+    }
     Ok(Json(json!({
         "model_name": m.name,
         "model_version": m.id,
-        "id": request.id.unwrap_or_else(|| uuid::Uuid::new_v4().to_string()),
+        "id": id,
         "outputs": [{"name": m.response, "datatype": "FP32", "shape": [n, m.nt], "data": prediction.values}],
     })))
 }

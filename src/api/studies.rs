@@ -101,7 +101,11 @@ pub async fn study_view(state: &AppState, study: &StudyRow) -> Result<Value, Api
         };
         trials.push(TrialResult {
             kind: request.model.clone().unwrap_or_default(),
-            response: request.response.name().to_string(),
+            response: request
+                .response
+                .map(|r| r.name())
+                .unwrap_or_default()
+                .to_string(),
             seed: request.seed,
             job_id: job.id.clone(),
             state: job.state.clone(),

@@ -87,14 +87,16 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
     let mut trials = Vec::with_capacity(jobs.len());
     for (i, job) in jobs.iter().enumerate() {
         let kind = job.model.clone().unwrap_or_default();
-        bar.update(i, jobs.len(), &format!("{kind} {}", job.response.name()));
+        // a study's jobs are single-response
+        let response = job.targets().map_err(|e| anyhow::anyhow!(e))?[0];
+        bar.update(i, jobs.len(), &format!("{kind} {}", response.name()));
         let resolved = job
             .resolve(shape, Some(threads))
             .map_err(|e| anyhow::anyhow!(e))?;
         let started = Instant::now();
         let outcome = operators::train(
             &ds,
-            job.response,
+            response,
             &resolved.spec,
             &resolved.options,
             &mut |_| {},
@@ -103,7 +105,7 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         let result = match outcome {
             Ok(o) => TrialResult {
                 kind: kind.clone(),
-                response: job.response.name().into(),
+                response: response.name().into(),
                 seed: job.seed,
                 job_id: format!("local-{i}"),
                 state: "succeeded".into(),
@@ -121,10 +123,10 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
                 ),
             },
             Err(e) => {
-                eprintln!("\n{kind} for {}: {e}", job.response.name());
+                eprintln!("\n{kind} for {}: {e}", response.name());
                 TrialResult {
                     kind: kind.clone(),
-                    response: job.response.name().into(),
+                    response: response.name().into(),
                     seed: job.seed,
                     job_id: format!("local-{i}"),
                     state: "failed".into(),

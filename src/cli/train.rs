@@ -110,7 +110,8 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     };
     let request = TrainRequest {
         dataset_id: String::new(),
-        response,
+        response: Some(response),
+        responses: None,
         model: args.model.clone(),
         preset: args.preset.clone(),
         spec,

@@ -40,7 +40,7 @@ pub struct PredictInput {
 }
 
 pub struct Prediction {
-    /// `[n, nt]` in the response's physical unit.
+    /// `[n, nt]` in the response's physical unit (`[n, outputs * nt]` for a multi-response model).
     pub values: Vec<f32>,
     pub seconds: f64,
 }
@@ -134,7 +134,8 @@ impl Inference {
                 },
             )
             .await;
-        let nt = row.nt as usize;
+        // values per record: nt for each output block (several for a multi-response model)
+        let nt = row.nt as usize * row.outputs();
         let mut offset = 0;
         for (input, reply) in pending {
             let part = match &result {

@@ -2,7 +2,8 @@
 //! (one model, or several forming an ensemble). This module checks that the models of a platform fit
 //! together (one record shape nt, dt and one kind of initial conditions) and predicts every response
 //! of a platform from one wave record, with the ensemble mean and spread where a response has several
-//! models.
+//! models. A multi-response model may answer for several of a platform's responses (a member row per
+//! response, naming its output): it runs once per prediction and each response takes its output block.
 
 use std::collections::BTreeMap;
 
@@ -11,7 +12,8 @@ use crate::jobs::inference::{Inference, InferenceError, PredictInput};
 use crate::store::models::ModelRow;
 use crate::store::platforms::{MemberRow, PlatformRow};
 
-/// A platform as loaded from the store: its row and, per response, the models that answer for it.
+/// A platform as loaded from the store: its row and, per response, the models that answer for it (a
+/// multi-response model through its output for that response, `ModelRow::output_of`).
 #[derive(Debug, Clone)]
 pub struct Platform {
     pub row: PlatformRow,
@@ -83,12 +85,12 @@ pub fn check_members(models: &[(Response, Vec<ModelRow>)]) -> Result<PlatformSha
             ));
         }
         for m in ms {
-            if m.response != response.name() {
+            if m.output_of(response.name()).is_none() {
                 return Err(format!(
                     "models.{}: model {} predicts {}, not {}",
                     response.name(),
                     m.id,
-                    m.response,
+                    m.responses().join(", "),
                     response.name()
                 ));
             }
@@ -127,6 +129,33 @@ pub fn check_members(models: &[(Response, Vec<ModelRow>)]) -> Result<PlatformSha
         }
     }
     Ok(shape)
+}
+
+/// One response's block of a model's prediction: `values` is `[n, outputs * nt]` row-major (each record's
+/// outputs response-major, as `operators::predict` returns them); the result is that output's `[n, nt]`.
+pub fn output_block(
+    values: &[f32],
+    n: usize,
+    outputs: usize,
+    nt: usize,
+    output: usize,
+) -> Result<Vec<f32>, InferenceError> {
+    let outputs = outputs.max(1);
+    if values.len() != n * outputs * nt || output >= outputs {
+        return Err(InferenceError::Internal(format!(
+            "a prediction of {n} records has {} values, not {n} x {outputs} outputs x {nt} (output {output} wanted)",
+            values.len()
+        )));
+    }
+    if outputs == 1 {
+        return Ok(values.to_vec());
+    }
+    Ok((0..n)
+        .flat_map(|i| {
+            let start = (i * outputs + output) * nt;
+            values[start..start + nt].iter().copied()
+        })
+        .collect())
 }
 
 /// One response's prediction: `[n, nt]` row-major in the response's unit; with an ensemble also the
@@ -187,24 +216,51 @@ pub async fn predict_with(
     input: &PredictInput,
     batched: bool,
 ) -> Result<PlatformPrediction, InferenceError> {
-    let calls = platform.responses.values().flatten().map(|m| async move {
+    // Each model once, however many responses it answers for.
+    let mut distinct: Vec<&ModelRow> = Vec::new();
+    for m in platform.responses.values().flatten() {
+        if !distinct.iter().any(|d| d.id == m.id) {
+            distinct.push(m);
+        }
+    }
+    let calls = distinct.iter().map(|m| async move {
         if batched {
             inference.predict_batched(m, input.clone()).await
         } else {
             inference.predict(m, input.clone()).await
         }
     });
-    let mut results = futures_util::future::join_all(calls).await.into_iter();
-    let mut out = Vec::with_capacity(platform.responses.len());
+    let mut predicted = std::collections::HashMap::with_capacity(distinct.len());
     let mut seconds = 0.0;
+    for (m, p) in distinct
+        .iter()
+        .zip(futures_util::future::join_all(calls).await)
+    {
+        let p = p?;
+        seconds += p.seconds;
+        predicted.insert(m.id.as_str(), p.values);
+    }
+    let mut out = Vec::with_capacity(platform.responses.len());
     for (response, models) in &platform.responses {
         let mut members = Vec::with_capacity(models.len());
-        for _ in models {
-            let p = results
-                .next()
-                .ok_or_else(|| InferenceError::Internal("missing prediction".into()))??;
-            seconds += p.seconds;
-            members.push(p.values);
+        for m in models {
+            let values = predicted
+                .get(m.id.as_str())
+                .ok_or_else(|| InferenceError::Internal("missing prediction".into()))?;
+            let output = m.output_of(response.name()).ok_or_else(|| {
+                InferenceError::Internal(format!(
+                    "model {} does not predict {}",
+                    m.id,
+                    response.name()
+                ))
+            })?;
+            members.push(output_block(
+                values,
+                input.n,
+                m.outputs(),
+                platform.row.nt as usize,
+                output,
+            )?);
         }
         let (mean, std) = ensemble_stats(&members);
         out.push(ResponsePrediction {

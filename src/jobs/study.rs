@@ -125,7 +125,8 @@ impl StudyRequest {
                 for trial in 0..self.trials {
                     let request = TrainRequest {
                         dataset_id: self.dataset_id.clone(),
-                        response: *response,
+                        response: Some(*response),
+                        responses: None,
                         model: Some(kind.clone()),
                         preset: self
                             .presets

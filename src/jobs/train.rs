@@ -1,6 +1,8 @@
 //! Training jobs: resolve the model (a full spec, or a kind with a preset), train one or more trials on
 //! a stored dataset, write each epoch's metrics and progress as they happen, and register a model per
-//! successful trial with its checkpoint directory written atomically (temp dir + rename).
+//! successful trial with its checkpoint directory written atomically (temp dir + rename). A job for
+//! several `responses` trains one multi-response network (`operators::train_multi_from`) and registers
+//! one model that answers for all of them, with each response's test metrics.
 //!
 //! A job requeued after a crash skips the trials whose runs already succeeded and resumes the one that
 //! was interrupted from its last saved epoch (`operators::resume`); the epochs it repeats are rewritten in
@@ -36,7 +38,13 @@ fn one() -> usize {
 #[serde(deny_unknown_fields)]
 pub struct TrainRequest {
     pub dataset_id: String,
-    pub response: Response,
+    /// The response one network is trained for; or give `responses`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub response: Option<Response>,
+    /// Two or more responses for one multi-response network (a kind of
+    /// `operators::MULTI_RESPONSE_KINDS`), in the order of its outputs; instead of `response`.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub responses: Option<Vec<Response>>,
     /// Model kind, used with `preset` (one of the ten kinds). Not needed when `spec` is given.
     #[serde(default)]
     pub model: Option<String>,
@@ -113,6 +121,15 @@ pub fn load_parent(data_dir: &Path, row: &ModelRow) -> Result<Parent, String> {
         .map_err(|e| format!("from_model: cannot load model {}: {e}", row.id))
 }
 
+/// Response names joined for messages: "surge, heave".
+pub fn names(responses: &[Response]) -> String {
+    responses
+        .iter()
+        .map(|r| r.name())
+        .collect::<Vec<_>>()
+        .join(", ")
+}
+
 fn ic_form(varying: bool) -> &'static str {
     if varying {
         "varying initial conditions"
@@ -136,6 +153,36 @@ pub struct Resolved {
 }
 
 impl TrainRequest {
+    /// The responses the network is trained for, in output order: `response` alone, or the two or more
+    /// of `responses` (each once).
+    pub fn targets(&self) -> Result<Vec<Response>, String> {
+        match (self.response, &self.responses) {
+            (Some(_), Some(_)) => Err(
+                "give response (one network per response) or responses (one multi-response network), not both"
+                    .into(),
+            ),
+            (None, None) => Err(
+                "give the response to train for (response), or two or more for one multi-response network (responses)"
+                    .into(),
+            ),
+            (Some(r), None) => Ok(vec![r]),
+            (None, Some(list)) => {
+                if list.len() < 2 {
+                    return Err(format!(
+                        "responses must list two or more responses for one multi-response network, got {}; for one, give response",
+                        list.len()
+                    ));
+                }
+                for (i, r) in list.iter().enumerate() {
+                    if list[..i].contains(r) {
+                        return Err(format!("responses names {} twice", r.name()));
+                    }
+                }
+                Ok(list.clone())
+            }
+        }
+    }
+
     /// Checks the request against the dataset's shape and returns the spec and options of trial 0.
     pub fn resolve(&self, shape: DatasetShape, threads: Option<usize>) -> Result<Resolved, String> {
         self.resolve_with(shape, threads, None)
@@ -143,7 +190,12 @@ impl TrainRequest {
 
     /// The spec a fine-tuning trains: the starting model's, checked against the request and the
     /// dataset (kind, response, record length, initial-condition form), each mismatch named.
-    fn parent_spec(&self, shape: DatasetShape, parent: &Parent) -> Result<ModelSpec, String> {
+    fn parent_spec(
+        &self,
+        shape: DatasetShape,
+        parent: &Parent,
+        targets: &[Response],
+    ) -> Result<ModelSpec, String> {
         let spec = parent.model.spec();
         let id = &parent.id;
         if let Some(m) = &self.model {
@@ -163,12 +215,17 @@ impl TrainRequest {
                 ));
             }
         }
-        let response = parent.model.meta.response;
-        if response != self.response {
+        let predicts = parent.model.responses();
+        if predicts != targets {
+            let hint = if predicts.len() > 1 {
+                " (a multi-response model: give its responses, in its output order)"
+            } else {
+                ""
+            };
             return Err(format!(
-                "from_model: model {id} predicts {}, not {}",
-                response.name(),
-                self.response.name()
+                "from_model: model {id} predicts {}, not {}{hint}",
+                names(&predicts),
+                names(targets)
             ));
         }
         if spec.io().nt != shape.nt {
@@ -210,9 +267,21 @@ impl TrainRequest {
         if self.normalizer.is_some() && self.from_model.is_none() {
             return Err("normalizer (keep or refit) applies only with from_model".into());
         }
+        let targets = self.targets()?;
+        let first = targets[0];
+        let multi_kind = |kind: &str| -> Result<(), String> {
+            if targets.len() > 1 && !operators::MULTI_RESPONSE_KINDS.contains(&kind) {
+                return Err(format!(
+                    "{kind} trains one network per response; responses ({}) needs a kind with the multi-response form: {}",
+                    names(&targets),
+                    operators::MULTI_RESPONSE_KINDS.join(", ")
+                ));
+            }
+            Ok(())
+        };
         let parent_spec = match (&self.from_model, parent) {
             (None, _) => None,
-            (Some(id), Some(p)) if *id == p.id => Some(self.parent_spec(shape, p)?),
+            (Some(id), Some(p)) if *id == p.id => Some(self.parent_spec(shape, p, &targets)?),
             (Some(id), _) => return Err(format!("from_model: model {id} is not loaded")),
         };
         let (spec, preset_options) = match (parent_spec, &self.spec, &self.model) {
@@ -221,7 +290,7 @@ impl TrainRequest {
                 let p = operators::preset(
                     spec.kind(),
                     &self.preset,
-                    self.response,
+                    first,
                     shape.nt,
                     shape.varying_ic,
                 )
@@ -244,25 +313,36 @@ impl TrainRequest {
                         shape.nt
                     ));
                 }
-                if spec.io().outputs != 1 {
-                    return Err(format!(
-                        "spec.outputs is {}: a training job trains one network for its `response`; \
-                         multi-response networks are trained through the library (operators::train_multi) \
-                         and `seakeep bench accuracy --multi`",
-                        spec.io().outputs
-                    ));
+                let outputs = spec.io().outputs;
+                if outputs != targets.len() {
+                    return Err(if targets.len() == 1 {
+                        format!(
+                            "spec.outputs is {outputs}: a job for one response trains a network of one output; \
+                             list the {outputs} responses in responses for a multi-response network"
+                        )
+                    } else {
+                        format!(
+                            "spec.outputs is {outputs} but responses lists {} ({}): they must agree",
+                            targets.len(),
+                            names(&targets)
+                        )
+                    });
                 }
+                multi_kind(spec.kind())?;
                 (spec.clone(), None)
             }
             (None, None, Some(kind)) => {
-                let p = operators::preset(
+                // A multi-response network takes its first response's preset (as `bench accuracy --multi`).
+                let mut p = operators::preset(
                     kind,
                     &self.preset,
-                    self.response,
+                    first,
                     shape.nt,
                     shape.varying_ic,
                 )
                 .map_err(|e| e.to_string())?;
+                multi_kind(kind)?;
+                p.spec.io_mut().outputs = targets.len();
                 (p.spec, Some(p.options))
             }
             (None, None, None) => {
@@ -429,6 +509,12 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
         Ok(r) => r,
         Err(e) => return JobOutcome::Failed(e),
     };
+    let targets = match request.targets() {
+        Ok(t) => t,
+        Err(e) => return JobOutcome::Failed(e),
+    };
+    let target_names: Vec<&str> = targets.iter().map(|r| r.name()).collect();
+    let multi = targets.len() > 1;
     let normalizer = request.normalizer.unwrap_or_default();
     let lineage = parent
         .as_ref()
@@ -464,11 +550,15 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
         if let Some(l) = &lineage {
             params["from_model"] = l.clone();
         }
+        // A multi-response run is listed under its first response; its params name them all.
+        if multi {
+            params["responses"] = json!(target_names);
+        }
         let new_run = NewRun {
             job_id: &ctx.job.id,
             trial: trial as i64,
             kind: resolved.spec.kind(),
-            response: request.response.name(),
+            response: targets[0].name(),
             dataset_id: &request.dataset_id,
             params: &params,
         };
@@ -493,9 +583,9 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             dir: resume_dir(&data_dir, &run.id),
             interval: ctx.resume_interval,
         };
-        let trained = operators::train_from(
+        let trained = operators::train_multi_from(
             &dataset,
-            request.response,
+            &targets,
             &resolved.spec,
             &options,
             &mut progress,
@@ -564,11 +654,16 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
         if let Some(l) = &lineage {
             test["from_model"] = l.clone();
         }
+        // A multi-response model's top-level metrics are its first response's; every one's are here.
+        if multi {
+            test["responses"] = json!(target_names);
+            test["per_response"] = per_response_metrics(&outcome.per_response);
+        }
         let name = request.name.clone().unwrap_or_else(|| {
             format!(
                 "{}-{}-{}",
                 resolved.spec.kind(),
-                request.response.name(),
+                target_names.join("-"),
                 &request.dataset_id[..8.min(request.dataset_id.len())]
             )
         });
@@ -578,13 +673,14 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             name: &name,
             run_id: Some(&run.id),
             kind: resolved.spec.kind(),
-            response: request.response.name(),
+            response: targets[0].name(),
             dataset_id: Some(&request.dataset_id),
             varying_ic: resolved.spec.io().initial_conditions,
             nt: dataset.nt() as i64,
             dt,
             metrics: &test,
             checkpoint_path: &rel,
+            responses: &target_names,
         };
         if let Err(e) = ctx.block_on(ctx.store.register_trial(&new_model, &test, train_seconds)) {
             let _ = std::fs::remove_dir_all(data_dir.join(&rel));
@@ -621,16 +717,59 @@ pub fn finite(v: f64) -> Value {
     }
 }
 
-/// Mean and sample standard deviation over trials of the test metrics and training time.
+/// Each response's test metrics of a multi-response outcome, by name: MSE, relative L2, skill and
+/// fluctuation relative L2, beside the trivial predictor's.
+pub fn per_response_metrics(per_response: &[operators::ResponseMetrics]) -> Value {
+    let mut out = serde_json::Map::new();
+    for m in per_response {
+        out.insert(
+            m.response.name().to_string(),
+            json!({
+                "test_mse": m.test.mse,
+                "test_rel_l2": m.test.rel_l2,
+                "test_skill": finite(m.skill()),
+                "test_fluct_rel_l2": m.test.fluct_rel_l2,
+                "trivial_test_mse": m.trivial_test.mse,
+                "trivial_test_rel_l2": m.trivial_test.rel_l2,
+                "trivial_test_fluct_rel_l2": m.trivial_test.fluct_rel_l2,
+            }),
+        );
+    }
+    Value::Object(out)
+}
+
+const SUMMARY_METRICS: [&str; 4] = ["test_mse", "test_rel_l2", "test_skill", "test_fluct_rel_l2"];
+
+/// Mean and sample standard deviation over trials of the test metrics and training time (and, for a
+/// multi-response job, of each response's metrics under `per_response`).
 pub fn summarize_trials(trials: &[Value]) -> Value {
     let stat = |get: &dyn Fn(&Value) -> Option<f64>| {
         super::study::mean_std(&trials.iter().filter_map(get).collect::<Vec<f64>>())
     };
-    json!({
-        "test_mse": stat(&|t| t["test"]["test_mse"].as_f64()),
-        "test_rel_l2": stat(&|t| t["test"]["test_rel_l2"].as_f64()),
-        "test_skill": stat(&|t| t["test"]["test_skill"].as_f64()),
-        "test_fluct_rel_l2": stat(&|t| t["test"]["test_fluct_rel_l2"].as_f64()),
-        "train_seconds": stat(&|t| t["train_seconds"].as_f64()),
-    })
+    let mut summary = serde_json::Map::new();
+    for k in SUMMARY_METRICS {
+        summary.insert(k.into(), stat(&|t| t["test"][k].as_f64()));
+    }
+    summary.insert(
+        "train_seconds".into(),
+        stat(&|t| t["train_seconds"].as_f64()),
+    );
+    if let Some(first) = trials
+        .iter()
+        .find_map(|t| t["test"]["per_response"].as_object())
+    {
+        let mut per = serde_json::Map::new();
+        for r in first.keys() {
+            let mut m = serde_json::Map::new();
+            for k in SUMMARY_METRICS {
+                m.insert(
+                    k.into(),
+                    stat(&|t| t["test"]["per_response"][r][k].as_f64()),
+                );
+            }
+            per.insert(r.clone(), Value::Object(m));
+        }
+        summary.insert("per_response".into(), Value::Object(per));
+    }
+    Value::Object(summary)
 }

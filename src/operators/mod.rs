@@ -30,8 +30,9 @@ pub use presets::{preset, Preset};
 pub use spec::*;
 pub use split::dataset_fingerprint;
 pub use trainer::{
-    process_cpu_seconds, train, train_from, train_multi, train_resumable, Budget, CancelFlag,
-    EpochProgress, Loss, LrSchedule, ResponseMetrics, TrainOptions, TrainOutcome, WarmStart,
+    process_cpu_seconds, train, train_from, train_multi, train_multi_from, train_resumable, Budget,
+    CancelFlag, EpochProgress, Loss, LrSchedule, ResponseMetrics, TrainOptions, TrainOutcome,
+    WarmStart,
 };
 
 use tch::{nn, Tensor};

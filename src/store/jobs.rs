@@ -687,7 +687,7 @@ impl Store {
         on_tx!(&mut tx, |c| {
             sqlx::query(
             "INSERT INTO models (id, name, run_id, kind, response, dataset_id, varying_ic, nt, dt, metrics, \
-             checkpoint_path, created_at) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12)",
+             checkpoint_path, created_at, responses) VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13)",
         )
         .bind(model.id)
         .bind(model.name)
@@ -701,6 +701,7 @@ impl Store {
         .bind(model.metrics.to_string())
         .bind(model.checkpoint_path)
         .bind(&now)
+        .bind(model.responses_column())
         .execute(c).await?.rows_affected()
         });
         if let Some(run_id) = model.run_id {

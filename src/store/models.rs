@@ -1,4 +1,6 @@
-//! Registered models: one per successful training trial, pointing at its checkpoint directory.
+//! Registered models: one per successful training trial, pointing at its checkpoint directory. A
+//! multi-response model answers for several responses: `response` is its first, `responses` (JSON)
+//! lists all of them in the order of its output blocks.
 
 use sqlx::FromRow;
 
@@ -18,6 +20,30 @@ pub struct ModelRow {
     pub metrics: String,
     pub checkpoint_path: String,
     pub created_at: String,
+    /// JSON array of every response of a multi-response model, in output order; `None` for a
+    /// single-response model (it answers for `response`).
+    pub responses: Option<String>,
+}
+
+impl ModelRow {
+    /// The responses this model answers for, in the order of its output blocks.
+    pub fn responses(&self) -> Vec<String> {
+        self.responses
+            .as_deref()
+            .and_then(|r| serde_json::from_str::<Vec<String>>(r).ok())
+            .filter(|r| !r.is_empty())
+            .unwrap_or_else(|| vec![self.response.clone()])
+    }
+
+    /// Output blocks of nt values per record (1 for a single-response model).
+    pub fn outputs(&self) -> usize {
+        self.responses().len()
+    }
+
+    /// Which output block holds `response`, if the model answers for it.
+    pub fn output_of(&self, response: &str) -> Option<usize> {
+        self.responses().iter().position(|r| r == response)
+    }
 }
 
 pub struct NewModel<'a> {
@@ -32,17 +58,26 @@ pub struct NewModel<'a> {
     pub dt: f64,
     pub metrics: &'a serde_json::Value,
     pub checkpoint_path: &'a str,
+    /// Every response, in output order; more than one only for a multi-response model.
+    pub responses: &'a [&'a str],
+}
+
+impl NewModel<'_> {
+    /// The `responses` column: a JSON list for a multi-response model, NULL otherwise.
+    pub fn responses_column(&self) -> Option<String> {
+        (self.responses.len() > 1).then(|| serde_json::json!(self.responses).to_string())
+    }
 }
 
 const MODEL_COLUMNS: &str =
-    "id, name, run_id, kind, response, dataset_id, varying_ic, nt, dt, metrics, checkpoint_path, created_at";
+    "id, name, run_id, kind, response, dataset_id, varying_ic, nt, dt, metrics, checkpoint_path, created_at, responses";
 
 impl Store {
     pub async fn insert_model(&self, m: &NewModel<'_>) -> Result<ModelRow, StoreError> {
         Ok(on_pool!(self, |p| {
             sqlx::query_as(&format!(
-            "INSERT INTO models (id, name, run_id, kind, response, dataset_id, varying_ic, nt, dt, metrics, checkpoint_path, created_at) \
-             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12) ON CONFLICT (id) DO UPDATE SET name = excluded.name RETURNING {MODEL_COLUMNS}"
+            "INSERT INTO models (id, name, run_id, kind, response, dataset_id, varying_ic, nt, dt, metrics, checkpoint_path, created_at, responses) \
+             VALUES ($1, $2, $3, $4, $5, $6, $7, $8, $9, $10, $11, $12, $13) ON CONFLICT (id) DO UPDATE SET name = excluded.name RETURNING {MODEL_COLUMNS}"
         ))
         .bind(m.id)
         .bind(m.name)
@@ -56,6 +91,7 @@ impl Store {
         .bind(m.metrics.to_string())
         .bind(m.checkpoint_path)
         .bind(now_rfc3339())
+        .bind(m.responses_column())
         .fetch_one(p).await?
         }))
     }
@@ -80,6 +116,8 @@ impl Store {
         }))
     }
 
+    /// Models, newest first; `response` lists every model that answers for it, multi-response ones
+    /// included (their `responses` list holds it as a quoted name).
     pub async fn models(
         &self,
         response: Option<&str>,
@@ -89,7 +127,8 @@ impl Store {
     ) -> Result<Vec<ModelRow>, StoreError> {
         Ok(on_pool!(self, |p| {
             sqlx::query_as(&format!(
-            "SELECT {MODEL_COLUMNS} FROM models WHERE ($1 IS NULL OR response = $1) AND ($2 IS NULL OR kind = $2) \
+            "SELECT {MODEL_COLUMNS} FROM models \
+             WHERE ($1 IS NULL OR response = $1 OR responses LIKE '%\"' || $1 || '\"%') AND ($2 IS NULL OR kind = $2) \
              AND ($3 IS NULL OR id < $3) ORDER BY id DESC LIMIT $4"
         ))
         .bind(response)

@@ -1,0 +1,274 @@
+//! A platform from one multi-response model (`{"model": M}`, or M under any of its responses in
+//! `models`): its predictions, the Open Inference Protocol and the live stream give each response the
+//! model's own output for it (checked against the model's predictions of the same records and
+//! windows); a response two members would answer, or one the model does not predict, is refused
+//! with a 422 naming it.
+mod common;
+
+use std::time::Duration;
+
+use common::twin::{assert_close, floats, four_response_npz, model_predict, train, window};
+use common::{expect_error, spawn_app, wait_for_job, TestApp};
+use futures_util::{SinkExt, StreamExt};
+use serde_json::{json, Value};
+use tokio_tungstenite::tungstenite::Message;
+
+const NT: usize = 64;
+
+async fn train_multi(app: &TestApp, dataset_id: &str, responses: &[&str]) -> String {
+    let r = app
+        .post_json(
+            "/v1/jobs",
+            &json!({"dataset_id": dataset_id, "responses": responses, "model": "fno",
+                    "preset": "small", "epochs": 2, "seed": 3}),
+        )
+        .await;
+    assert_eq!(r.status(), 202, "{}", r.text().await.unwrap());
+    let job: Value = r.json().await.unwrap();
+    let done = wait_for_job(app, job["id"].as_str().unwrap(), 300).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    done["result"]["trials"][0]["model_id"]
+        .as_str()
+        .unwrap()
+        .to_string()
+}
+
+/// A multi-response model's own prediction of `body`, per response.
+async fn multi_predict(app: &TestApp, id: &str, body: Value) -> Value {
+    let r = app
+        .post_json(&format!("/v1/models/{id}/predict"), &body)
+        .await;
+    assert_eq!(r.status(), 200);
+    r.json::<Value>().await.unwrap()["responses"].clone()
+}
+
+async fn create(app: &TestApp, body: Value) -> Value {
+    let r = app.post_json("/v1/platforms", &body).await;
+    assert_eq!(r.status(), 201, "{}", r.text().await.unwrap());
+    r.json().await.unwrap()
+}
+
+fn rows(v: &Value) -> Vec<f32> {
+    v.as_array().unwrap().iter().flat_map(floats).collect()
+}
+
+#[tokio::test]
+async fn a_platform_of_one_multi_response_model_predicts_each_response_through_its_output() {
+    let app = spawn_app().await;
+    let ds = app
+        .upload(four_response_npz(20, NT, false, 7), "four")
+        .await;
+    let multi = train_multi(&app, &ds, &["surge", "tension"]).await;
+    let heave = train(&app, &ds, "heave", "fno").await;
+
+    let p = create(&app, json!({"name": "multi-twin", "model": multi})).await;
+    let pid = p["id"].as_str().unwrap().to_string();
+    let keys: Vec<&String> = p["responses"].as_object().unwrap().keys().collect();
+    assert_eq!(keys, ["surge", "tension"]);
+    for r in ["surge", "tension"] {
+        assert_eq!(p["responses"][r]["model_ids"], json!([multi]));
+        assert_eq!(
+            p["responses"][r]["multi_response_model_ids"],
+            json!([multi])
+        );
+    }
+
+    let eta: Vec<Vec<f32>> = (0..2)
+        .map(|k| {
+            (0..NT)
+                .map(|i| ((0.2 + 0.1 * k as f32) * i as f32).sin() * 1.5)
+                .collect()
+        })
+        .collect();
+    let own = multi_predict(&app, &multi, json!({"eta": eta})).await;
+    let r = app
+        .post_json(
+            &format!("/v1/platforms/{pid}/predict"),
+            &json!({"eta": eta}),
+        )
+        .await;
+    assert_eq!(r.status(), 200);
+    let v: Value = r.json().await.unwrap();
+    for r in ["surge", "tension"] {
+        assert_eq!(v["responses"][r]["model_ids"], json!([multi]));
+        assert_close(
+            &rows(&v["responses"][r]["prediction"]),
+            &rows(&own[r]["prediction"]),
+            r,
+        );
+    }
+    assert_eq!(v["responses"]["tension"]["unit"], "kN");
+
+    // the Open Inference Protocol, by the platform's name: one output per response
+    let meta = app.get_json("/v2/models/multi-twin").await;
+    let names: Vec<&str> = meta["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o["name"].as_str().unwrap())
+        .collect();
+    assert_eq!(names, ["surge", "tension"]);
+    let flat: Vec<f32> = eta.iter().flatten().copied().collect();
+    let r = app
+        .post_json(
+            "/v2/models/multi-twin/infer",
+            &json!({"inputs": [{"name": "eta", "shape": [2, NT], "datatype": "FP32", "data": flat}]}),
+        )
+        .await;
+    assert_eq!(r.status(), 200);
+    let infer: Value = r.json().await.unwrap();
+    for (k, r) in ["surge", "tension"].iter().enumerate() {
+        assert_eq!(infer["outputs"][k]["name"], *r);
+        assert_close(
+            &floats(&infer["outputs"][k]["data"]),
+            &rows(&own[*r]["prediction"]),
+            r,
+        );
+    }
+
+    // With a single-response model for a response the multi-response one lacks.
+    let mixed = create(&app, json!({"model": multi, "models": {"heave": heave}})).await;
+    let keys: Vec<&String> = mixed["responses"].as_object().unwrap().keys().collect();
+    assert_eq!(keys, ["heave", "surge", "tension"]);
+    assert!(mixed["responses"]["heave"]
+        .get("multi_response_model_ids")
+        .is_none());
+    let r = app
+        .post_json(
+            &format!("/v1/platforms/{}/predict", mixed["id"].as_str().unwrap()),
+            &json!({"eta": eta[0]}),
+        )
+        .await;
+    let v: Value = r.json().await.unwrap();
+    let heave_own = model_predict(&app, &heave, json!({"eta": eta[0]})).await;
+    assert_close(
+        &floats(&v["responses"]["heave"]["prediction"]),
+        &heave_own,
+        "heave",
+    );
+    assert_close(
+        &floats(&v["responses"]["surge"]["prediction"]),
+        &rows(&own["surge"]["prediction"])[..NT],
+        "surge",
+    );
+
+    // The multi-response model under one of its responses only: that output.
+    let one = create(&app, json!({"models": {"tension": multi}})).await;
+    let keys: Vec<&String> = one["responses"].as_object().unwrap().keys().collect();
+    assert_eq!(keys, ["tension"]);
+    let r = app
+        .post_json(
+            &format!("/v1/platforms/{}/predict", one["id"].as_str().unwrap()),
+            &json!({"eta": eta[1]}),
+        )
+        .await;
+    let v: Value = r.json().await.unwrap();
+    assert_close(
+        &floats(&v["responses"]["tension"]["prediction"]),
+        &rows(&own["tension"]["prediction"])[NT..],
+        "tension alone",
+    );
+
+    // Refusals, each naming the problem; nothing is created.
+    let before = app.get_json("/v1/platforms").await["items"]
+        .as_array()
+        .unwrap()
+        .len();
+    for (body, needle) in [
+        (
+            json!({"model": multi, "models": {"tension": multi}}),
+            "two members cannot answer the same response",
+        ),
+        (
+            json!({"model": multi, "models": {"surge": heave}}),
+            "already answers for surge",
+        ),
+        (
+            json!({"models": {"heave": multi}}),
+            "predicts surge, tension, not heave",
+        ),
+        (json!({"model": "no-such-model"}), "names no model"),
+        (json!({"models": {}}), "at least one model"),
+    ] {
+        let r = app.post_json("/v1/platforms", &body).await;
+        let msg = expect_error(r, 422, "invalid_input").await;
+        assert!(msg.contains(needle), "{body}: {msg}");
+    }
+    let after = app.get_json("/v1/platforms").await["items"]
+        .as_array()
+        .unwrap()
+        .len();
+    assert_eq!(after, before);
+
+    // An assessment takes single-response models for now: said, not failed later.
+    let r = app
+        .post_json(
+            &format!("/v1/platforms/{pid}/assess"),
+            &json!({"hs": 3.0, "tz": 8.0, "duration_s": 100.0}),
+        )
+        .await;
+    let msg = expect_error(r, 422, "invalid_input").await;
+    assert!(msg.contains("multi-response model"), "{msg}");
+
+    // A model in a platform stays.
+    let r = app
+        .client
+        .delete(app.url(&format!("/v1/models/{multi}")))
+        .send()
+        .await
+        .unwrap();
+    expect_error(r, 409, "conflict").await;
+}
+
+type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+async fn next_json(ws: &mut Ws) -> Value {
+    loop {
+        let m = tokio::time::timeout(Duration::from_secs(30), ws.next())
+            .await
+            .expect("an answer within 30 s")
+            .expect("stream open")
+            .expect("frame");
+        if let Message::Text(t) = m {
+            return serde_json::from_str(t.as_str()).expect("JSON frame");
+        }
+    }
+}
+
+#[tokio::test]
+async fn a_stream_of_a_multi_response_platform_answers_each_response_of_every_window() {
+    let app = spawn_app().await;
+    let ds = app
+        .upload(four_response_npz(20, NT, false, 8), "four")
+        .await;
+    let multi = train_multi(&app, &ds, &["heave", "pitch"]).await;
+    let p = create(&app, json!({"model": multi})).await;
+    let pid = p["id"].as_str().unwrap();
+    let url = format!("ws://{}/v1/platforms/{pid}/stream", app.addr);
+    let (mut ws, _) = tokio_tungstenite::connect_async(url).await.unwrap();
+    let hello = next_json(&mut ws).await;
+    assert_eq!(hello["type"], "ready");
+    assert_eq!(hello["responses"], json!(["heave", "pitch"]));
+    let chunk = hello["chunk"].as_u64().unwrap() as usize;
+    let record: Vec<f32> = (0..200).map(|i| (i as f32 * 0.21).sin() * 1.5).collect();
+    let mut sent = 0;
+    for _ in 0..4 {
+        let eta = &record[sent..sent + chunk];
+        ws.send(Message::Text(json!({"eta": eta}).to_string().into()))
+            .await
+            .unwrap();
+        sent += chunk;
+        let answer = next_json(&mut ws).await;
+        assert_eq!(answer["type"], "prediction", "{answer}");
+        let own = multi_predict(&app, &multi, json!({"eta": window(&record, sent, NT)})).await;
+        for r in ["heave", "pitch"] {
+            let whole = floats(&own[r]["prediction"]);
+            assert_close(
+                &floats(&answer["responses"][r]["values"]),
+                &whole[NT - chunk..],
+                r,
+            );
+        }
+    }
+}
