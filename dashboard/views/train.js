@@ -1,12 +1,13 @@
 // The training form: POST /v1/jobs with a dataset, a response, one of the ten model kinds, a preset
-// and a budget. The form does no validation of its own (novalidate): the API judges the request and
-// its error message is shown as it is. On success the page follows the new job.
+// and a budget, or a registered model to fine-tune ("from model", its normaliser kept or refitted; the
+// kind is then the model's own). The form does no validation of its own (novalidate): the API judges
+// the request and its error message is shown as it is. On success the page follows the new job.
 
 import { api, listAll } from '../api.js';
 import { clear, errorBox, field, h, hideError, KINDS, PRESETS, RESPONSES, section, select, showError } from '../ui.js';
 
 export async function render(main, { query }) {
-  const page = await listAll('/v1/datasets');
+  const [page, models] = await Promise.all([listAll('/v1/datasets'), listAll('/v1/models')]);
   const ready = page.items.filter((d) => d.status === 'ready');
   const wanted = query.get('dataset');
   const datasetSel = select(
@@ -24,6 +25,27 @@ export async function render(main, { query }) {
   datasetSel.addEventListener('change', syncResponses);
   syncResponses();
 
+  // Fine-tuning: the parent decides the kind (and its response is the one to train), so the kind
+  // select is off and the normaliser choice on while a model is picked.
+  const kindSel = select('model', KINDS, 'fno');
+  const fromSel = select(
+    'from_model',
+    [['', 'none: train a new model'], ...models.items.map((m) => [m.id, `${m.name} (${m.kind}, ${m.response}, ${m.id.slice(-8)})`])],
+    query.get('from_model') ?? '',
+  );
+  const normSel = select('normalizer', [['keep', 'keep the model\'s'], ['refit', 'refit on this dataset']], 'keep');
+  const syncFrom = () => {
+    const parent = models.items.find((m) => m.id === fromSel.value);
+    kindSel.disabled = Boolean(parent);
+    normSel.disabled = !parent;
+    if (parent) {
+      kindSel.value = parent.kind;
+      responseSel.value = parent.response;
+    }
+  };
+  fromSel.addEventListener('change', syncFrom);
+  syncFrom();
+
   const errBox = errorBox('train-error');
   const submit = h('button.primary', { type: 'submit' }, 'Start training');
   const number = (name, attrs = {}) => h('input', { name, id: `f-${name}`, type: 'number', step: 'any', ...attrs });
@@ -32,7 +54,9 @@ export async function render(main, { query }) {
     { novalidate: true },
     field('dataset', datasetSel, ready.length ? null : 'no ready dataset yet: generate one on the Datasets page'),
     field('response', responseSel),
-    field('model kind', select('model', KINDS, 'fno')),
+    field('from model', fromSel, 'fine-tune a registered model on this dataset: its kind and weights, new records'),
+    field('normaliser', normSel, 'with a model to fine-tune: keep its normaliser, or refit one on this dataset'),
+    field('model kind', kindSel),
     field('preset', select('preset', PRESETS, 'small'), 'paper: the paper\'s hyperparameters; small: a fast network for trying things'),
     field('epochs', number('epochs', { value: '20', step: '1' })),
     field('trials', number('trials', { value: '1', step: '1' }), 'independent trainings with different seeds'),
@@ -65,14 +89,21 @@ export async function render(main, { query }) {
   clear(main, section('Train a model', form));
 }
 
-/** The TrainRequest: empty fields are left out (the preset decides), numbers go as typed. */
+/** The TrainRequest: empty fields are left out (the preset decides), numbers go as typed. Disabled
+ * selects are not in the form data: a fine-tuning sends from_model and normalizer, not model. */
 function trainBody(fd) {
   const body = {
     dataset_id: fd.get('dataset_id') ?? '',
     response: fd.get('response'),
-    model: fd.get('model'),
     preset: fd.get('preset'),
   };
+  const model = fd.get('model');
+  if (model) body.model = model;
+  const from = String(fd.get('from_model') ?? '');
+  if (from) {
+    body.from_model = from;
+    body.normalizer = fd.get('normalizer');
+  }
   for (const k of ['epochs', 'trials', 'batch_size', 'learning_rate', 'patience', 'seed']) {
     const v = String(fd.get(k) ?? '').trim();
     if (v !== '') body[k] = Number(v);

@@ -427,6 +427,44 @@ test('train form: the API\'s errors are shown; a job sent through the form is fo
   await screenshot('jobs');
 });
 
+test('train form: "from model" fine-tunes a registered model with the normaliser choice', async () => {
+  await show(`#/train?dataset=${ctx.dataset.id}`);
+  await page.selectOption('#f-dataset_id', ctx.dataset.id);
+  // Picking the model sets its response and kind and turns the kind off; the normaliser choice on.
+  assert.equal(await page.isDisabled('#f-normalizer'), true, 'no normaliser choice without a model');
+  await page.selectOption('#f-from_model', ctx.model.id);
+  assert.equal(await page.isDisabled('#f-model'), true);
+  assert.equal(await page.isDisabled('#f-normalizer'), false);
+  assert.equal(await page.inputValue('#f-response'), ctx.model.response);
+  assert.equal(await page.inputValue('#f-model'), ctx.model.kind);
+  await page.selectOption('#f-normalizer', 'refit');
+  await page.selectOption('#f-preset', 'small');
+  await page.fill('#f-epochs', '2');
+  await page.fill('#f-trials', '1');
+  await screenshot('train-from-model');
+  await markStale();
+  await page.click('#train-form button[type=submit]');
+  await page.waitForFunction(() => /^#\/jobs\/./.test(location.hash));
+  const jobId = (await page.evaluate(() => location.hash)).split('/')[2];
+  const job = await waitJob(jobId);
+  assert.equal(job.state, 'succeeded', JSON.stringify(job.error));
+  assert.equal(job.request.from_model, ctx.model.id);
+  assert.equal(job.request.normalizer, 'refit');
+  assert.equal(job.request.model ?? null, null, 'the kind is the parent\'s, not sent');
+  const child = await get(`/v1/models/${job.result.trials[0].model_id}`);
+  assert.deepEqual(child.metrics.from_model, { model_id: ctx.model.id, normalizer: 'refit' });
+  assert.equal(child.kind, ctx.model.kind);
+  const run = await get(`/v1/runs/${job.result.trials[0].run_id}`);
+  assert.equal(run.params.from_model.model_id, ctx.model.id);
+
+  // Back to a new model: the kind is sent again and the normaliser choice is off.
+  await show(`#/train?dataset=${ctx.dataset.id}`);
+  await page.selectOption('#f-from_model', ctx.model.id);
+  await page.selectOption('#f-from_model', '');
+  assert.equal(await page.isDisabled('#f-model'), false);
+  assert.equal(await page.isDisabled('#f-normalizer'), true);
+});
+
 test('a running job: its run page polls the growing history; the cancel button stops it', async () => {
   const job = await post('/v1/jobs', { dataset_id: ctx.dataset.id, response: 'heave', model: 'fno', preset: 'small', epochs: 100_000 });
   assert.equal((await waitJob(job.id, { until: new Set(['running', ...TERMINAL]) })).state, 'running');

@@ -1,0 +1,177 @@
+//! `seakeep train --from-model` (the binary): a checkpoint trained by `seakeep train` is fine-tuned on
+//! other records with its normaliser kept (the same statistics, to the byte) or refitted (the new
+//! data's), from its own weights; the last stdout line names the parent; a parent that does not fit
+//! the request fails with the mismatch named and writes nothing.
+mod common;
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use common::twin::four_response_npz;
+use seakeep::operators::{self, TrainedModel};
+use serde_json::Value;
+
+const NT: usize = 64;
+
+fn seakeep(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_seakeep"))
+        .args(args)
+        .output()
+        .expect("run seakeep")
+}
+
+/// Runs `seakeep train` and returns its last stdout line, parsed.
+fn train(args: &[&str]) -> Value {
+    let out = seakeep(&[&["train", "--threads", "1"][..], args].concat());
+    assert!(
+        out.status.success(),
+        "seakeep train {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    serde_json::from_str(stdout.lines().last().expect("a JSON line")).expect("JSON")
+}
+
+fn normalizer(m: &TrainedModel) -> Value {
+    serde_json::to_value(&m.meta.normalizer).unwrap()
+}
+
+/// Largest absolute difference between two models' variables (same names required).
+fn weight_distance(a: &TrainedModel, b: &TrainedModel) -> f64 {
+    let (va, vb) = (a.var_store().variables(), b.var_store().variables());
+    assert_eq!(va.len(), vb.len());
+    va.iter()
+        .map(|(name, t)| {
+            let u = &vb[name];
+            (t - u).abs().max().double_value(&[])
+        })
+        .fold(0.0, f64::max)
+}
+
+fn path(p: &Path) -> &str {
+    p.to_str().unwrap()
+}
+
+#[test]
+fn train_from_model_keeps_or_refits_the_normaliser_and_starts_from_the_parents_weights() {
+    let dir = tempfile::tempdir().unwrap();
+    let base_data = dir.path().join("base.npz");
+    let other_data = dir.path().join("other.npz");
+    std::fs::write(&base_data, four_response_npz(20, NT, false, 1)).unwrap();
+    // another draw: other records, other normaliser statistics
+    std::fs::write(&other_data, four_response_npz(20, NT, false, 9)).unwrap();
+    let base = dir.path().join("base");
+    let line = train(&[
+        "--data",
+        path(&base_data),
+        "--response",
+        "heave",
+        "--model",
+        "fno",
+        "--preset",
+        "small",
+        "--epochs",
+        "2",
+        "--seed",
+        "1",
+        "--out",
+        path(&base),
+    ]);
+    assert_eq!(line["from_model"], Value::Null);
+    let parent = operators::load_checkpoint(&base).unwrap();
+
+    // One epoch at a negligible learning rate: the weights stay the parent's, so what differs is
+    // the normaliser alone.
+    for mode in ["keep", "refit"] {
+        let out = dir.path().join(mode);
+        let line = train(&[
+            "--data",
+            path(&other_data),
+            "--response",
+            "heave",
+            "--from-model",
+            path(&base),
+            "--normalizer",
+            mode,
+            "--preset",
+            "small",
+            "--epochs",
+            "1",
+            "--lr",
+            "1e-12",
+            "--out",
+            path(&out),
+        ]);
+        assert_eq!(line["kind"], "fno");
+        assert_eq!(line["from_model"]["checkpoint"], path(&base));
+        assert_eq!(line["from_model"]["normalizer"], mode);
+        assert!(
+            line["test_mse"].as_f64().is_some_and(f64::is_finite),
+            "{line}"
+        );
+        let child = operators::load_checkpoint(&out).unwrap();
+        assert_eq!(child.spec(), parent.spec());
+        let d = weight_distance(&child, &parent);
+        assert!(d < 1e-6, "{mode}: weights moved by {d}");
+        if mode == "keep" {
+            assert_eq!(normalizer(&child), normalizer(&parent));
+        } else {
+            assert_ne!(normalizer(&child), normalizer(&parent));
+        }
+    }
+
+    // A parent that does not fit: named, non-zero exit, nothing written.
+    for (args, needle) in [
+        (
+            vec!["--response", "tension", "--from-model", path(&base)],
+            "predicts heave, not tension",
+        ),
+        (
+            vec![
+                "--response",
+                "heave",
+                "--from-model",
+                path(&base),
+                "--model",
+                "gru",
+            ],
+            "is a fno model",
+        ),
+        (
+            vec!["--response", "heave", "--from-model", "/nonexistent/ckpt"],
+            "/nonexistent/ckpt",
+        ),
+        (
+            vec![
+                "--response",
+                "heave",
+                "--model",
+                "fno",
+                "--normalizer",
+                "refit",
+            ],
+            "--from-model",
+        ),
+    ] {
+        let out_dir = dir.path().join("refused");
+        let out = seakeep(
+            &[
+                &[
+                    "train",
+                    "--data",
+                    path(&other_data),
+                    "--epochs",
+                    "1",
+                    "--out",
+                    path(&out_dir),
+                ][..],
+                &args[..],
+            ]
+            .concat(),
+        );
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!out.status.success(), "{args:?} succeeded");
+        assert!(stderr.contains(needle), "{args:?}: {stderr}");
+        assert!(!out_dir.exists(), "{args:?} wrote {}", out_dir.display());
+    }
+}
