@@ -12,10 +12,11 @@ DATA_DIR   ?= ./var
 serve: build
 	./target/release/seakeep serve --bind $(BIND) --data-dir $(DATA_DIR)
 
-## test: every test (unit, integration over HTTP, physics and training checks), then the dashboard in a
-## real headless Chromium (installed once by scripts/browser-setup.sh) and a short HTTP fuzz, both against
-## the server binary the tests built
+## test: every test (unit, integration over HTTP, physics and training checks; the S3 tests' moto server
+## installed once by scripts/moto.sh), then the dashboard in a real headless Chromium (installed once by
+## scripts/browser-setup.sh) and a short HTTP fuzz, both against the server binary the tests built
 test:
+	scripts/moto.sh --setup
 	$(WITH_TORCH) $(CARGO) test --release --locked
 	tests/browser/run.sh target/release/seakeep
 	SEAKEEP_BIN=target/release/seakeep scripts/fuzz.sh --quick

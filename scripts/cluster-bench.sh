@@ -2,8 +2,9 @@
 # A study's wall time with 1, 2, ... N worker processes on this machine, on a Postgres store made here
 # (initdb/pg_ctl in a temporary directory, as the tests do), with an API node running no jobs.
 # Threads per worker: the machine's cores divided by the workers (at least 1), so cores are not
-# oversubscribed while workers <= cores. Prints one line per worker count, a median of SEAKEEP_BENCH_REPEATS
-# runs (1 by default), and the load average beside it.
+# oversubscribed while workers <= cores (more workers than cores: one thread each, oversubscribed).
+# Prints one line per worker count, a median of SEAKEEP_BENCH_REPEATS runs (1 by default), with the
+# 1-minute load average at the start and at the end of the (last) run beside it.
 #   scripts/cluster-bench.sh [max-workers (3)]    env: SEAKEEP_BENCH_TRIALS (6), SEAKEEP_BENCH_EPOCHS (20)
 set -euo pipefail
 here=$(cd "$(dirname "$0")" && pwd)
@@ -57,7 +58,8 @@ one_run() { # workers -> seconds
         -d '{"sea_states": [{"hs": 4.5, "tz": 9.5, "count": 24}], "seed": 2}')
     ds=$(jq -r .dataset_id <<<"$gen")
     until [ "$(job_state "$(jq -r .job.id <<<"$gen")")" = succeeded ]; do sleep 0.2; done
-    local t0 study
+    local t0 study load0
+    load0=$(cut -d' ' -f1 /proc/loadavg)
     t0=$(date +%s.%N)
     study=$(curl -sf -H 'content-type: application/json' "$api/v1/studies" -d "{\"dataset_id\": \"$ds\",
         \"responses\": \"heave\", \"kinds\": [\"fno\"], \"preset\": \"small\", \"epochs\": $epochs,
@@ -65,24 +67,25 @@ one_run() { # workers -> seconds
     local sid
     sid=$(jq -r .id <<<"$study")
     until [ "$(curl -sf "$api/v1/studies/$sid" | jq -r .finished)" = true ]; do sleep 0.2; done
-    local t1
+    local t1 load1
     t1=$(date +%s.%N)
+    load1=$(cut -d' ' -f1 /proc/loadavg)
     kill "${wpids[@]}" "$api_pid"
     wait "${wpids[@]}" "$api_pid" 2>/dev/null || true
-    python3 -c "print(f'{$t1 - $t0:.1f} $threads')"
+    python3 -c "print(f'{$t1 - $t0:.1f} $threads $load0 $load1')"
 }
 
 echo "# study: $trials fno 'small' trainings of $epochs epochs on 24 records; $cores cores; $(date -u +%FT%TZ)"
-echo "workers threads_per_worker wall_s(median of $repeats) speedup load_avg_1m"
+echo "workers threads_per_worker wall_s(median of $repeats) speedup load_1m_start load_1m_end"
 base=""
 for n in $(seq "$max"); do
     times=()
-    threads=""
+    threads="" l0="" l1=""
     for _ in $(seq "$repeats"); do
-        read -r t threads < <(one_run "$n")
+        read -r t threads l0 l1 < <(one_run "$n")
         times+=("$t")
     done
     med=$(printf '%s\n' "${times[@]}" | sort -g | awk '{a[NR]=$1} END {print (NR%2) ? a[(NR+1)/2] : (a[NR/2]+a[NR/2+1])/2}')
     [ -n "$base" ] || base=$med
-    echo "$n $threads $med $(python3 -c "print(f'{$base / $med:.2f}')") $(cut -d' ' -f1 /proc/loadavg)"
+    echo "$n $threads $med $(python3 -c "print(f'{$base / $med:.2f}')") $l0 $l1"
 done

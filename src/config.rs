@@ -10,16 +10,25 @@ pub struct ServeConfig {
     #[arg(long, env = "SEAKEEP_BIND", default_value = "127.0.0.1:8080")]
     pub bind: SocketAddr,
 
-    /// Directory for the SQLite store, uploaded datasets and checkpoints. Relative to the working
-    /// directory, so `make serve` keeps everything under ./var. With a Postgres store, the artifacts
-    /// directory every node shares (NFS, Lustre): the database holds paths relative to it.
-    #[arg(
-        long,
-        visible_alias = "artifacts",
-        env = "SEAKEEP_DATA_DIR",
-        default_value = "./var"
-    )]
+    /// Directory for the SQLite store, upload temporaries and, unless --artifacts says otherwise, the
+    /// datasets and checkpoints. Relative to the working directory, so `make serve` keeps everything
+    /// under ./var.
+    #[arg(long, env = "SEAKEEP_DATA_DIR", default_value = "./var")]
     pub data_dir: PathBuf,
+
+    /// Where datasets, checkpoints and training state live: a directory (default: the data
+    /// directory; with a Postgres store, one every node mounts: NFS, Lustre) or S3-compatible object
+    /// storage, `s3://bucket/prefix`, configured by the AWS environment (AWS_ENDPOINT,
+    /// AWS_DEFAULT_REGION, AWS_ACCESS_KEY_ID, AWS_SECRET_ACCESS_KEY, AWS_ALLOW_HTTP). The store
+    /// records paths relative to it.
+    #[arg(long, env = "SEAKEEP_ARTIFACTS")]
+    pub artifacts: Option<String>,
+
+    /// With s3:// artifacts, the local directory for downloaded checkpoints (libtorch reads files),
+    /// the state of runs this node trains, and upload temporaries. Default: `artifacts-cache` in the
+    /// data directory.
+    #[arg(long, env = "SEAKEEP_ARTIFACTS_CACHE")]
+    pub artifacts_cache: Option<PathBuf>,
 
     /// Where jobs, runs and metrics live: `sqlite` (the default: a file in the data directory, one
     /// machine) or `postgres://user[:password]@host[:port]/database`, shared by an API node and any
@@ -122,9 +131,15 @@ pub struct WorkerConfig {
     #[arg(long, env = "SEAKEEP_STORE", hide_env_values = true)]
     pub store: String,
 
-    /// The artifacts directory shared with the API node (datasets, checkpoints, resume state).
-    #[arg(long, visible_alias = "data-dir", env = "SEAKEEP_DATA_DIR")]
-    pub artifacts: PathBuf,
+    /// The artifacts shared with the API node (datasets, checkpoints, resume state): the directory
+    /// every node mounts, or `s3://bucket/prefix` (see `serve --artifacts`).
+    #[arg(long, visible_alias = "data-dir", env = "SEAKEEP_ARTIFACTS")]
+    pub artifacts: String,
+
+    /// With s3:// artifacts, the local cache (see `serve --artifacts-cache`). Default:
+    /// `seakeep-artifacts-cache` in the system's temporary directory; workers on one machine may share it.
+    #[arg(long, env = "SEAKEEP_ARTIFACTS_CACHE")]
+    pub artifacts_cache: Option<PathBuf>,
 
     /// Jobs run at once by this process (see `serve --workers`).
     #[arg(long, env = "SEAKEEP_WORKERS", default_value_t = 1)]
@@ -149,6 +164,12 @@ pub struct WorkerConfig {
 }
 
 impl WorkerConfig {
+    pub fn artifacts_cache(&self) -> PathBuf {
+        self.artifacts_cache
+            .clone()
+            .unwrap_or_else(|| std::env::temp_dir().join("seakeep-artifacts-cache"))
+    }
+
     pub fn torch_threads(&self) -> usize {
         self.threads
             .unwrap_or_else(|| (or_cores(None) / self.workers.max(1)).max(1))
@@ -170,6 +191,8 @@ impl ServeConfig {
         ServeConfig {
             bind: SocketAddr::from(([127, 0, 0, 1], 0)),
             data_dir: data_dir.into(),
+            artifacts: None,
+            artifacts_cache: None,
             store: None,
             lease_s: 30.0,
             workers: 1,
@@ -187,6 +210,22 @@ impl ServeConfig {
             retention_days: 30.0,
             max_generate_records: 100_000,
         }
+    }
+
+    /// Where the artifacts are: `--artifacts`, or the data directory.
+    pub fn artifacts_location(&self) -> anyhow::Result<crate::store::artifacts::Location> {
+        match self.artifacts.as_deref() {
+            None => Ok(crate::store::artifacts::Location::Local(
+                self.data_dir.clone(),
+            )),
+            Some(value) => Ok(crate::store::artifacts::Location::parse(value)?),
+        }
+    }
+
+    pub fn artifacts_cache(&self) -> PathBuf {
+        self.artifacts_cache
+            .clone()
+            .unwrap_or_else(|| self.data_dir.join("artifacts-cache"))
     }
 
     /// Prediction slots: the configured number, or the machine's cores.

@@ -1,4 +1,5 @@
-//! Server start-up and shutdown: lock the data directory, open and migrate the store, recover what a
+//! Server start-up and shutdown: lock the data directory, open and migrate the store, open (and, on
+//! object storage, check) the artifacts, recover what a
 //! previous run left (orphaned jobs, stray files, expired records), start the workers, serve
 //! `api::router` until a signal, then drain. The HTTP layer itself is `api`.
 
@@ -13,6 +14,7 @@ use tokio::net::TcpListener;
 use crate::api::{router, AppState};
 use crate::config::ServeConfig;
 use crate::jobs::Workers;
+use crate::store::artifacts::{Artifacts, Location};
 
 /// A built server: data directory locked, store opened and migrated, orphaned jobs requeued, workers
 /// started, listener bound, not yet serving.
@@ -21,7 +23,7 @@ pub struct Application {
     state: AppState,
     workers: Workers,
     reaper: Option<tokio::task::JoinHandle<()>>,
-    _lock: Option<std::fs::File>,
+    _locks: Vec<std::fs::File>,
 }
 
 /// One server per data directory: SQLite's single writer and the start-up requeue of orphaned jobs
@@ -55,19 +57,30 @@ impl Application {
         crate::api::telemetry::handle();
         let location = crate::store::Location::parse(config.store.as_deref())?;
         let lease_ms = crate::config::lease_ms(config.lease_s)?;
-        // One server per data directory on SQLite; on a shared store the directory is every node's.
-        let lock = match location {
-            crate::store::Location::Sqlite => Some(lock_data_dir(&config.data_dir)?),
-            crate::store::Location::Postgres(_) => None,
-        };
+        let artifacts_at = config.artifacts_location()?;
+        // One server per data directory on SQLite (and per artifacts directory, which its start-up
+        // sweep cleans); on a shared store the artifacts are every node's.
+        let mut locks = Vec::new();
+        if location == crate::store::Location::Sqlite {
+            locks.push(lock_data_dir(&config.data_dir)?);
+            if let Location::Local(dir) = &artifacts_at {
+                if dir != &config.data_dir {
+                    locks.push(lock_data_dir(dir)?);
+                }
+            }
+        }
         let store = crate::store::open_for_node(&location, &config.data_dir).await?;
+        let artifacts = Artifacts::open(&artifacts_at, &config.artifacts_cache()).await?;
+        let store = store.with_artifacts(artifacts);
         store.record_start().await?;
         let reaper = if store.is_shared() {
             // Running jobs may be other nodes': only expired leases are theirs to lose, and files not
             // yet in the store may be another node's work in progress, so no orphan sweep either.
             store.reap_expired_leases().await?;
-            crate::jobs::retention::ensure_layout(&config.data_dir)
-                .with_context(|| format!("preparing {}", config.data_dir.display()))?;
+            store
+                .artifacts()
+                .ensure_layout()
+                .with_context(|| format!("preparing {}", store.artifacts().describe()))?;
             Some(crate::jobs::worker::spawn_reaper(store.clone(), lease_ms))
         } else {
             let reaped = store.reap_leases_expiring_before(i64::MAX).await?;
@@ -80,9 +93,10 @@ impl Application {
             }
             // After the reaper (which settles the runs of jobs it fails), before any writer starts.
             let orphans = crate::jobs::retention::clean_orphans(
-                &config.data_dir,
+                store.artifacts(),
                 &store.file_owners().await?,
-            );
+            )
+            .await;
             if orphans.total() > 0 {
                 tracing::warn!(?orphans, "files a previous server run left behind removed");
             }
@@ -107,7 +121,7 @@ impl Application {
             Arc::new(crate::jobs::execute),
         );
         let inference = Arc::new(crate::jobs::inference::Inference::new(
-            config.data_dir.clone(),
+            store.artifacts().clone(),
             config.predict_threads,
             config.prediction_slots(),
             Duration::from_millis(config.predict_queue_wait_ms),
@@ -124,7 +138,7 @@ impl Application {
             state,
             workers,
             reaper,
-            _lock: lock,
+            _locks: locks,
         })
     }
 
@@ -180,7 +194,7 @@ impl Application {
             r.abort();
         }
         store.close().await;
-        drop(self._lock);
+        drop(self._locks);
         served
     }
 }

@@ -107,10 +107,10 @@ pub(super) async fn load_ready(
             d.status
         )));
     };
-    let full = state.store.data_dir().join(path);
+    let artifacts = state.store.artifacts().clone();
     tokio::task::spawn_blocking(move || {
-        let ds = crate::dataset::read_path(&full)
-            .map_err(|e| ApiError::Internal(anyhow::anyhow!("reading {}: {e}", full.display())))?;
+        let ds = crate::jobs::ingest::load(&artifacts, &d)
+            .map_err(|e| ApiError::Internal(anyhow::anyhow!("reading {path}: {e}")))?;
         let (codes, source) = match &ds.split {
             Some(s) => (s.clone(), "dataset"),
             None => {
@@ -232,10 +232,13 @@ async fn download_dataset(
             d.status
         )));
     };
-    let file = tokio::fs::File::open(state.store.data_dir().join(path))
+    let stream = state
+        .store
+        .artifacts()
+        .stream(path)
         .await
         .map_err(|e| ApiError::Internal(anyhow::anyhow!("opening dataset file {path}: {e}")))?;
-    let body = Body::from_stream(tokio_util::io::ReaderStream::new(file));
+    let body = Body::from_stream(stream);
     let disposition = format!("attachment; filename=\"dataset-{id}.npz\"");
     Ok((
         [
@@ -261,10 +264,8 @@ async fn delete_dataset(
         return Err(ApiError::NotFound(format!("no dataset with id '{id}'")));
     };
     if let Some(path) = d.path {
-        if let Err(e) = tokio::fs::remove_file(state.store.data_dir().join(&path)).await {
-            if e.kind() != std::io::ErrorKind::NotFound {
-                tracing::warn!(dataset = %id, "cannot remove {path}: {e}");
-            }
+        if let Err(e) = state.store.artifacts().remove(&path).await {
+            tracing::warn!(dataset = %id, "cannot remove {path}: {e}");
         }
     }
     Ok(Json(json!({"deleted": id})))
@@ -342,12 +343,12 @@ async fn upload_dataset(
     let mat_response = q.response.as_deref().map(parse_response).transpose()?;
     let id = uuid::Uuid::now_v7().to_string();
     let name = check_name(q.name.as_deref().unwrap_or(&format!("upload-{}", &id[..8])))?;
-    let data_dir = state.store.data_dir().to_path_buf();
+    let artifacts = state.store.artifacts().clone();
     let max = state.config.max_upload_bytes;
-    let tmp = ingest::tmp_upload_path(&data_dir);
+    let tmp = ingest::tmp_upload_path(&artifacts);
     let result = async {
         stream_to_file(body, &tmp, max).await?;
-        let (tmp2, dir2, id2) = (tmp.clone(), data_dir.clone(), id.clone());
+        let (tmp2, dir2, id2) = (tmp.clone(), artifacts.clone(), id.clone());
         let (format, written) = tokio::task::spawn_blocking(move || {
             let (ds, format) = ingest::decode_upload(&tmp2, format, mat_response, max)?;
             let written = ingest::write_canonical(&dir2, &id2, &ds, format)?;

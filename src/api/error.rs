@@ -147,6 +147,7 @@ impl From<crate::jobs::ingest::IngestError> for ApiError {
             I::Dataset(d) => d.into(),
             I::Store(s) => s.into(),
             I::Io(m) => ApiError::Internal(anyhow::anyhow!(m)),
+            I::Artifact(a) => ApiError::Internal(a.into()),
         }
     }
 }

@@ -322,8 +322,8 @@ async fn parent_model(state: &AppState, id: &str) -> Result<Parent, ApiError> {
         .model(id)
         .await?
         .ok_or_else(|| ApiError::Unprocessable(format!("from_model '{id}' names no model")))?;
-    let data_dir = state.store.data_dir().to_path_buf();
-    tokio::task::spawn_blocking(move || load_parent(&data_dir, &row))
+    let artifacts = state.store.artifacts().clone();
+    tokio::task::spawn_blocking(move || load_parent(&artifacts, &row))
         .await
         .map_err(|e| ApiError::Internal(e.into()))?
         .map_err(|e| ApiError::Internal(anyhow::anyhow!(e)))

@@ -108,11 +108,8 @@ async fn delete_model(
         .await?
         .ok_or_else(|| ApiError::NotFound(format!("no model with id '{id}'")))?;
     state.inference.evict(&id);
-    let dir = state.store.data_dir().join(&model.checkpoint_path);
-    if let Err(e) = tokio::fs::remove_dir_all(&dir).await {
-        if e.kind() != std::io::ErrorKind::NotFound {
-            tracing::warn!(model = %id, "cannot remove checkpoint {}: {e}", dir.display());
-        }
+    if let Err(e) = state.store.artifacts().remove(&model.checkpoint_path).await {
+        tracing::warn!(model = %id, "cannot remove checkpoint {}: {e}", model.checkpoint_path);
     }
     Ok(Json(json!({"deleted": id})))
 }
@@ -123,7 +120,12 @@ async fn download_checkpoint(
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
     let model = find_model(&state, &id).await?;
-    let dir = state.store.data_dir().join(&model.checkpoint_path);
+    let dir = state
+        .store
+        .artifacts()
+        .local_dir(&model.checkpoint_path)
+        .await
+        .map_err(|e| ApiError::Internal(anyhow::anyhow!("fetching the checkpoint: {e}")))?;
     let bytes = tokio::task::spawn_blocking(move || zip_dir(&dir))
         .await
         .map_err(|e| ApiError::Internal(e.into()))?

@@ -150,7 +150,11 @@ pub fn predict_long(
 fn load(ctx: &JobContext, dirs: &[String]) -> Result<Vec<TrainedModel>, String> {
     dirs.iter()
         .map(|d| {
-            operators::load_checkpoint(&ctx.store.data_dir().join(d))
+            ctx.store
+                .artifacts()
+                .local_dir_blocking(d)
+                .map_err(|e| e.to_string())
+                .and_then(|dir| operators::load_checkpoint(&dir).map_err(|e| e.to_string()))
                 .map_err(|e| format!("loading the model in {d}: {e}"))
         })
         .collect()

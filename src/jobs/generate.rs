@@ -29,7 +29,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             return JobOutcome::Failed(format!("stored request is not a generation request: {e}"))
         }
     };
-    let data_dir = ctx.store.data_dir().to_path_buf();
+    let artifacts = ctx.store.artifacts().clone();
     let started = Instant::now();
     let last_report = std::sync::Mutex::new(Instant::now() - PROGRESS_EVERY);
     let progress = |done: usize, total: usize| {
@@ -72,7 +72,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
     };
     let sim_seconds = started.elapsed().as_secs_f64();
     let (rel, bytes, sha, mut summary) = match ingest::write_canonical_with(
-        &data_dir,
+        &artifacts,
         &job.dataset_id,
         &ds,
         Format::Npz,
@@ -94,7 +94,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
         summary: &summary,
     };
     if let Err(e) = ctx.block_on(ctx.store.mark_dataset_ready(&job.dataset_id, &ready)) {
-        let _ = std::fs::remove_file(data_dir.join(&rel));
+        let _ = artifacts.remove_blocking(&rel);
         return JobOutcome::Failed(format!("recording the dataset failed: {e}"));
     }
     metrics::histogram!("seakeep_simulation_seconds").record(sim_seconds);

@@ -3,13 +3,13 @@
 //! is busy past a short wait the caller is told to retry (429 at the API). A big batch also takes the
 //! slots that are free at that moment, one libtorch thread each, so it uses the idle cores.
 
-use std::path::PathBuf;
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use tokio::sync::Semaphore;
 
 use crate::operators::{self, TrainedModel};
+use crate::store::artifacts::Artifacts;
 use crate::store::models::ModelRow;
 
 /// Models kept loaded; a paper FNO checkpoint is about 2 MB, a GRU about 1 MB.
@@ -58,7 +58,7 @@ struct Batcher {
 }
 
 pub struct Inference {
-    data_dir: PathBuf,
+    artifacts: Artifacts,
     threads: usize,
     slots: usize,
     permits: Arc<Semaphore>,
@@ -68,10 +68,10 @@ pub struct Inference {
 }
 
 impl Inference {
-    pub fn new(data_dir: PathBuf, threads: usize, slots: usize, wait: Duration) -> Inference {
+    pub fn new(artifacts: Artifacts, threads: usize, slots: usize, wait: Duration) -> Inference {
         let slots = slots.max(1);
         Inference {
-            data_dir,
+            artifacts,
             threads: threads.max(1),
             slots,
             permits: Arc::new(Semaphore::new(slots)),
@@ -246,7 +246,13 @@ impl Inference {
         let model = match self.cached(&row.id) {
             Some(m) => m,
             None => {
-                let dir = self.data_dir.join(&row.checkpoint_path);
+                let dir = self
+                    .artifacts
+                    .local_dir(&row.checkpoint_path)
+                    .await
+                    .map_err(|e| {
+                        InferenceError::Internal(format!("fetching the checkpoint: {e}"))
+                    })?;
                 let loaded = tokio::task::spawn_blocking(move || operators::load_checkpoint(&dir))
                     .await
                     .map_err(|e| InferenceError::Internal(e.to_string()))?

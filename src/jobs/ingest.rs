@@ -1,21 +1,23 @@
-//! Dataset ingestion: an uploaded file (already streamed to a temporary file under the data directory)
-//! is decoded, validated, re-written as the canonical NPZ under `datasets/<id>.npz` and recorded in the
+//! Dataset ingestion: an uploaded file (already streamed to a local temporary file) is decoded,
+//! validated, re-written as the canonical NPZ `datasets/<id>.npz` of the artifacts and recorded in the
 //! store. On any failure the temporary and partial files are removed and no row is written.
 //! The stored summary also holds each response's predictability (`operators::predictability`), computed
 //! once here, on both the upload and the generate path.
 
 use std::path::{Path, PathBuf};
 
+use bytes::Bytes;
+
 use serde_json::Value;
 
 use crate::dataset::{
     self, summarize, Compression, Dataset, DatasetError, Format, ReadOptions, Response,
 };
+use crate::store::artifacts::{ArtifactError, Artifacts};
 use crate::store::datasets::{DatasetRow, ReadyDataset};
 use crate::store::{Store, StoreError};
 
-pub const DATASETS_DIR: &str = "datasets";
-pub const TMP_DIR: &str = "tmp";
+pub use crate::store::artifacts::{DATASETS_DIR, TMP_DIR};
 
 #[derive(Debug, thiserror::Error)]
 pub enum IngestError {
@@ -25,9 +27,11 @@ pub enum IngestError {
     Store(#[from] StoreError),
     #[error("{0}")]
     Io(String),
+    #[error(transparent)]
+    Artifact(#[from] ArtifactError),
 }
 
-/// Where a dataset's canonical NPZ lives, relative to the data directory.
+/// Where a dataset's canonical NPZ lives, relative to the artifacts' root.
 pub fn dataset_rel_path(id: &str) -> String {
     format!("{DATASETS_DIR}/{id}.npz")
 }
@@ -35,18 +39,18 @@ pub fn dataset_rel_path(id: &str) -> String {
 /// Writes `ds` as the canonical NPZ of dataset `id` (atomically) and returns what the store records.
 /// `source_format` is the format the user sent.
 pub fn write_canonical(
-    data_dir: &Path,
+    artifacts: &Artifacts,
     id: &str,
     ds: &Dataset,
     source_format: Format,
 ) -> Result<(String, i64, String, Value), IngestError> {
-    write_canonical_with(data_dir, id, ds, source_format, None)
+    write_canonical_with(artifacts, id, ds, source_format, None)
 }
 
 /// [`write_canonical`] for a generated dataset: `simulator` (the simulator's provenance JSON) goes into
 /// the NPZ (array `simulator`) and the summary (field `simulator`).
 pub fn write_canonical_with(
-    data_dir: &Path,
+    artifacts: &Artifacts,
     id: &str,
     ds: &Dataset,
     source_format: Format,
@@ -60,7 +64,8 @@ pub fn write_canonical_with(
     let bytes = dataset::npz_bytes_with_attributes(ds, Compression::Stored, &attributes)?;
     let summary = summarize(ds, &bytes);
     let rel = dataset_rel_path(id);
-    dataset::atomic::write_atomic(&data_dir.join(&rel), &bytes)?;
+    let size = bytes.len() as i64;
+    artifacts.put_blocking(&rel, Bytes::from(bytes))?;
     let mut summary_json =
         serde_json::to_value(&summary).map_err(|e| IngestError::Io(e.to_string()))?;
     summary_json["source_format"] = Value::from(source_format.name());
@@ -68,12 +73,7 @@ pub fn write_canonical_with(
         summary_json["simulator"] = sim.clone();
     }
     summary_json["predictability"] = predictability_json(ds);
-    Ok((
-        rel,
-        bytes.len() as i64,
-        summary.sha256.clone(),
-        summary_json,
-    ))
+    Ok((rel, size, summary.sha256.clone(), summary_json))
 }
 
 /// Decodes the uploaded file at `tmp_file`, stores it as dataset `id` named `name`. Blocking (decoding
@@ -143,26 +143,34 @@ pub async fn record_upload(
     match store.insert_ready_dataset(id, name, &ready).await {
         Ok(row) => Ok(row),
         Err(e) => {
-            let _ = std::fs::remove_file(store.data_dir().join(&rel));
+            if let Err(e) = store.artifacts().remove(&rel).await {
+                tracing::warn!(dataset = id, "cannot remove {rel}: {e}");
+            }
             Err(e.into())
         }
     }
 }
 
-/// A fresh temporary path for an upload.
-pub fn tmp_upload_path(data_dir: &Path) -> PathBuf {
-    data_dir
-        .join(TMP_DIR)
+/// A fresh local temporary path for an upload.
+pub fn tmp_upload_path(artifacts: &Artifacts) -> PathBuf {
+    artifacts
+        .scratch_dir()
         .join(format!("upload-{}.part", uuid::Uuid::new_v4().simple()))
 }
 
 /// Loads a stored dataset by its row.
-pub fn load(data_dir: &Path, row: &DatasetRow) -> Result<Dataset, IngestError> {
+pub fn load(artifacts: &Artifacts, row: &DatasetRow) -> Result<Dataset, IngestError> {
     let rel = row.path.as_deref().ok_or_else(|| {
         IngestError::Io(format!(
             "dataset {} has no file (status '{}')",
             row.id, row.status
         ))
     })?;
-    Ok(dataset::read_path(data_dir.join(rel))?)
+    let bytes = artifacts.get_blocking(rel)?;
+    let extension = Path::new(rel).extension().and_then(|e| e.to_str());
+    Ok(dataset::read_bytes_auto(
+        &bytes,
+        extension,
+        &ReadOptions::default(),
+    )?)
 }

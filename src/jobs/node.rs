@@ -1,6 +1,7 @@
 //! A worker node: `seakeep worker`, a process with no HTTP that claims jobs from a shared store, runs
 //! them with the same pool as `serve --workers N`, and reaps the expired leases of workers that died.
-//! Several such processes, on one machine or many, share one Postgres store and one artifacts directory.
+//! Several such processes, on one machine or many, share one Postgres store and one artifacts
+//! location (a directory every node mounts, or an S3 bucket).
 
 use std::future::Future;
 use std::sync::Arc;
@@ -9,6 +10,7 @@ use std::time::Duration;
 use anyhow::Context;
 
 use crate::config::WorkerConfig;
+use crate::store::artifacts::{Artifacts, Location as ArtifactsAt};
 use crate::store::Location;
 
 use super::{WorkerSettings, Workers};
@@ -30,10 +32,19 @@ pub async fn run(
         anyhow::bail!("--workers must be at least 1 for a worker node");
     }
     let lease_ms = crate::config::lease_ms(config.lease_s)?;
-    let store = crate::store::open_for_node(&location, &config.artifacts).await?;
+    let artifacts_at = ArtifactsAt::parse(&config.artifacts)?;
+    let cache = config.artifacts_cache();
+    let local = match &artifacts_at {
+        ArtifactsAt::Local(dir) => dir.clone(),
+        ArtifactsAt::S3 { .. } => cache.clone(),
+    };
+    let store = crate::store::open_for_node(&location, &local).await?;
+    let store = store.with_artifacts(Artifacts::open(&artifacts_at, &cache).await?);
     store.record_start().await?;
-    super::retention::ensure_layout(&config.artifacts)
-        .with_context(|| format!("preparing {}", config.artifacts.display()))?;
+    store
+        .artifacts()
+        .ensure_layout()
+        .with_context(|| format!("preparing {}", store.artifacts().describe()))?;
     let threads = config.torch_threads();
     tch::set_num_threads(threads as i32);
     let reaper = super::worker::spawn_reaper(store.clone(), lease_ms);
@@ -53,7 +64,7 @@ pub async fn run(
     tracing::info!(
         workers = config.workers,
         threads,
-        artifacts = %config.artifacts.display(),
+        artifacts = %store.artifacts().describe(),
         "seakeep worker claiming jobs"
     );
     shutdown.await;

@@ -1,17 +1,15 @@
-//! What the data directory keeps, and for how long. At start-up (holding the directory's lock, so no
-//! other writer is alive) files that nothing in the store owns are removed: half-written temporaries, a
-//! checkpoint renamed into place by a process killed before it registered the model, resume state of
-//! runs that will never resume. Periodically, finished jobs older than `--retention-days` are deleted
-//! with what only they referenced.
+//! What the artifacts keep, and for how long. At start-up (holding the data directory's lock, so no
+//! other writer is alive) files and objects that nothing in the store owns are removed: half-written
+//! temporaries, a checkpoint put in place by a process killed before it registered the model, resume
+//! state of runs that will never resume. Periodically, finished jobs older than `--retention-days` are
+//! deleted with what only they referenced.
 
 use std::path::Path;
 use std::time::Duration;
 
+use crate::store::artifacts::{Artifacts, DATASETS_DIR, MODELS_DIR, RUNS_DIR};
 use crate::store::jobs::{FileOwners, Swept};
 use crate::store::{Store, StoreError};
-
-use super::ingest::{DATASETS_DIR, TMP_DIR};
-use super::train::MODELS_DIR;
 
 /// How often the retention sweep runs after the one at start-up.
 pub const SWEEP_EVERY: Duration = Duration::from_secs(3600);
@@ -57,44 +55,65 @@ fn entries(dir: &Path) -> Vec<(String, std::path::PathBuf)> {
         .unwrap_or_default()
 }
 
-/// Removes every file under the data directory that no row of the store owns. Only safe while no job
-/// or upload is writing: the server calls it at start-up, before its workers and listener start.
-pub fn clean_orphans(data_dir: &Path, owners: &FileOwners) -> Orphans {
+/// Removes every file or object of the artifacts that no row of the store owns. Only safe while no
+/// job or upload is writing: the server calls it at start-up, before its workers and listener start.
+pub async fn clean_orphans(artifacts: &Artifacts, owners: &FileOwners) -> Orphans {
     let mut o = Orphans::default();
-    for (_, path) in entries(&data_dir.join(TMP_DIR)) {
+    for (_, path) in entries(&artifacts.scratch_dir()) {
         o.temporaries += remove(&path) as usize;
     }
-    for (name, path) in entries(&data_dir.join(MODELS_DIR)) {
+    for name in listed(artifacts, MODELS_DIR).await {
+        let rel = format!("{MODELS_DIR}/{name}");
         if name.starts_with(".tmp-") {
-            o.temporaries += remove(&path) as usize;
-        } else if !owners.checkpoints.contains(&format!("{MODELS_DIR}/{name}")) {
-            o.checkpoints += remove(&path) as usize;
+            o.temporaries += removed(artifacts, &rel).await;
+        } else if !owners.checkpoints.contains(&rel) {
+            o.checkpoints += removed(artifacts, &rel).await;
         }
     }
-    for (name, path) in entries(&data_dir.join("runs")) {
+    // On object storage a run's state is both mirrored and in the local cache.
+    let mut runs = listed(artifacts, RUNS_DIR).await;
+    runs.extend(
+        entries(&artifacts.resume_root())
+            .into_iter()
+            .map(|(n, _)| n),
+    );
+    runs.sort();
+    runs.dedup();
+    for name in runs {
         if !owners.live_runs.contains(&name) {
-            o.resume_dirs += remove(&path) as usize;
+            o.resume_dirs += removed(artifacts, &format!("{RUNS_DIR}/{name}")).await;
         }
     }
-    for (name, path) in entries(&data_dir.join(DATASETS_DIR)) {
+    for name in listed(artifacts, DATASETS_DIR).await {
+        let rel = format!("{DATASETS_DIR}/{name}");
         if name.starts_with('.') && name.contains(".tmp-") {
-            o.temporaries += remove(&path) as usize;
+            o.temporaries += removed(artifacts, &rel).await;
         } else if !name
             .strip_suffix(".npz")
             .is_some_and(|id| owners.datasets.contains(id))
         {
-            o.dataset_files += remove(&path) as usize;
+            o.dataset_files += removed(artifacts, &rel).await;
         }
     }
-    let _ = ensure_layout(data_dir);
+    let _ = artifacts.ensure_layout();
     o
 }
 
-/// The directories under the data directory that jobs and uploads write into without creating them.
-/// Every node calls it at start: on a shared artifacts directory, whichever comes first makes them.
-pub fn ensure_layout(data_dir: &Path) -> std::io::Result<()> {
-    std::fs::create_dir_all(data_dir.join(TMP_DIR))?;
-    std::fs::create_dir_all(data_dir.join(DATASETS_DIR))
+async fn listed(artifacts: &Artifacts, dir: &str) -> Vec<String> {
+    artifacts.list(dir).await.unwrap_or_else(|e| {
+        tracing::warn!("cannot list {dir} of the artifacts: {e}");
+        Vec::new()
+    })
+}
+
+async fn removed(artifacts: &Artifacts, rel: &str) -> usize {
+    match artifacts.remove(rel).await {
+        Ok(()) => 1,
+        Err(e) => {
+            tracing::warn!("cannot remove {rel}: {e}");
+            0
+        }
+    }
 }
 
 /// Deletes finished jobs that ended more than `retention` ago (see `Store::sweep_finished_jobs`), then
@@ -106,15 +125,15 @@ pub async fn sweep(store: &Store, retention: Duration) -> Result<Swept, StoreErr
         .unwrap_or(chrono::DateTime::<chrono::Utc>::MIN_UTC)
         .to_rfc3339_opts(chrono::SecondsFormat::Millis, true);
     let swept = store.sweep_finished_jobs(&cutoff).await?;
-    let data_dir = store.data_dir();
+    let artifacts = store.artifacts();
     for run in &swept.run_ids {
-        remove(&super::train::resume_dir(data_dir, run));
+        removed(artifacts, &format!("{RUNS_DIR}/{run}")).await;
     }
     for (id, path) in &swept.datasets {
         let rel = path
             .clone()
             .unwrap_or_else(|| super::ingest::dataset_rel_path(id));
-        remove(&data_dir.join(rel));
+        removed(artifacts, &rel).await;
     }
     if swept.jobs > 0 {
         tracing::info!(

@@ -6,7 +6,7 @@
 //! was interrupted from its last saved epoch (`operators::resume`); the epochs it repeats are rewritten in
 //! place (the store keys metrics by step), so the history has no gap and no duplicate.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
@@ -18,10 +18,11 @@ use crate::dataset::{Dataset, Response};
 use crate::operators::{
     self, Budget, EpochProgress, LrSchedule, ModelSpec, OperatorError, TrainOptions,
 };
+use crate::store::artifacts::{ArtifactError, Artifacts};
 use crate::store::models::{ModelRow, NewModel};
 use crate::store::runs::NewRun;
 
-pub const MODELS_DIR: &str = "models";
+pub use crate::store::artifacts::MODELS_DIR;
 pub const MAX_TRIALS: usize = 10;
 
 fn default_preset() -> String {
@@ -104,8 +105,11 @@ pub struct Parent {
 }
 
 /// Loads the checkpoint of `row` as a fine-tuning's starting point.
-pub fn load_parent(data_dir: &Path, row: &ModelRow) -> Result<Parent, String> {
-    operators::load_checkpoint(&data_dir.join(&row.checkpoint_path))
+pub fn load_parent(artifacts: &Artifacts, row: &ModelRow) -> Result<Parent, String> {
+    artifacts
+        .local_dir_blocking(&row.checkpoint_path)
+        .map_err(|e| e.to_string())
+        .and_then(|dir| operators::load_checkpoint(&dir).map_err(|e| e.to_string()))
         .map(|model| Parent {
             id: row.id.clone(),
             model,
@@ -310,38 +314,19 @@ impl TrainRequest {
     }
 }
 
-/// Where a run keeps its resumable training state while it trains.
-pub fn resume_dir(data_dir: &Path, run_id: &str) -> PathBuf {
-    data_dir.join("runs").join(run_id)
-}
-
 pub fn checkpoint_rel_path(model_id: &str) -> String {
     format!("{MODELS_DIR}/{model_id}")
 }
 
-/// Saves a checkpoint under `models/<id>` so that the directory either exists complete or not at all.
+/// Saves a checkpoint as `models/<id>` so that it either exists complete or not at all.
 pub fn save_checkpoint_atomically(
-    data_dir: &Path,
+    artifacts: &Artifacts,
     model: &operators::TrainedModel,
     model_id: &str,
-) -> Result<PathBuf, OperatorError> {
-    let models = data_dir.join(MODELS_DIR);
-    let io = |path: &Path, source| OperatorError::Io {
-        path: path.display().to_string(),
-        source,
-    };
-    std::fs::create_dir_all(&models).map_err(|e| io(&models, e))?;
-    let tmp = models.join(format!(".tmp-{model_id}"));
-    let _ = std::fs::remove_dir_all(&tmp);
-    let result = operators::save_checkpoint(model, &tmp).and_then(|_| {
-        let dest = models.join(model_id);
-        std::fs::rename(&tmp, &dest).map_err(|e| io(&dest, e))?;
-        Ok(dest)
-    });
-    if result.is_err() {
-        let _ = std::fs::remove_dir_all(&tmp);
-    }
-    result
+) -> Result<PathBuf, ArtifactError> {
+    artifacts.publish_dir_blocking(&checkpoint_rel_path(model_id), |dir| {
+        operators::save_checkpoint(model, dir)
+    })
 }
 
 fn record_epoch(
@@ -396,7 +381,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             return JobOutcome::Failed(format!("stored request is not a training request: {e}"))
         }
     };
-    let data_dir = ctx.store.data_dir().to_path_buf();
+    let artifacts = ctx.store.artifacts().clone();
     let row = match ctx.block_on(ctx.store.dataset(&request.dataset_id)) {
         Ok(Some(row)) => row,
         Ok(None) => {
@@ -404,7 +389,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
         }
         Err(e) => return JobOutcome::Failed(format!("reading the dataset record failed: {e}")),
     };
-    let dataset: Dataset = match ingest::load(&data_dir, &row) {
+    let dataset: Dataset = match ingest::load(&artifacts, &row) {
         Ok(d) => d,
         Err(e) => {
             return JobOutcome::Failed(format!("loading dataset {}: {e}", request.dataset_id))
@@ -417,7 +402,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
     let parent = match &request.from_model {
         None => None,
         Some(id) => match ctx.block_on(ctx.store.model(id)) {
-            Ok(Some(row)) => match load_parent(&data_dir, &row) {
+            Ok(Some(row)) => match load_parent(&artifacts, &row) {
                 Ok(p) => Some(p),
                 Err(e) => return JobOutcome::Failed(e),
             },
@@ -487,10 +472,19 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             .unwrap_or_else(|| (dataset.len() as f64 * options.split_fractions.0).round() as usize);
         let total = epochs_planned(&options, n_train);
         let started = Instant::now();
-        let mut progress =
-            |p: &EpochProgress| record_epoch(ctx, &run.id, trial, request.trials, total, p);
+        // On object storage the state is mirrored so that another node can resume the run.
+        let mut mirror = artifacts.resume_mirror(&run.id);
+        if let Some(m) = mirror.as_mut() {
+            m.restore();
+        }
+        let mut progress = |p: &EpochProgress| {
+            record_epoch(ctx, &run.id, trial, request.trials, total, p);
+            if let Some(m) = mirror.as_mut() {
+                m.sync();
+            }
+        };
         let resume = operators::resume::ResumeConfig {
-            dir: resume_dir(&data_dir, &run.id),
+            dir: artifacts.resume_dir(&run.id),
             interval: ctx.resume_interval,
         };
         let trained = operators::train_from(
@@ -512,7 +506,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             Err(_) => false,
         };
         if !resumable {
-            let _ = std::fs::remove_dir_all(&resume.dir);
+            artifacts.remove_resume_blocking(&run.id);
         }
         let outcome = match trained {
             Ok(o) => o,
@@ -541,8 +535,8 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             resolved.spec.io().initial_conditions,
         );
         let model_id = uuid::Uuid::now_v7().to_string();
-        if let Err(e) = save_checkpoint_atomically(&data_dir, &outcome.model, &model_id) {
-            let _ = std::fs::remove_dir_all(&resume.dir);
+        if let Err(e) = save_checkpoint_atomically(&artifacts, &outcome.model, &model_id) {
+            artifacts.remove_resume_blocking(&run.id);
             return JobOutcome::Failed(format!("saving the checkpoint failed: {e}"));
         }
         let mut test = json!({
@@ -587,10 +581,10 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             checkpoint_path: &rel,
         };
         if let Err(e) = ctx.block_on(ctx.store.register_trial(&new_model, &test, train_seconds)) {
-            let _ = std::fs::remove_dir_all(data_dir.join(&rel));
+            let _ = artifacts.remove_blocking(&rel);
             return JobOutcome::Failed(format!("registering the model failed: {e}"));
         }
-        let _ = std::fs::remove_dir_all(&resume.dir);
+        artifacts.remove_resume_blocking(&run.id);
         summaries.push(json!({
             "trial": trial, "run_id": run.id, "model_id": model_id, "test": test, "train_seconds": train_seconds,
         }));

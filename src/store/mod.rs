@@ -42,6 +42,7 @@ macro_rules! on_tx {
     };
 }
 
+pub mod artifacts;
 pub mod datasets;
 pub mod jobs;
 pub mod models;
@@ -173,6 +174,7 @@ struct Fence {
 pub struct Store {
     pool: Pool,
     data_dir: PathBuf,
+    artifacts: artifacts::Artifacts,
     fence: Option<Arc<Fence>>,
 }
 
@@ -207,6 +209,7 @@ impl Store {
         Ok(Store {
             pool: Pool::Sqlite(pool),
             data_dir: data_dir.to_path_buf(),
+            artifacts: artifacts::Artifacts::local(data_dir),
             fence: None,
         })
     }
@@ -229,6 +232,7 @@ impl Store {
         Ok(Store {
             pool: Pool::Postgres(pool),
             data_dir: data_dir.to_path_buf(),
+            artifacts: artifacts::Artifacts::local(data_dir),
             fence: None,
         })
     }
@@ -248,6 +252,7 @@ impl Store {
         Ok(Store {
             pool: Pool::Sqlite(pool),
             data_dir: data_dir.to_path_buf(),
+            artifacts: artifacts::Artifacts::local(data_dir),
             fence: None,
         })
     }
@@ -282,6 +287,7 @@ impl Store {
         Store {
             pool: self.pool.clone(),
             data_dir: self.data_dir.clone(),
+            artifacts: self.artifacts.clone(),
             fence: Some(Arc::new(Fence {
                 job_id: job_id.to_string(),
                 owner: owner.to_string(),
@@ -336,8 +342,20 @@ impl Store {
         Ok(tx)
     }
 
+    /// The data directory: SQLite's file, and the artifacts unless `with_artifacts` put them elsewhere.
     pub fn data_dir(&self) -> &Path {
         &self.data_dir
+    }
+
+    /// Where datasets, checkpoints and training state live (`--artifacts`).
+    pub fn artifacts(&self) -> &artifacts::Artifacts {
+        &self.artifacts
+    }
+
+    /// The same store with its artifacts elsewhere than the data directory.
+    pub fn with_artifacts(mut self, artifacts: artifacts::Artifacts) -> Store {
+        self.artifacts = artifacts;
+        self
     }
 
     /// Readiness: the database answers a query.
