@@ -326,11 +326,14 @@ async fn a_worker_resumes_a_killed_workers_run_from_the_bucket() {
     let generated = wait_job(&api.base, r["job"]["id"].as_str().unwrap(), 120, finished).await;
     assert_eq!(generated["state"], "succeeded", "{generated}");
     let dataset = r["dataset_id"].as_str().unwrap();
+    let keys: Vec<String> = objects(&moto, "shared/datasets")
+        .await
+        .into_iter()
+        .map(|(k, _)| k)
+        .collect();
     assert_eq!(
-        objects(&moto, &format!("shared/datasets/{dataset}.npz"))
-            .await
-            .len(),
-        1,
+        keys,
+        [format!("shared/datasets/{dataset}.npz")],
         "the worker wrote the generated dataset to the bucket"
     );
 
