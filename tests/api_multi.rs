@@ -65,7 +65,7 @@ fn rows(v: &Value) -> Vec<f32> {
     v.as_array()
         .expect("batch")
         .iter()
-        .flat_map(|r| floats(r))
+        .flat_map(floats)
         .collect()
 }
 

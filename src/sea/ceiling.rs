@@ -100,7 +100,7 @@ fn cholesky_solve(a: &[f64], b: &mut [f64], k: usize, nugget: f64) -> bool {
         for m in 0..j {
             d -= l[j * k + m] * l[j * k + m];
         }
-        if !(d > 0.0) {
+        if d.is_nan() || d <= 0.0 {
             return false;
         }
         let d = d.sqrt();
@@ -324,7 +324,7 @@ mod tests {
         let sea = |rng: &mut rand_chacha::ChaCha8Rng| -> Vec<f64> {
             let phases: Vec<f64> = bins
                 .iter()
-                .map(|_| rng.gen::<f64>() * 6.283_185_3)
+                .map(|_| rng.gen::<f64>() * std::f64::consts::TAU)
                 .collect();
             (0..n)
                 .map(|j| {
