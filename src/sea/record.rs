@@ -579,8 +579,8 @@ impl Simulator {
     /// the sea of `other_seed` conditioned on the record's last 100 s (`ceiling::splice_conditioned`), so
     /// the waves after the record are a second draw from their distribution given the record. Its eta
     /// and the motion it drives up to the record's end differ from `record`'s only through the
-    /// excitation's non-causal reach into the future (and the band-limiting of the splice, below 1e-3 of
-    /// eta's norm). `sea::ceiling` uses the pair to bound what any model of the record can predict.
+    /// excitation's non-causal reach into the future (and the band-limiting of the splice: under 1e-3 of
+    /// eta's norm at Tz 8.5 s, up to 4e-3 at Tz 13.5 s). `sea::ceiling` uses the pair to bound what any model of the record can predict.
     pub fn record_with_other_future(
         &self,
         hs_m: f64,
