@@ -17,7 +17,7 @@ mod common;
 mod postgres;
 mod s3;
 
-use common::child::{free_port, ChildServer};
+use common::child::{free_port, start_child_with_env, ChildServer};
 use common::{files_under, sample_npz};
 use s3::MotoServer;
 
@@ -49,34 +49,7 @@ async fn objects(moto: &MotoServer, prefix: &str) -> Vec<(String, u64)> {
 }
 
 async fn start_serve(moto: &MotoServer, data_dir: &std::path::Path, extra: &[&str]) -> ChildServer {
-    let port = free_port();
-    let child = Command::new(env!("CARGO_BIN_EXE_seakeep"))
-        .args([
-            "serve",
-            "--bind",
-            &format!("127.0.0.1:{port}"),
-            "--data-dir",
-        ])
-        .arg(data_dir)
-        .args(["--threads", "1"])
-        .args(extra)
-        .envs(moto.env())
-        .env("RUST_LOG", "error")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn seakeep serve");
-    let base = format!("http://127.0.0.1:{port}");
-    let deadline = Instant::now() + Duration::from_secs(60);
-    while reqwest::get(format!("{base}/readyz"))
-        .await
-        .map(|r| r.status() != 200)
-        .unwrap_or(true)
-    {
-        assert!(Instant::now() < deadline, "server did not become ready");
-        tokio::time::sleep(Duration::from_millis(25)).await;
-    }
-    ChildServer { child, base, port }
+    start_child_with_env(data_dir, extra, &moto.env()).await
 }
 
 /// A worker process; killed when dropped.

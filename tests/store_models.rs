@@ -5,37 +5,8 @@ use seakeep::store::models::NewModel;
 use seakeep::store::Store;
 use serde_json::json;
 
+#[macro_use]
 mod postgres;
-
-/// Each test runs on SQLite in a temporary directory and on a fresh database of the test binary's
-/// Postgres (skipped, with the reason printed, only where Postgres is not installed).
-macro_rules! on_both_engines {
-    ($($name:ident),* $(,)?) => {
-        mod on_sqlite {
-            $(
-                #[tokio::test]
-                async fn $name() {
-                    let dir = tempfile::tempdir().unwrap();
-                    super::$name(seakeep::store::Store::open(dir.path()).await.unwrap()).await;
-                }
-            )*
-        }
-        mod on_postgres {
-            $(
-                #[tokio::test]
-                async fn $name() {
-                    let Some(url) = super::postgres::fresh_database() else {
-                        return;
-                    };
-                    let dir = tempfile::tempdir().unwrap();
-                    let location = seakeep::store::Location::Postgres(url);
-                    let store = seakeep::store::Store::connect(&location, dir.path()).await.unwrap();
-                    super::$name(store).await;
-                }
-            )*
-        }
-    };
-}
 
 on_both_engines!(models_list_under_every_response_they_answer_for);
 

@@ -277,7 +277,7 @@ pub fn train_multi(
     progress: &mut dyn FnMut(&EpochProgress),
     cancel: &CancelFlag,
 ) -> Result<TrainOutcome> {
-    train_stacked(
+    train_multi_from(
         dataset, responses, spec, options, progress, cancel, None, None,
     )
 }
@@ -320,7 +320,7 @@ pub fn train_from(
     resume: Option<&ResumeConfig>,
     warm: Option<&WarmStart>,
 ) -> Result<TrainOutcome> {
-    train_stacked(
+    train_multi_from(
         dataset,
         &[response],
         spec,
@@ -334,25 +334,9 @@ pub fn train_from(
 
 /// As `train_from` for one network over several responses (`train_multi`'s form, `spec.io().outputs`
 /// equal to their count), resumable and optionally fine-tuned from a model of the same responses: the
-/// training jobs' path for a multi-response model.
+/// training jobs' path for a multi-response model, and the one every other entry point calls.
 #[allow(clippy::too_many_arguments)]
 pub fn train_multi_from(
-    dataset: &Dataset,
-    responses: &[Response],
-    spec: &ModelSpec,
-    options: &TrainOptions,
-    progress: &mut dyn FnMut(&EpochProgress),
-    cancel: &CancelFlag,
-    resume: Option<&ResumeConfig>,
-    warm: Option<&WarmStart>,
-) -> Result<TrainOutcome> {
-    train_stacked(
-        dataset, responses, spec, options, progress, cancel, resume, warm,
-    )
-}
-
-#[allow(clippy::too_many_arguments)]
-fn train_stacked(
     dataset: &Dataset,
     responses: &[Response],
     spec: &ModelSpec,

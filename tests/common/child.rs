@@ -35,6 +35,15 @@ pub fn env_or(name: &str, default: u64) -> u64 {
 
 /// Starts `seakeep serve --threads 1 <extra>` on `dir` and waits (up to 60 s) until `/readyz` answers.
 pub async fn start_child(dir: &std::path::Path, extra: &[&str]) -> ChildServer {
+    start_child_with_env(dir, extra, &[]).await
+}
+
+/// `start_child` with extra environment variables for the child (e.g. an object store's endpoint).
+pub async fn start_child_with_env(
+    dir: &std::path::Path,
+    extra: &[&str],
+    env: &[(&str, String)],
+) -> ChildServer {
     let port = free_port();
     let child = Command::new(env!("CARGO_BIN_EXE_seakeep"))
         .args([
@@ -46,6 +55,7 @@ pub async fn start_child(dir: &std::path::Path, extra: &[&str]) -> ChildServer {
         .arg(dir)
         .args(["--threads", "1"])
         .args(extra)
+        .envs(env.iter().map(|(k, v)| (*k, v.as_str())))
         .env("RUST_LOG", "error")
         .stdout(Stdio::null())
         .stderr(Stdio::null())

@@ -5,6 +5,38 @@
 //! postgresql`).
 #![allow(dead_code)]
 
+/// `on_both_engines!(a, b)`: each named `async fn(Store)` of the test file runs twice, on SQLite in a
+/// temporary directory and on a fresh database of the test binary's Postgres (skipped, with the
+/// reason printed, only where Postgres is not installed). Used with `#[macro_use] mod postgres;`.
+#[allow(unused_macros)]
+macro_rules! on_both_engines {
+    ($($name:ident),* $(,)?) => {
+        mod on_sqlite {
+            $(
+                #[tokio::test]
+                async fn $name() {
+                    let dir = tempfile::tempdir().unwrap();
+                    super::$name(seakeep::store::Store::open(dir.path()).await.unwrap()).await;
+                }
+            )*
+        }
+        mod on_postgres {
+            $(
+                #[tokio::test]
+                async fn $name() {
+                    let Some(url) = super::postgres::fresh_database() else {
+                        return;
+                    };
+                    let dir = tempfile::tempdir().unwrap();
+                    let location = seakeep::store::Location::Postgres(url);
+                    let store = seakeep::store::Store::connect(&location, dir.path()).await.unwrap();
+                    super::$name(store).await;
+                }
+            )*
+        }
+    };
+}
+
 use std::path::PathBuf;
 use std::process::{Command, Stdio};
 use std::sync::atomic::{AtomicUsize, Ordering};
