@@ -79,6 +79,11 @@ bench-accuracy: build
 	./target/release/seakeep bench accuracy $(ACCURACY_ARGS) --out bench/results/accuracy \
 		--command-line "make bench-accuracy (seakeep bench accuracy $(strip $(ACCURACY_ARGS)))"
 
+## bench-fft: the simulator's own FFT (src/sea/fft.rs) against rustfft, one thread (bench/fft, its own package)
+.PHONY: bench-fft
+bench-fft:
+	cargo run --release --quiet --manifest-path bench/fft/Cargo.toml
+
 ## bench-peers: seakeep vs PyTorch (FNO, GRU paper presets) side by side on this machine; makes bench/peers/.venv once (~2.6 GB download)
 .PHONY: bench-peers
 bench-peers:

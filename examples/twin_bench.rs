@@ -1,7 +1,9 @@
 //! The digital twin's figures on this machine, end to end over loopback:
 //! `cargo run --release --example twin_bench -- [--epochs 40] [--streams 50] [--hold-s 60] ...`. An
 //! in-process server (port 0, temporary data directory) generates a dataset with the simulator,
-//! trains one FNO (paper preset) per response, bundles them into a platform, then measures
+//! trains one FNO (paper preset) per response (with `--multi`, one multi-response FNO for the four,
+//! heave's 50-mode preset),
+//! bundles them into a platform, then measures
 //! - one stream in real time (one update per second of samples): per-update round trip and server
 //!   compute, p50 / p99, and the error against the record's truth;
 //! - `--streams` concurrent real-time streams held for `--hold-s` seconds: chunks sent and answered;
@@ -48,6 +50,10 @@ pub struct TwinBenchArgs {
     pub seeds: String,
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// One multi-response FNO (paper preset, four output channels) instead of one FNO per response:
+    /// one model call per update instead of four.
+    #[arg(long)]
+    pub multi: bool,
 }
 
 fn main() -> anyhow::Result<()> {
@@ -132,31 +138,49 @@ async fn bench(args: &TwinBenchArgs, dir: &std::path::Path) -> anyhow::Result<Va
 
     let mut models = serde_json::Map::new();
     let mut test_metrics = serde_json::Map::new();
-    for r in ["surge", "heave", "pitch", "tension"] {
+    let responses = ["surge", "heave", "pitch", "tension"];
+    let jobs: Vec<Value> = if args.multi {
+        // heave first: the network takes the first response's preset, the 50-mode FNO of table S3
+        // (surge's preset has 501 modes, ten times the weights to read per call).
+        vec![json!({"responses": ["heave", "pitch", "tension", "surge"]})]
+    } else {
+        responses.iter().map(|r| json!({"response": r})).collect()
+    };
+    let mut multi_model = None;
+    for mut body in jobs {
         let t = Instant::now();
-        let job = post(
-            &client,
-            format!("{base}/v1/jobs"),
-            json!({"dataset_id": dataset_id, "response": r, "model": "fno", "preset": "paper",
-                   "epochs": args.epochs, "seed": 1}),
-        )
-        .await?;
+        for (k, v) in [
+            ("dataset_id", json!(dataset_id)),
+            ("model", json!("fno")),
+            ("preset", json!("paper")),
+            ("epochs", json!(args.epochs)),
+            ("seed", json!(1)),
+        ] {
+            body[k] = v;
+        }
+        let job = post(&client, format!("{base}/v1/jobs"), body.clone()).await?;
         let done = wait_job(&client, &base, job["id"].as_str().unwrap_or_default()).await?;
         let trial = &done["result"]["trials"][0];
-        models.insert(r.into(), trial["model_id"].clone());
-        test_metrics.insert(r.into(), trial["test"].clone());
+        if args.multi {
+            multi_model = Some(trial["model_id"].clone());
+            test_metrics = trial["test"]["per_response"].as_object().cloned().unwrap_or_default();
+        } else {
+            let r = body["response"].as_str().unwrap_or_default().to_string();
+            models.insert(r.clone(), trial["model_id"].clone());
+            test_metrics.insert(r, trial["test"].clone());
+        }
         eprintln!(
-            "{r}: trained in {:.0} s, test {}",
+            "{}: trained in {:.0} s, test {}",
+            body.get("response").unwrap_or(&body["responses"]),
             t.elapsed().as_secs_f64(),
             trial["test"]
         );
     }
-    let platform = post(
-        &client,
-        format!("{base}/v1/platforms"),
-        json!({"name": "bench-semisub", "models": models}),
-    )
-    .await?;
+    let platform_body = match &multi_model {
+        Some(m) => json!({"name": "bench-semisub", "model": m}),
+        None => json!({"name": "bench-semisub", "models": models}),
+    };
+    let platform = post(&client, format!("{base}/v1/platforms"), platform_body).await?;
     let pid = platform["id"].as_str().unwrap_or_default().to_string();
 
     // The dataset file holds the test records the stream replays.
@@ -212,7 +236,8 @@ async fn bench(args: &TwinBenchArgs, dir: &std::path::Path) -> anyhow::Result<Va
     let result = &assessed["result"];
     Ok(json!({
         "machine_threads": args.threads,
-        "models": {"kind": "fno", "preset": "paper", "epochs": args.epochs, "test_metrics": test_metrics},
+        "models": {"kind": "fno", "preset": "paper", "epochs": args.epochs, "multi_response": args.multi,
+                   "test_metrics": test_metrics},
         "single_stream": single,
         "hold": hold,
         "assessment": {

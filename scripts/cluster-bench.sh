@@ -54,10 +54,15 @@ one_run() { # workers -> seconds
         wpids+=($!); pids+=($!)
     done
     local gen ds
-    gen=$(curl -sf -H 'content-type: application/json' "$api/v1/datasets/generate" \
-        -d '{"sea_states": [{"hs": 4.5, "tz": 9.5, "count": 24}], "seed": 2}')
-    ds=$(jq -r .dataset_id <<<"$gen")
-    until [ "$(job_state "$(jq -r .job.id <<<"$gen")")" = succeeded ]; do sleep 0.2; done
+    if [ ! -s "$work/records.npz" ]; then # simulated once, uploaded by every later run
+        gen=$(curl -sf -H 'content-type: application/json' "$api/v1/datasets/generate" \
+            -d '{"sea_states": [{"hs": 4.5, "tz": 9.5, "count": 24}], "seed": 2}')
+        ds=$(jq -r .dataset_id <<<"$gen")
+        until [ "$(job_state "$(jq -r .job.id <<<"$gen")")" = succeeded ]; do sleep 0.2; done
+        curl -sf -o "$work/records.npz" "$api/v1/datasets/$ds/download"
+    else
+        ds=$(curl -sf --data-binary @"$work/records.npz" "$api/v1/datasets?name=bench" | jq -r .id)
+    fi
     local t0 study load0
     load0=$(cut -d' ' -f1 /proc/loadavg)
     t0=$(date +%s.%N)

@@ -222,6 +222,17 @@ async fn bad_uploads_get_4xx_and_leave_nothing_behind() {
         .unwrap();
     let msg = expect_error(r, 415, "unsupported_media_type").await;
     assert!(msg.contains("--data-binary"), "{msg}");
+    // what `curl --data-binary @file.npz` sends: the raw file under curl's default content type
+    let r = app
+        .client
+        .post(app.url("/v1/datasets?name=curl-default"))
+        .header("content-type", "application/x-www-form-urlencoded")
+        .body(dataset::npz_bytes(&tiny_dataset(2, 20), Compression::Stored).unwrap())
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(r.status(), 201, "{}", r.text().await.unwrap());
+    assert_eq!(dataset_count(&app).await, 1);
     let r = app
         .client
         .post(app.url("/v1/datasets?name=%07bell"))
@@ -230,7 +241,7 @@ async fn bad_uploads_get_4xx_and_leave_nothing_behind() {
         .await
         .unwrap();
     expect_error(r, 400, "bad_request").await;
-    assert_eq!(dataset_count(&app).await, 0);
+    assert_eq!(dataset_count(&app).await, 1, "only the curl-default upload");
 }
 
 #[tokio::test]

@@ -2,7 +2,7 @@
 //! `models`): its predictions, the Open Inference Protocol and the live stream give each response the
 //! model's own output for it (checked against the model's predictions of the same records and
 //! windows); a response two members would answer, or one the model does not predict, is refused
-//! with a 422 naming it.
+//! with a 422 naming it. An extreme-tension assessment reads tension through the model's tension output.
 mod common;
 
 use std::time::Duration;
@@ -200,15 +200,27 @@ async fn a_platform_of_one_multi_response_model_predicts_each_response_through_i
         .len();
     assert_eq!(after, before);
 
-    // An assessment takes single-response models for now: said, not failed later.
-    let r = app
-        .post_json(
-            &format!("/v1/platforms/{pid}/assess"),
-            &json!({"hs": 3.0, "tz": 8.0, "duration_s": 100.0}),
-        )
-        .await;
-    let msg = expect_error(r, 422, "invalid_input").await;
-    assert!(msg.contains("multi-response model"), "{msg}");
+    // An assessment reads line #1 tension through the model's tension output (offset 1,500 kN in
+    // these data, surge's is 0), and gives the same statistics whichever way the platform names it.
+    let tension_only = create(&app, json!({"name": "multi-tension", "models": {"tension": multi}})).await;
+    let mut stats = Vec::new();
+    for id in [pid.as_str(), tension_only["id"].as_str().unwrap()] {
+        let r = app
+            .post_json(
+                &format!("/v1/platforms/{id}/assess"),
+                &json!({"hs": 3.0, "tz": 8.0, "duration_s": 100.0, "seeds": [1, 2]}),
+            )
+            .await;
+        assert_eq!(r.status(), 202, "{}", r.text().await.unwrap());
+        let job: Value = r.json().await.unwrap();
+        let done = wait_for_job(&app, job["id"].as_str().unwrap(), 120).await;
+        assert_eq!(done["state"], "succeeded", "{done}");
+        stats.push(done["result"]["statistics"].clone());
+    }
+    let mean = stats[0]["mean_kn"].as_f64().unwrap();
+    assert!((1000.0..2000.0).contains(&mean), "{}", stats[0]);
+    assert_eq!(stats[0]["maximum_kn"], stats[1]["maximum_kn"]);
+    assert_eq!(stats[0]["std_kn"], stats[1]["std_kn"]);
 
     // A model in a platform stays.
     let r = app

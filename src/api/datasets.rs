@@ -326,9 +326,11 @@ async fn upload_dataset(
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
     {
-        if ct.starts_with("multipart/") || ct.starts_with("application/x-www-form-urlencoded") {
+        // `curl --data-binary @file` labels the raw body application/x-www-form-urlencoded; the
+        // format is read from the bytes, so only a multipart form (`curl -F`) is refused.
+        if ct.starts_with("multipart/") {
             return Err(ApiError::UnsupportedMediaType(
-                "send the dataset file as the raw request body (curl --data-binary @file.npz), not as a form".into(),
+                "send the dataset file as the raw request body (curl --data-binary @file.npz), not as a multipart form".into(),
             ));
         }
     }

@@ -423,14 +423,6 @@ async fn assess(
     let request: AssessRequest = serde_json::from_value(body.clone())
         .map_err(|e| ApiError::Unprocessable(format!("invalid assessment request: {e}")))?;
     let p = find_platform(&state, &id).await?;
-    if let Some(m) = p.responses.values().flatten().find(|m| m.outputs() > 1) {
-        return Err(ApiError::Unprocessable(format!(
-            "platform {id} answers through multi-response model {} ({}); an assessment takes \
-             single-response models (one per response) for now",
-            m.id,
-            m.responses().join(", ")
-        )));
-    }
     if !p.responses.contains_key(&Response::Tension) {
         return Err(ApiError::Unprocessable(format!(
             "platform {id} has no tension model: an assessment predicts line #1 tension"

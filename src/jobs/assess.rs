@@ -6,7 +6,8 @@
 //! Windows: the first is the record's first nt samples from rest (as the models were trained); each
 //! next window ends `stride` (nt / 2) samples later and gives its last `stride` samples. Varying-IC
 //! platforms start each window from the motions predicted earlier for its first sample (as a stream
-//! does), so they need surge, heave and pitch models.
+//! does), so they need surge, heave and pitch models. A multi-response model answers for each of its
+//! responses through that response's output channel (`Member`).
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -109,10 +110,38 @@ impl AssessRequest {
     }
 }
 
+/// A loaded model answering for one response: a single-response model, or one output channel of a
+/// multi-response model.
+pub struct Member {
+    model: TrainedModel,
+    output: usize,
+}
+
+impl Member {
+    /// `model` answering for `response`; an error when it does not predict it.
+    pub fn new(model: TrainedModel, response: Response) -> Result<Self, String> {
+        let output = model
+            .responses()
+            .iter()
+            .position(|r| *r == response)
+            .ok_or_else(|| format!("the model does not predict {}", response.name()))?;
+        Ok(Self { model, output })
+    }
+
+    /// `[n, nt]` row-major: this member's response for `n` records of eta (`[n, nt]`).
+    fn predict(&self, eta: &[f32], n: usize, ic: Option<&[f32]>) -> Result<Vec<f32>, String> {
+        let values = operators::predict(&self.model, eta, n, ic).map_err(|e| e.to_string())?;
+        let nt = self.model.spec().io().nt;
+        let outputs = self.model.responses().len();
+        super::platform::output_block(&values, n, outputs, nt, self.output)
+            .map_err(|e| e.to_string())
+    }
+}
+
 /// Predicts one response over `eta` records (`[n, len]`) window by window. `motions` supplies, for a
 /// varying-IC model, the initial state of a window starting at sample `s` of record `i`.
 pub fn predict_long(
-    models: &[TrainedModel],
+    models: &[Member],
     eta: &[Vec<f32>],
     nt: usize,
     ic_at: Option<&dyn Fn(usize, usize) -> [f32; 6]>,
@@ -134,7 +163,7 @@ pub fn predict_long(
         let ic: Option<Vec<f32>> = ic_at.map(|f| (0..n).flat_map(|i| f(i, start)).collect());
         let mut mean = vec![0.0f32; n * nt];
         for m in models {
-            let p = operators::predict(m, &batch, n, ic.as_deref()).map_err(|e| e.to_string())?;
+            let p = m.predict(&batch, n, ic.as_deref())?;
             for (a, b) in mean.iter_mut().zip(&p) {
                 *a += b / models.len() as f32;
             }
@@ -147,7 +176,7 @@ pub fn predict_long(
     Ok(out)
 }
 
-fn load(ctx: &JobContext, dirs: &[String]) -> Result<Vec<TrainedModel>, String> {
+fn load(ctx: &JobContext, dirs: &[String], response: Response) -> Result<Vec<Member>, String> {
     dirs.iter()
         .map(|d| {
             ctx.store
@@ -155,6 +184,7 @@ fn load(ctx: &JobContext, dirs: &[String]) -> Result<Vec<TrainedModel>, String> 
                 .local_dir_blocking(d)
                 .map_err(|e| e.to_string())
                 .and_then(|dir| operators::load_checkpoint(&dir).map_err(|e| e.to_string()))
+                .and_then(|m| Member::new(m, response))
                 .map_err(|e| format!("loading the model in {d}: {e}"))
         })
         .collect()
@@ -207,7 +237,7 @@ fn run_inner(ctx: &JobContext) -> Result<Option<Value>, String> {
             .map(|(_, d)| d)
     };
     let tension_dirs = models_of(Response::Tension).ok_or("the platform has no tension model")?;
-    let tension_models = load(ctx, tension_dirs)?;
+    let tension_models = load(ctx, tension_dirs, Response::Tension)?;
     let tension = if job.varying_ic {
         // Motions first, each window from the state predicted for its first sample.
         let mut motion_models = Vec::with_capacity(3);
@@ -218,7 +248,7 @@ fn run_inner(ctx: &JobContext) -> Result<Option<Value>, String> {
                     r.name()
                 )
             })?;
-            motion_models.push(load(ctx, dirs)?);
+            motion_models.push(load(ctx, dirs, r)?);
         }
         predict_varying(
             &motion_models,
@@ -291,8 +321,8 @@ pub fn difference(
 /// Varying-IC prediction: window by window, surge/heave/pitch first (their history sets the next
 /// window's state), then tension with the same state.
 fn predict_varying(
-    motion_models: &[Vec<TrainedModel>],
-    tension_models: &[TrainedModel],
+    motion_models: &[Vec<Member>],
+    tension_models: &[Member],
     eta: &[Vec<f32>],
     nt: usize,
     dt: f64,
@@ -325,10 +355,10 @@ fn predict_varying(
             })
             .collect();
         let keep_from = nt - (end - prev_end);
-        let run = |models: &[TrainedModel], out: &mut Vec<Vec<f32>>| -> Result<(), String> {
+        let run = |models: &[Member], out: &mut Vec<Vec<f32>>| -> Result<(), String> {
             let mut mean = vec![0.0f32; n * nt];
             for m in models {
-                let p = operators::predict(m, &batch, n, Some(&ic)).map_err(|e| e.to_string())?;
+                let p = m.predict(&batch, n, Some(&ic))?;
                 for (a, b) in mean.iter_mut().zip(&p) {
                     *a += b / models.len() as f32;
                 }
