@@ -163,7 +163,10 @@ async fn bench(args: &TwinBenchArgs, dir: &std::path::Path) -> anyhow::Result<Va
         let trial = &done["result"]["trials"][0];
         if args.multi {
             multi_model = Some(trial["model_id"].clone());
-            test_metrics = trial["test"]["per_response"].as_object().cloned().unwrap_or_default();
+            test_metrics = trial["test"]["per_response"]
+                .as_object()
+                .cloned()
+                .unwrap_or_default();
         } else {
             let r = body["response"].as_str().unwrap_or_default().to_string();
             models.insert(r.clone(), trial["model_id"].clone());

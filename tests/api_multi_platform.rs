@@ -202,7 +202,11 @@ async fn a_platform_of_one_multi_response_model_predicts_each_response_through_i
 
     // An assessment reads line #1 tension through the model's tension output (offset 1,500 kN in
     // these data, surge's is 0), and gives the same statistics whichever way the platform names it.
-    let tension_only = create(&app, json!({"name": "multi-tension", "models": {"tension": multi}})).await;
+    let tension_only = create(
+        &app,
+        json!({"name": "multi-tension", "models": {"tension": multi}}),
+    )
+    .await;
     let mut stats = Vec::new();
     for id in [pid.as_str(), tension_only["id"].as_str().unwrap()] {
         let r = app

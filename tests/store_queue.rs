@@ -1,6 +1,6 @@
 //! The durable queue, on SQLite and on Postgres: claim order, leases, fencing, cancellation, crash reaping, idempotency,
 //! and metric steps that are never duplicated.
-use seakeep::store::jobs::{CancelOutcome, Enqueued, Lease};
+use seakeep::store::jobs::{CancelOutcome, Enqueued, JobKind, JobState, Lease};
 use seakeep::store::runs::NewRun;
 use seakeep::store::Store;
 use serde_json::json;
@@ -17,18 +17,18 @@ fn created(e: Enqueued) -> seakeep::store::jobs::JobRow {
 
 async fn jobs_are_claimed_oldest_first_and_once(s: Store) {
     let a = created(
-        s.enqueue_job("train", &json!({"n": 1}), None, 3, None, None)
+        s.enqueue_job(JobKind::Train, &json!({"n": 1}), None, 3, None, None)
             .await
             .unwrap(),
     );
     let b = created(
-        s.enqueue_job("train", &json!({"n": 2}), None, 3, None, None)
+        s.enqueue_job(JobKind::Train, &json!({"n": 2}), None, 3, None, None)
             .await
             .unwrap(),
     );
     let first = s.claim_job("w1", 30_000).await.unwrap().unwrap();
     assert_eq!(first.id, a.id);
-    assert_eq!(first.state, "running");
+    assert_eq!(first.state, JobState::Running);
     assert_eq!(first.attempts, 1);
     let second = s.claim_job("w2", 30_000).await.unwrap().unwrap();
     assert_eq!(second.id, b.id);
@@ -37,7 +37,7 @@ async fn jobs_are_claimed_oldest_first_and_once(s: Store) {
 
 async fn a_worker_that_lost_its_lease_cannot_write(s: Store) {
     let job = created(
-        s.enqueue_job("train", &json!({}), None, 3, None, None)
+        s.enqueue_job(JobKind::Train, &json!({}), None, 3, None, None)
             .await
             .unwrap(),
     );
@@ -52,7 +52,7 @@ async fn a_worker_that_lost_its_lease_cannot_write(s: Store) {
         Lease::Lost
     );
     assert!(!s
-        .finish_job(&job.id, "dead-worker", "succeeded", None, None)
+        .finish_job(&job.id, "dead-worker", JobState::Succeeded, None, None)
         .await
         .unwrap());
     assert!(!s
@@ -63,20 +63,20 @@ async fn a_worker_that_lost_its_lease_cannot_write(s: Store) {
         .finish_job(
             &job.id,
             "new-worker",
-            "succeeded",
+            JobState::Succeeded,
             Some(&json!({"ok": 1})),
             None
         )
         .await
         .unwrap());
     let done = s.job(&job.id).await.unwrap().unwrap();
-    assert_eq!(done.state, "succeeded");
+    assert_eq!(done.state, JobState::Succeeded);
     assert_eq!(done.progress, 1.0);
 }
 
 async fn out_of_attempts_jobs_fail_with_a_reason(s: Store) {
     let job = created(
-        s.enqueue_job("train", &json!({}), None, 2, None, None)
+        s.enqueue_job(JobKind::Train, &json!({}), None, 2, None, None)
             .await
             .unwrap(),
     );
@@ -86,24 +86,24 @@ async fn out_of_attempts_jobs_fail_with_a_reason(s: Store) {
         assert_eq!(reaped.requeued, expected_requeued);
     }
     let failed = s.job(&job.id).await.unwrap().unwrap();
-    assert_eq!(failed.state, "failed");
+    assert_eq!(failed.state, JobState::Failed);
     assert!(failed.error.unwrap().contains("stopped responding 2 times"));
 }
 
 async fn cancelling_queued_running_and_finished_jobs(s: Store) {
     let queued = created(
-        s.enqueue_job("train", &json!({"a": 1}), None, 3, None, None)
+        s.enqueue_job(JobKind::Train, &json!({"a": 1}), None, 3, None, None)
             .await
             .unwrap(),
     );
     let running = created(
-        s.enqueue_job("train", &json!({"a": 2}), None, 3, None, None)
+        s.enqueue_job(JobKind::Train, &json!({"a": 2}), None, 3, None, None)
             .await
             .unwrap(),
     );
     // Claim order is oldest first: cancel the first before claiming so the second is claimed.
     assert!(
-        matches!(s.cancel_job(&queued.id).await.unwrap(), CancelOutcome::Cancelled(j) if j.state == "cancelled")
+        matches!(s.cancel_job(&queued.id).await.unwrap(), CancelOutcome::Cancelled(j) if j.state == JobState::Cancelled)
     );
     let claimed = s.claim_job("w", 30_000).await.unwrap().unwrap();
     assert_eq!(claimed.id, running.id);
@@ -117,7 +117,7 @@ async fn cancelling_queued_running_and_finished_jobs(s: Store) {
         }
     );
     assert!(s
-        .finish_job(&running.id, "w", "cancelled", None, None)
+        .finish_job(&running.id, "w", JobState::Cancelled, None, None)
         .await
         .unwrap());
     assert!(matches!(
@@ -142,7 +142,7 @@ async fn cancelling_queued_running_and_finished_jobs(s: Store) {
 async fn idempotency_key_returns_the_first_job(s: Store) {
     let first = created(
         s.enqueue_job(
-            "train",
+            JobKind::Train,
             &json!({"x": 1}),
             Some(("k1", "digest-a")),
             3,
@@ -154,7 +154,7 @@ async fn idempotency_key_returns_the_first_job(s: Store) {
     );
     match s
         .enqueue_job(
-            "train",
+            JobKind::Train,
             &json!({"x": 1}),
             Some(("k1", "digest-a")),
             3,
@@ -169,7 +169,7 @@ async fn idempotency_key_returns_the_first_job(s: Store) {
     }
     assert!(matches!(
         s.enqueue_job(
-            "train",
+            JobKind::Train,
             &json!({"x": 2}),
             Some(("k1", "digest-b")),
             3,
@@ -185,7 +185,7 @@ async fn idempotency_key_returns_the_first_job(s: Store) {
 
 async fn metric_steps_are_replaced_not_duplicated(s: Store) {
     let job = created(
-        s.enqueue_job("train", &json!({}), None, 3, None, None)
+        s.enqueue_job(JobKind::Train, &json!({}), None, 3, None, None)
             .await
             .unwrap(),
     );
@@ -223,7 +223,7 @@ async fn concurrent_claims_take_each_job_once(s: Store) {
     let mut ids = Vec::new();
     for n in 0..24 {
         let job = created(
-            s.enqueue_job("train", &json!({ "n": n }), None, 3, None, None)
+            s.enqueue_job(JobKind::Train, &json!({ "n": n }), None, 3, None, None)
                 .await
                 .unwrap(),
         );
@@ -263,7 +263,7 @@ async fn concurrent_claims_take_each_job_once(s: Store) {
 /// metric or a progress report from the old holder is refused and leaves nothing behind.
 async fn fenced_writes_stop_when_the_lease_is_lost(s: Store) {
     let job = created(
-        s.enqueue_job("train", &json!({}), None, 3, None, None)
+        s.enqueue_job(JobKind::Train, &json!({}), None, 3, None, None)
             .await
             .unwrap(),
     );
@@ -354,7 +354,7 @@ fn a_cancel_stops_a_job_running_in_this_process_through_its_flag() {
     );
     let waker = workers.waker();
     let job = created(
-        rt.block_on(s.enqueue_job("train", &json!({"n": 1}), None, 3, None, None))
+        rt.block_on(s.enqueue_job(JobKind::Train, &json!({"n": 1}), None, 3, None, None))
             .unwrap(),
     );
     waker.wake();
@@ -372,13 +372,13 @@ fn a_cancel_stops_a_job_running_in_this_process_through_its_flag() {
     let deadline = Instant::now() + Duration::from_secs(30);
     let done = loop {
         let j = rt.block_on(s.job(&job.id)).unwrap().unwrap();
-        if j.state != "running" {
+        if j.state != JobState::Running {
             break j;
         }
         assert!(Instant::now() < deadline, "the job did not end");
         std::thread::sleep(Duration::from_millis(10));
     };
-    assert_eq!(done.state, "cancelled", "{done:?}");
+    assert_eq!(done.state, JobState::Cancelled, "{done:?}");
     assert!(
         !waker.stop_running(&job.id),
         "a finished job is no longer running here"

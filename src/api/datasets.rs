@@ -20,7 +20,7 @@ use crate::dataset::{Format, Response};
 use crate::jobs::generate::GenerateJob;
 use crate::jobs::ingest;
 use crate::sea::SimulateRequest;
-use crate::store::datasets::DatasetRow;
+use crate::store::datasets::{DatasetRow, DatasetStatus};
 use crate::store::jobs::GeneratedDataset;
 
 pub fn router() -> Router<AppState> {
@@ -101,7 +101,7 @@ pub(super) async fn load_ready(
     seed: u64,
 ) -> Result<(crate::dataset::Dataset, Vec<u8>, &'static str), ApiError> {
     let d = find_dataset(state, id).await?;
-    let Some(path) = d.path.clone().filter(|_| d.status == "ready") else {
+    let Some(path) = d.path.clone().filter(|_| d.status == DatasetStatus::Ready) else {
         return Err(ApiError::Conflict(format!(
             "dataset {id} is '{}', not ready",
             d.status
@@ -226,7 +226,11 @@ async fn download_dataset(
     Path(id): Path<String>,
 ) -> Result<impl IntoResponse, ApiError> {
     let d = find_dataset(&state, &id).await?;
-    let Some(path) = d.path.as_deref().filter(|_| d.status == "ready") else {
+    let Some(path) = d
+        .path
+        .as_deref()
+        .filter(|_| d.status == DatasetStatus::Ready)
+    else {
         return Err(ApiError::Conflict(format!(
             "dataset {id} is '{}', not ready to download",
             d.status
@@ -442,7 +446,7 @@ async fn generate_dataset(
     };
     let (status, job) = submit(
         &state,
-        "generate",
+        crate::store::jobs::JobKind::Generate,
         &request,
         &client_body,
         &headers,

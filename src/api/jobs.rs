@@ -17,7 +17,7 @@ use super::extract::ApiJson;
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
 use crate::jobs::train::{load_parent, DatasetShape, Parent, TrainRequest};
-use crate::store::jobs::{is_terminal, CancelOutcome, Enqueued, GeneratedDataset, JobRow};
+use crate::store::jobs::{CancelOutcome, Enqueued, GeneratedDataset, JobKind, JobRow, JobState};
 
 pub fn router() -> Router<AppState> {
     Router::new()
@@ -30,8 +30,8 @@ pub fn router() -> Router<AppState> {
 #[derive(Debug, Serialize)]
 pub struct JobView {
     pub id: String,
-    pub kind: String,
-    pub state: String,
+    pub kind: JobKind,
+    pub state: JobState,
     pub progress: f64,
     pub message: Option<String>,
     pub error: Option<String>,
@@ -81,23 +81,20 @@ struct JobListQuery {
     page: PageQuery,
 }
 
-const STATES: [&str; 5] = ["queued", "running", "succeeded", "failed", "cancelled"];
-
 async fn list_jobs(
     State(state): State<AppState>,
     Query(q): Query<JobListQuery>,
 ) -> Result<Json<Page<JobView>>, ApiError> {
-    if let Some(s) = &q.state {
-        if !STATES.contains(&s.as_str()) {
-            return Err(ApiError::BadRequest(format!(
-                "state must be one of {STATES:?}, got '{s}'"
-            )));
-        }
-    }
+    let wanted = q
+        .state
+        .as_deref()
+        .map(str::parse::<JobState>)
+        .transpose()
+        .map_err(|e| ApiError::BadRequest(format!("state: {e}")))?;
     let limit = q.page.limit()?;
     let rows = state
         .store
-        .jobs(q.state.as_deref(), limit, q.page.before.as_deref())
+        .jobs(wanted, limit, q.page.before.as_deref())
         .await?;
     let items = rows.into_iter().map(JobView::from).collect();
     Ok(Json(Page::new(items, limit, |j: &JobView| j.id.clone())))
@@ -192,7 +189,8 @@ async fn job_events(
                         let terminal = row.kind == "state"
                             && parse_json(&row.data)["state"]
                                 .as_str()
-                                .is_some_and(is_terminal);
+                                .and_then(|s| s.parse::<JobState>().ok())
+                                .is_some_and(JobState::is_terminal);
                         c.buffered.push_back(
                             Event::default()
                                 .id(row.seq.to_string())
@@ -223,7 +221,7 @@ const MAX_KEY_CHARS: usize = 200;
 /// the same key returns the first job (200), the same key with another request is a 409.
 pub async fn submit(
     state: &AppState,
-    kind: &str,
+    kind: JobKind,
     request: &Value,
     client_body: &Value,
     headers: &HeaderMap,
@@ -284,7 +282,7 @@ pub async fn trainable_dataset(
     let dataset = state.store.dataset(dataset_id).await?.ok_or_else(|| {
         ApiError::Unprocessable(format!("dataset_id '{dataset_id}' names no dataset"))
     })?;
-    if dataset.status != "ready" {
+    if dataset.status != crate::store::datasets::DatasetStatus::Ready {
         return Err(ApiError::Conflict(format!(
             "dataset {} is '{}'; train on it once it is ready",
             dataset.id, dataset.status
@@ -355,7 +353,7 @@ async fn create_job(
     let stored = serde_json::to_value(&request).map_err(|e| ApiError::Internal(e.into()))?;
     let (status, job) = submit(
         &state,
-        "train",
+        JobKind::Train,
         &stored,
         &body,
         &headers,

@@ -454,8 +454,16 @@ async fn assess(
             .collect(),
     };
     let stored = serde_json::to_value(&job).map_err(|e| ApiError::Internal(e.into()))?;
-    let (status, view) =
-        super::jobs::submit(&state, "assess", &stored, &body, &headers, None, None).await?;
+    let (status, view) = super::jobs::submit(
+        &state,
+        crate::store::jobs::JobKind::Assess,
+        &stored,
+        &body,
+        &headers,
+        None,
+        None,
+    )
+    .await?;
     Ok((status, Json(view)))
 }
 

@@ -19,7 +19,7 @@ use super::pagination::{Page, PageQuery};
 use super::state::AppState;
 use crate::jobs::study::{comparison, StudyRequest, TrialResult};
 use crate::jobs::train::TrainRequest;
-use crate::store::jobs::{is_terminal, CancelOutcome};
+use crate::store::jobs::{CancelOutcome, JobState};
 use crate::store::studies::StudyRow;
 
 pub fn router() -> Router<AppState> {
@@ -73,9 +73,9 @@ async fn create_study(
 pub async fn study_view(state: &AppState, study: &StudyRow) -> Result<Value, ApiError> {
     let jobs = state.store.jobs_of_study(&study.id).await?;
     let mut by_state = serde_json::Map::new();
-    for s in ["queued", "running", "succeeded", "failed", "cancelled"] {
+    for &s in JobState::ALL {
         by_state.insert(
-            s.into(),
+            s.as_str().into(),
             json!(jobs.iter().filter(|j| j.state == s).count()),
         );
     }
@@ -108,7 +108,7 @@ pub async fn study_view(state: &AppState, study: &StudyRow) -> Result<Value, Api
                 .to_string(),
             seed: request.seed,
             job_id: job.id.clone(),
-            state: job.state.clone(),
+            state: job.state,
             run_id: run.as_ref().map(|r| r.id.clone()),
             model_id,
             test_mse: metrics["test_mse"].as_f64(),
@@ -119,7 +119,7 @@ pub async fn study_view(state: &AppState, study: &StudyRow) -> Result<Value, Api
             inference_ms_per_record: metrics["inference_ms_per_record"].as_f64(),
         });
     }
-    let finished = jobs.iter().all(|j| is_terminal(&j.state));
+    let finished = jobs.iter().all(|j| j.state.is_terminal());
     Ok(json!({
         "id": study.id,
         "name": study.name,
@@ -162,7 +162,7 @@ async fn list_studies(
         items.push(json!({
             "id": s.id, "name": s.name, "dataset_id": s.dataset_id, "created_at": s.created_at,
             "jobs": jobs.len(),
-            "finished": jobs.iter().all(|j| is_terminal(&j.state)),
+            "finished": jobs.iter().all(|j| j.state.is_terminal()),
         }));
     }
     Ok(Json(Page::new(items, limit, |v: &Value| {

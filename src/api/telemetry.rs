@@ -15,6 +15,7 @@ use metrics_exporter_prometheus::{Matcher, PrometheusBuilder, PrometheusHandle};
 
 use super::error::ApiError;
 use super::state::AppState;
+use crate::store::jobs::JobState;
 
 /// Seconds; from sub-millisecond predictions to hour-long epochs.
 const BUCKETS: &[f64] = &[
@@ -43,17 +44,17 @@ pub fn router() -> Router<AppState> {
 
 async fn render(State(state): State<AppState>) -> Result<Response, ApiError> {
     let counts = state.store.job_counts().await?;
-    for s in ["queued", "running", "succeeded", "failed", "cancelled"] {
+    for &s in JobState::ALL {
         let n = counts
             .iter()
-            .find(|(k, _)| k == s)
+            .find(|(k, _)| *k == s)
             .map(|(_, n)| *n)
             .unwrap_or(0);
-        metrics::gauge!("seakeep_jobs", "state" => s).set(n as f64);
+        metrics::gauge!("seakeep_jobs", "state" => s.as_str()).set(n as f64);
     }
     let queued = counts
         .iter()
-        .find(|(k, _)| k == "queued")
+        .find(|(k, _)| *k == JobState::Queued)
         .map(|(_, n)| *n)
         .unwrap_or(0);
     metrics::gauge!("seakeep_queue_depth").set(queued as f64);

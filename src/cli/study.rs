@@ -12,6 +12,7 @@ use seakeep::dataset::{self, Response};
 use seakeep::jobs::study::{comparison, format_table, OneOrMany, StudyRequest, TrialResult};
 use seakeep::jobs::train::{inference_ms_per_record, DatasetShape};
 use seakeep::operators;
+use seakeep::store::jobs::JobState;
 
 #[derive(Debug, clap::Args)]
 pub struct StudyArgs {
@@ -108,7 +109,7 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
                 response: response.name().into(),
                 seed: job.seed,
                 job_id: format!("local-{i}"),
-                state: "succeeded".into(),
+                state: JobState::Succeeded,
                 run_id: None,
                 model_id: None,
                 test_mse: Some(o.test.mse),
@@ -129,7 +130,7 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
                     response: response.name().into(),
                     seed: job.seed,
                     job_id: format!("local-{i}"),
-                    state: "failed".into(),
+                    state: JobState::Failed,
                     run_id: None,
                     model_id: None,
                     test_mse: None,

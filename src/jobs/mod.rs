@@ -20,10 +20,10 @@ pub use worker::{JobContext, JobOutcome, StopReason, WorkerSettings, WorkerWaker
 
 /// Runs a claimed job according to its kind.
 pub fn execute(ctx: &JobContext) -> JobOutcome {
-    match ctx.job.kind.as_str() {
-        "generate" => generate::run(ctx),
-        "train" => train::run(ctx),
-        "assess" => assess::run(ctx),
-        other => JobOutcome::Failed(format!("this server cannot run jobs of kind '{other}'")),
+    use crate::store::jobs::JobKind;
+    match ctx.job.kind {
+        JobKind::Generate => generate::run(ctx),
+        JobKind::Train => train::run(ctx),
+        JobKind::Assess => assess::run(ctx),
     }
 }

@@ -11,6 +11,7 @@ use serde_json::{json, Value};
 use super::train::{DatasetShape, TrainRequest, MAX_TRIALS};
 use crate::dataset::Response;
 use crate::operators::{ModelSpec, KINDS};
+use crate::store::jobs::JobState;
 
 /// Most jobs one study may enqueue (10 kinds x 4 responses x 3 trials = 120 fits).
 pub const MAX_STUDY_JOBS: usize = 200;
@@ -169,7 +170,7 @@ pub struct TrialResult {
     pub response: String,
     pub seed: u64,
     pub job_id: String,
-    pub state: String,
+    pub state: JobState,
     pub run_id: Option<String>,
     pub model_id: Option<String>,
     pub test_mse: Option<f64>,
@@ -227,7 +228,10 @@ pub fn comparison(trials: &[TrialResult]) -> Value {
     let mut rows = Vec::new();
     let mut best: BTreeMap<String, (f64, String)> = BTreeMap::new();
     for ((response, kind), ts) in &groups {
-        let ok: Vec<&&TrialResult> = ts.iter().filter(|t| t.state == "succeeded").collect();
+        let ok: Vec<&&TrialResult> = ts
+            .iter()
+            .filter(|t| t.state == JobState::Succeeded)
+            .collect();
         let col = |f: &dyn Fn(&TrialResult) -> Option<f64>| -> Vec<f64> {
             ok.iter().filter_map(|t| f(t)).collect()
         };

@@ -10,7 +10,7 @@ use std::time::Duration;
 use serde_json::Value;
 use tokio::runtime::Handle;
 
-use crate::store::jobs::{JobRow, Lease, CANCELLED, FAILED, SUCCEEDED};
+use crate::store::jobs::{JobRow, JobState, Lease};
 use crate::store::Store;
 
 /// How long a claimed job stays ours without a heartbeat (the default of `--lease-s`). On SQLite a
@@ -402,12 +402,20 @@ fn run_one(ctx: &JobContext, executor: &Executor) {
     }
     let store = &ctx.store;
     let written = match outcome {
-        JobOutcome::Succeeded(result) => {
-            ctx.block_on(store.finish_job(&job_id, &ctx.owner, SUCCEEDED, Some(&result), None))
-        }
-        JobOutcome::Failed(error) => {
-            ctx.block_on(store.finish_job(&job_id, &ctx.owner, FAILED, None, Some(&error)))
-        }
+        JobOutcome::Succeeded(result) => ctx.block_on(store.finish_job(
+            &job_id,
+            &ctx.owner,
+            JobState::Succeeded,
+            Some(&result),
+            None,
+        )),
+        JobOutcome::Failed(error) => ctx.block_on(store.finish_job(
+            &job_id,
+            &ctx.owner,
+            JobState::Failed,
+            None,
+            Some(&error),
+        )),
         JobOutcome::Stopped => match ctx.stop_reason() {
             Some(StopReason::Shutdown) => ctx.block_on(store.release_job(&job_id, &ctx.owner)),
             Some(StopReason::LeaseLost) => Ok(false),
@@ -416,9 +424,17 @@ fn run_one(ctx: &JobContext, executor: &Executor) {
                 let error = format!(
                     "the job ran longer than the server's limit of {limit} s (--job-timeout-s) and was stopped"
                 );
-                ctx.block_on(store.finish_job(&job_id, &ctx.owner, FAILED, None, Some(&error)))
+                ctx.block_on(store.finish_job(
+                    &job_id,
+                    &ctx.owner,
+                    JobState::Failed,
+                    None,
+                    Some(&error),
+                ))
             }
-            _ => ctx.block_on(store.finish_job(&job_id, &ctx.owner, CANCELLED, None, None)),
+            _ => {
+                ctx.block_on(store.finish_job(&job_id, &ctx.owner, JobState::Cancelled, None, None))
+            }
         },
     };
     match written {

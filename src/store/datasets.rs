@@ -5,12 +5,24 @@ use sqlx::FromRow;
 
 use super::{now_rfc3339, Store, StoreError};
 
+text_enum!(
+    "dataset status",
+    /// Where a dataset stands (the `status` column): a generation job is `generating` it until its
+    /// file is in place (`ready`) or the job ends without it (`failed`, with the reason in `error`);
+    /// an upload is stored `ready`.
+    pub enum DatasetStatus {
+        Generating = "generating",
+        Ready = "ready",
+        Failed = "failed",
+    }
+);
+
 #[derive(Debug, Clone, FromRow)]
 pub struct DatasetRow {
     pub id: String,
     pub name: String,
     pub source: String,
-    pub status: String,
+    pub status: DatasetStatus,
     pub format: Option<String>,
     pub path: Option<String>,
     pub bytes: Option<i64>,

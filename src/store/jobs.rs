@@ -11,21 +11,43 @@ use sqlx::FromRow;
 
 use super::{now_ms, now_rfc3339, Engine, Store, StoreError, Tx};
 
-pub const QUEUED: &str = "queued";
-pub const RUNNING: &str = "running";
-pub const SUCCEEDED: &str = "succeeded";
-pub const FAILED: &str = "failed";
-pub const CANCELLED: &str = "cancelled";
+text_enum!(
+    "job state",
+    /// A job's state (the `state` column, the `state` of its JSON and of its events).
+    pub enum JobState {
+        Queued = "queued",
+        Running = "running",
+        Succeeded = "succeeded",
+        Failed = "failed",
+        Cancelled = "cancelled",
+    }
+);
 
-pub fn is_terminal(state: &str) -> bool {
-    matches!(state, SUCCEEDED | FAILED | CANCELLED)
+impl JobState {
+    /// Succeeded, failed or cancelled: the job will not run again.
+    pub fn is_terminal(self) -> bool {
+        matches!(
+            self,
+            JobState::Succeeded | JobState::Failed | JobState::Cancelled
+        )
+    }
 }
+
+text_enum!(
+    "job kind",
+    /// What a job does (the `kind` column): each kind has its runner in `jobs::execute`.
+    pub enum JobKind {
+        Generate = "generate",
+        Train = "train",
+        Assess = "assess",
+    }
+);
 
 #[derive(Debug, Clone, FromRow)]
 pub struct JobRow {
     pub id: String,
-    pub kind: String,
-    pub state: String,
+    pub kind: JobKind,
+    pub state: JobState,
     pub request: String,
     pub idempotency_key: Option<String>,
     pub attempts: i64,
@@ -149,7 +171,7 @@ impl Store {
     /// repeated submission returns the first job; the same key with another digest is reported.
     pub async fn enqueue_job(
         &self,
-        kind: &str,
+        kind: JobKind,
         request: &Value,
         idempotency: Option<(&str, &str)>,
         max_attempts: i64,
@@ -173,7 +195,7 @@ impl Store {
     #[allow(clippy::too_many_arguments)]
     pub async fn enqueue_job_within(
         &self,
-        kind: &str,
+        kind: JobKind,
         request: &Value,
         idempotency: Option<(&str, &str)>,
         max_attempts: i64,
@@ -222,7 +244,13 @@ impl Store {
             .bind(&now)
             .fetch_one(c)
             .await?);
-        append_event(&mut tx, &id, "state", &serde_json::json!({"state": QUEUED})).await?;
+        append_event(
+            &mut tx,
+            &id,
+            "state",
+            &serde_json::json!({"state": JobState::Queued}),
+        )
+        .await?;
         if let Some(g) = generates {
             on_tx!(&mut tx, |c| sqlx::query(
                 "INSERT INTO datasets (id, name, source, status, recipe, job_id, created_at) \
@@ -252,7 +280,7 @@ impl Store {
     /// Jobs newest first, optionally in one state, at most `limit`, older than the cursor id `before`.
     pub async fn jobs(
         &self,
-        state: Option<&str>,
+        state: Option<JobState>,
         limit: i64,
         before: Option<&str>,
     ) -> Result<Vec<JobRow>, StoreError> {
@@ -269,7 +297,7 @@ impl Store {
     }
 
     /// Jobs per state, for the queue-depth gauges.
-    pub async fn job_counts(&self) -> Result<Vec<(String, i64)>, StoreError> {
+    pub async fn job_counts(&self) -> Result<Vec<(JobState, i64)>, StoreError> {
         Ok(on_pool!(self, |p| sqlx::query_as(
             "SELECT state, COUNT(*) FROM jobs GROUP BY state"
         )
@@ -312,7 +340,7 @@ impl Store {
                 &mut tx,
                 &job.id,
                 "state",
-                &serde_json::json!({"state": RUNNING, "attempt": job.attempts, "owner": owner}),
+                &serde_json::json!({"state": JobState::Running, "attempt": job.attempts, "owner": owner}),
             )
             .await?;
         }
@@ -388,11 +416,11 @@ impl Store {
         &self,
         id: &str,
         owner: &str,
-        state: &str,
+        state: JobState,
         result: Option<&Value>,
         error: Option<&str>,
     ) -> Result<bool, StoreError> {
-        debug_assert!(is_terminal(state));
+        debug_assert!(state.is_terminal());
         let now = now_rfc3339();
         let mut tx = match self.write_tx().await {
             Err(StoreError::LeaseLost { .. }) => return Ok(false),
@@ -450,7 +478,7 @@ impl Store {
                 &mut tx,
                 id,
                 "state",
-                &serde_json::json!({"state": QUEUED, "reason": "server shutdown"}),
+                &serde_json::json!({"state": JobState::Queued, "reason": "server shutdown"}),
             )
             .await?;
         }
@@ -466,8 +494,8 @@ impl Store {
             return Ok(CancelOutcome::NotFound);
         };
         let now = now_rfc3339();
-        let cancelled_now = match job.state.as_str() {
-            QUEUED => {
+        let cancelled_now = match job.state {
+            JobState::Queued => {
                 on_tx!(&mut tx, |c| {
                     sqlx::query(
                     "UPDATE jobs SET state = 'cancelled', finished_at = $1, updated_at = $1 WHERE id = $2"
@@ -480,13 +508,13 @@ impl Store {
                     &mut tx,
                     id,
                     "state",
-                    &serde_json::json!({"state": CANCELLED}),
+                    &serde_json::json!({"state": JobState::Cancelled}),
                 )
                 .await?;
-                settle_dependents(&mut tx, id, CANCELLED, None).await?;
+                settle_dependents(&mut tx, id, JobState::Cancelled, None).await?;
                 true
             }
-            RUNNING => {
+            JobState::Running => {
                 on_tx!(&mut tx, |c| sqlx::query(
                     "UPDATE jobs SET cancel_requested = TRUE, updated_at = $1 WHERE id = $2"
                 )
@@ -536,20 +564,20 @@ impl Store {
         let mut reaped = Reaped::default();
         for (id, attempts, max_attempts, cancel_requested) in expired {
             let (state, error) = if cancel_requested {
-                (CANCELLED, None)
+                (JobState::Cancelled, None)
             } else if attempts >= max_attempts {
                 reaped.failed += 1;
                 (
-                    FAILED,
+                    JobState::Failed,
                     Some(format!(
                         "the worker running this job stopped responding {attempts} times (server crash or kill); giving up"
                     )),
                 )
             } else {
                 reaped.requeued += 1;
-                (QUEUED, None)
+                (JobState::Queued, None)
             };
-            let terminal = is_terminal(state);
+            let terminal = state.is_terminal();
             on_tx!(&mut tx, |c| {
                 sqlx::query(
                 "UPDATE jobs SET state = $1, error = $2, lease_owner = NULL, lease_expires_ms = NULL, updated_at = $3, \
@@ -752,10 +780,10 @@ pub(crate) async fn queue_full(
 async fn settle_dependents(
     tx: &mut Tx,
     job_id: &str,
-    state: &str,
+    state: JobState,
     error: Option<&str>,
 ) -> Result<(), StoreError> {
-    if state == SUCCEEDED {
+    if state == JobState::Succeeded {
         return Ok(());
     }
     let now = now_rfc3339();

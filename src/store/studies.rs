@@ -69,7 +69,7 @@ impl Store {
                 &mut tx,
                 &job_id,
                 "state",
-                &serde_json::json!({"state": "queued"}),
+                &serde_json::json!({"state": super::jobs::JobState::Queued}),
             )
             .await?;
             rows.push(row);
