@@ -2,7 +2,7 @@
 # seakeep vs PyTorch, side by side in one run: the same networks (FNO and GRU paper presets), the same thread
 # count, measured back to back on this machine, then a table with ratios.
 #   bench/peers/run.sh            (or: make bench-peers)
-# Env: THREADS (2), KINDS (fno,fno-bf16,gru,gru-case2), PT_EXTRA (fno-einsum; "" for none), NPZ (/tmp/peer.npz),
+# Env: THREADS (2), KINDS (fno,fno-bf16,wno,deeponet,pod-deeponet,gru,gru-case2), PT_EXTRA (fno-einsum; "" for none), NPZ (/tmp/peer.npz),
 #      SEAKEEP_CLI (1: also time `seakeep predict` on the NPZ itself), ROUNDS (3: the interleaved
 #      seakeep/PyTorch loop is repeated; the table shows every round and the median per cell),
 #      OUT (/tmp/peer-bench: raw outputs).
@@ -26,7 +26,7 @@ set -euo pipefail
 HERE=$(cd "$(dirname "$0")" && pwd)
 ROOT=$(cd "$HERE/../.." && pwd)
 THREADS=${THREADS:-2}
-KINDS=${KINDS:-fno,fno-bf16,gru,gru-case2}
+KINDS=${KINDS:-fno,fno-bf16,wno,deeponet,pod-deeponet,gru,gru-case2}
 # PyTorch-only variants, compared with the seakeep kind before the first '-' (fno-einsum -> fno).
 PT_EXTRA=${PT_EXTRA-fno-einsum}
 NPZ=${NPZ:-/tmp/peer.npz}

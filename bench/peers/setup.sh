@@ -21,8 +21,8 @@ log() { echo "setup.sh: $*" >&2; }
 
 if [ -x "$PY" ] && "$PY" -c 'import numpy, torch, sys; sys.exit(torch.__version__.split("+")[0] != "2.13.0")' 2>/dev/null; then
   # a venv made before neuraloperator joined the requirements gets it added, torch untouched
-  if ! "$PY" -c 'import neuralop' 2>/dev/null; then
-    log "adding neuraloperator to $VENV"
+  if ! "$PY" -W ignore -c 'import neuralop, pytorch_wavelets' 2>/dev/null; then
+    log "adding neuraloperator and pytorch_wavelets to $VENV"
     "$PY" -m pip install --quiet --no-compile --only-binary=:all: -r "$HERE/requirements.txt"
   fi
   echo "$PY"

@@ -1,5 +1,5 @@
 #!/usr/bin/env python3
-"""PyTorch peer of seakeep's FNO and GRU paper presets, for a side-by-side speed comparison.
+"""PyTorch peer of seakeep's FNO, WNO, DeepONet and GRU paper presets, for a side-by-side speed comparison.
 
 Reads a seakeep dataset NPZ (`t` [nt], `eta` [N, nt], `heave` [N, nt], optional `split`), builds in eager
 PyTorch the same networks as seakeep's paper presets (src/operators/{fno,spectral_conv,gru,presets}.rs) and
@@ -21,6 +21,10 @@ Networks (heave response, zero ICs, nt = 1000; parameter counts equal seakeep's)
   gru        paper preset for heave case 1 (table S5): GRU 1 layer x 50 hidden, batch_first, Linear(50, 1)
              head. 8,001 parameters. Adam lr 1e-4, batch 20.
   gru-case2  paper-case2 preset: GRU 2 layers x 200 hidden, Linear(200, 1) head. 363,201 parameters.
+  wno        paper preset (tables S4/S7/S9): width 64, 4 layers, db20 level 6, with pytorch_wavelets as the
+             authors' WNO code. Adam lr 1e-3, weight decay 1e-6, batch 20.
+  deeponet   paper preset for heave (table S2): branch and trunk 3 x 100, sin. Adam lr 1e-4, batch 1,200.
+  pod-deeponet  paper preset (table S6): branch 750 x 3 then 100, 100 POD modes. Adam lr 1e-4, batch 1,200.
 
 Measurement (torch.set_num_threads(--threads), default 2), mirroring `seakeep bench operators` (src/cli/bench.rs)'s work sizes:
   training   --train-batches mini-batches of the preset batch size per epoch (FNO 8, GRU 2, as seakeep bench),
@@ -119,6 +123,98 @@ class Gru(nn.Module):
         return self.head(out).squeeze(2)
 
 
+class Wno(nn.Module):
+    """seakeep's Wno (src/operators/wno.rs), paper preset for heave (tables S4/S7/S9): width 64, 4 wavelet
+    layers, db20 at level 6, ReLU, head 128. Written as the authors' WNO code writes it: pytorch_wavelets'
+    DWT1DForward / DWT1DInverse (mode "symmetric", as pywt and seakeep), channel mixing by einsum on the
+    approximation and the coarsest detail band, the finer detail bands passed through (WNO v1)."""
+
+    def __init__(self, nt=1000, width=64, layers=4, level=6, wave="db20", head_width=128):
+        super().__init__()
+        from pytorch_wavelets import DWT1DForward, DWT1DInverse
+
+        self.dwt = DWT1DForward(J=level, wave=wave, mode="symmetric")
+        self.idwt = DWT1DInverse(wave=wave, mode="symmetric")
+        yl, yh = self.dwt(torch.zeros(1, 1, nt))
+        la, ld = yl.shape[-1], yh[-1].shape[-1]
+        scale = 1.0 / (width * width)
+        self.lift = nn.Linear(2, width)
+        self.w_approx = nn.ParameterList(nn.Parameter(torch.rand(width, width, la) * scale) for _ in range(layers))
+        self.w_detail = nn.ParameterList(nn.Parameter(torch.rand(width, width, ld) * scale) for _ in range(layers))
+        self.pointwise = nn.ModuleList(nn.Conv1d(width, width, 1) for _ in range(layers))
+        self.head = nn.Linear(width, head_width)
+        self.out = nn.Linear(head_width, 1)
+
+    def forward(self, eta):
+        b, nt = eta.shape
+        grid = torch.linspace(0.0, 1.0, nt).view(1, 1, nt).expand(b, 1, nt)
+        h = self.lift(torch.cat([eta.unsqueeze(1), grid], 1).permute(0, 2, 1)).permute(0, 2, 1)
+        last = len(self.pointwise) - 1
+        for l, (wa, wd, w) in enumerate(zip(self.w_approx, self.w_detail, self.pointwise)):
+            yl, yh = self.dwt(h)
+            yh = list(yh)
+            yh[-1] = torch.einsum("bix,iox->box", yh[-1], wd)
+            k = self.idwt((torch.einsum("bix,iox->box", yl, wa), yh))[..., :nt]
+            h = k + w(h)
+            if l < last:
+                h = torch.relu(h)
+        h = torch.relu(self.head(h.permute(0, 2, 1)))
+        return self.out(h).squeeze(2)
+
+
+def mlp(sizes, last_activation):
+    """seakeep's Mlp (src/operators/deeponet.rs): Linear layers with Xavier-normal weights and zero biases,
+    sin between them (and after the last with last_activation)."""
+    layers = []
+    for a, b in zip(sizes, sizes[1:]):
+        lin = nn.Linear(a, b)
+        nn.init.normal_(lin.weight, 0.0, math.sqrt(2.0 / (a + b)))
+        nn.init.zeros_(lin.bias)
+        layers.append(lin)
+
+    class Sin(nn.Module):
+        def forward(self, x):
+            return torch.sin(x)
+
+    out = []
+    for i, lin in enumerate(layers):
+        out.append(lin)
+        if i + 1 < len(layers) or last_activation:
+            out.append(Sin())
+    return nn.Sequential(*out)
+
+
+class DeepOnet(nn.Module):
+    """seakeep's DeepOnet, paper preset for heave (table S2): branch 1000 -> 100 -> 100 -> 100, trunk on the
+    time grid (0 to 200 s) 1 -> 100 -> 100 -> 100 with sin after its last layer too, G = branch . trunk + b0."""
+
+    def __init__(self, nt=1000, branch=(100, 100, 100), trunk=(100, 100, 100), time_span=200.0):
+        super().__init__()
+        self.branch = mlp([nt, *branch], False)
+        self.trunk = mlp([1, *trunk], True)
+        self.bias = nn.Parameter(torch.zeros(1))
+        self.register_buffer("grid", torch.linspace(0.0, time_span, nt).view(-1, 1))
+
+    def forward(self, eta):
+        return self.branch(eta) @ self.trunk(self.grid).T + self.bias
+
+
+class PodDeepOnet(nn.Module):
+    """seakeep's PodDeepOnet, paper preset (table S6): branch 1000 -> 750 -> 750 -> 750 -> 100 onto 100 fixed
+    POD modes of the training outputs plus their mean (buffers: random orthonormal stand-ins here, the
+    cost does not depend on their values)."""
+
+    def __init__(self, nt=1000, branch=(750, 750, 750, 100)):
+        super().__init__()
+        self.branch = mlp([nt, *branch], False)
+        q = branch[-1]
+        self.register_buffer("modes", torch.linalg.qr(torch.randn(nt, q))[0].T.contiguous())
+        self.register_buffer("mean", torch.zeros(nt))
+
+    def forward(self, eta):
+        return self.branch(eta) @ self.modes + self.mean
+
+
 # kind -> (constructor, batch size, lr, weight decay, batches per training epoch as seakeep bench)
 KINDS = {
     "fno": (lambda: Fno(impl="bmm"), 20, 1e-3, 1e-4, 8),
@@ -126,6 +222,10 @@ KINDS = {
     "fno-bf16": (lambda: Fno(impl="bmm"), 20, 1e-3, 1e-4, 8),
     "gru": (lambda: Gru(50, 1), 20, 1e-4, 0.0, 2),
     "gru-case2": (lambda: Gru(200, 2), 20, 1e-4, 0.0, 2),
+    "wno": (lambda: Wno(), 20, 1e-3, 1e-6, 8),
+    # seakeep bench trains the DeepONet kinds one batch of 1,200 records an epoch
+    "deeponet": (lambda: DeepOnet(), 1200, 1e-4, 0.0, 1),
+    "pod-deeponet": (lambda: PodDeepOnet(), 1200, 1e-4, 0.0, 1),
 }
 
 
@@ -139,8 +239,10 @@ def measure(kind, eta, y, train_rows, args):
     model = make()
     n_params = params(model)
     nb = args.train_batches or batches
-    n_train = min(batch * nb, len(train_rows))
-    rows = train_rows[:n_train]
+    # The training records, reused in turn when the NPZ has fewer than the work size (the DeepONet batch
+    # of 1,200 from a 1,000-record NPZ): the cost does not depend on which records they are.
+    n_train = batch * nb
+    rows = train_rows[np.arange(n_train) % len(train_rows)]
     # Normalisation from the training records (global mean / std, as a scalar normaliser).
     e_mu, e_sd = float(eta[rows].mean()), float(eta[rows].std()) or 1.0
     y_mu, y_sd = float(y[rows].mean()), float(y[rows].std()) or 1.0
