@@ -175,3 +175,80 @@ fn train_from_model_keeps_or_refits_the_normaliser_and_starts_from_the_parents_w
         assert!(!out_dir.exists(), "{args:?} wrote {}", out_dir.display());
     }
 }
+
+/// `seakeep predict` (the binary) writes what the library predicts from the same checkpoint: for a
+/// multi-response model one `[N, nt]` array per response (each its output block), for a single-response
+/// model its one response; the prepared inference form it predicts with changes nothing.
+#[test]
+fn predict_writes_one_array_per_response_of_the_model() {
+    use seakeep::dataset::{Limits, Response};
+    use seakeep::operators::{preset, save_checkpoint, train_multi, Budget};
+    use std::sync::atomic::AtomicBool;
+
+    tch::set_num_threads(1);
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("records.npz");
+    std::fs::write(&data, four_response_npz(20, NT, false, 3)).unwrap();
+    let ds = seakeep::dataset::read_path(&data).unwrap();
+    let responses = [Response::Heave, Response::Tension];
+    let p = preset("fno", "small", Response::Heave, NT, false).unwrap();
+    let mut spec = p.spec.clone();
+    spec.io_mut().outputs = responses.len();
+    let mut options = p.options.clone();
+    options.budget = Budget::Epochs(2);
+    options.threads = Some(1);
+    let out = train_multi(
+        &ds,
+        &responses,
+        &spec,
+        &options,
+        &mut |_| {},
+        &AtomicBool::new(false),
+    )
+    .unwrap();
+    let ck = dir.path().join("multi");
+    save_checkpoint(&out.model, &ck).unwrap();
+
+    let pred = dir.path().join("pred.npz");
+    let run = seakeep(&[
+        "predict",
+        "--model",
+        path(&ck),
+        "--input",
+        path(&data),
+        "--out",
+        path(&pred),
+        "--threads",
+        "1",
+    ]);
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+    assert!(
+        String::from_utf8_lossy(&run.stderr).contains("predicted heave, tension for 20 records")
+    );
+    let arrays =
+        seakeep::dataset::read_npz_arrays(&std::fs::read(&pred).unwrap(), &Limits::default())
+            .unwrap();
+    assert_eq!(arrays.keys().collect::<Vec<_>>(), ["heave", "t", "tension"]);
+    let own = operators::predict(&out.model, &ds.eta, ds.len(), None).unwrap();
+    for (k, r) in responses.iter().enumerate() {
+        let a = &arrays[r.name()];
+        assert_eq!(a.shape, [20, NT]);
+        let seakeep::dataset::ArrayData::F32(got) = &a.data else {
+            panic!("{}: not float32", r.name())
+        };
+        for i in 0..20 {
+            let want = &own[(i * 2 + k) * NT..(i * 2 + k + 1) * NT];
+            for (g, w) in got[i * NT..(i + 1) * NT].iter().zip(want) {
+                assert!(
+                    (g - w).abs() <= 1e-4 * (1.0 + w.abs()),
+                    "{}: {g} vs {w}",
+                    r.name()
+                );
+            }
+        }
+    }
+}

@@ -240,13 +240,25 @@ fn reads_prediction_inputs_and_writes_predictions() {
     let path = dir.join("pred.npz");
     let t: Vec<f64> = (0..4).map(|i| i as f64 * 0.2).collect();
     let pred: Vec<f32> = (0..8).map(|i| i as f32).collect();
-    write_predictions(&path, &t, Response::Pitch, &pred).unwrap();
+    write_predictions(&path, &t, &[(Response::Pitch, &pred)]).unwrap();
     let arrays =
         seakeep::dataset::read_npz_arrays(&std::fs::read(&path).unwrap(), &Limits::default())
             .unwrap();
     assert_eq!(arrays.keys().collect::<Vec<_>>(), ["pitch", "t"]);
     assert_eq!(arrays["pitch"].shape, [2, 4]);
-    assert!(write_predictions(&path, &t, Response::Pitch, &pred[..7]).is_err());
+    assert!(write_predictions(&path, &t, &[(Response::Pitch, &pred[..7])]).is_err());
+    // a multi-response model's: one array per response
+    write_predictions(
+        &path,
+        &t,
+        &[(Response::Heave, &pred), (Response::Tension, &pred[..4])],
+    )
+    .unwrap();
+    let arrays =
+        seakeep::dataset::read_npz_arrays(&std::fs::read(&path).unwrap(), &Limits::default())
+            .unwrap();
+    assert_eq!(arrays.keys().collect::<Vec<_>>(), ["heave", "t", "tension"]);
+    assert_eq!(arrays["tension"].shape, [1, 4]);
 }
 
 #[test]

@@ -33,6 +33,8 @@ pub fn run(args: PredictArgs) -> anyhow::Result<()> {
     }
     let mut model = operators::load_checkpoint(&args.model)?;
     model.set_precision(args.precision);
+    // Only predicted with from here: what every call would rebuild from the weights is built once.
+    model.prepare_for_inference();
     let input = dataset::read_inputs_path(&args.input, &Limits::default())
         .with_context(|| format!("reading {}", args.input.display()))?;
     let nt = model.spec().io().nt;
@@ -60,11 +62,31 @@ pub fn run(args: PredictArgs) -> anyhow::Result<()> {
         .t
         .clone()
         .unwrap_or_else(|| (0..nt).map(|i| i as f64 * model.meta.dt_s).collect());
-    dataset::write_predictions(&args.out, &t, model.meta.response, &pred)
+    // `[n, outputs, nt]`: a multi-response model's records hold one block per response.
+    let responses = model.responses();
+    let per_response: Vec<(dataset::Response, Vec<f32>)> = responses
+        .iter()
+        .enumerate()
+        .map(|(k, &r)| {
+            let block: Vec<f32> = (0..input.n)
+                .flat_map(|i| {
+                    let start = (i * responses.len() + k) * nt;
+                    pred[start..start + nt].iter().copied()
+                })
+                .collect();
+            (r, block)
+        })
+        .collect();
+    let arrays: Vec<(dataset::Response, &[f32])> = per_response
+        .iter()
+        .map(|(r, v)| (*r, v.as_slice()))
+        .collect();
+    dataset::write_predictions(&args.out, &t, &arrays)
         .with_context(|| format!("writing {}", args.out.display()))?;
+    let names: Vec<&str> = responses.iter().map(|r| r.name()).collect();
     eprintln!(
         "predicted {} for {} records in {:.3} s -> {}",
-        model.meta.response.name(),
+        names.join(", "),
         input.n,
         seconds,
         args.out.display()

@@ -168,31 +168,33 @@ pub fn read_inputs_path(path: impl AsRef<Path>, limits: &Limits) -> Result<Predi
     read_inputs(&bytes, limits)
 }
 
-/// The NPZ bytes of predictions: `t` [nt] and `<response>` [N, nt] with N = pred.len() / nt.
-pub fn write_predictions_bytes(t: &[f64], response: Response, pred: &[f32]) -> Result<Vec<u8>> {
+/// The NPZ bytes of predictions: `t` [nt] and, per predicted response, `<response>` [N, nt] with
+/// N = its values / nt (one array for a single-response model, one per output of a multi-response one).
+pub fn write_predictions_bytes(t: &[f64], predictions: &[(Response, &[f32])]) -> Result<Vec<u8>> {
     let nt = t.len();
-    if nt == 0 || !pred.len().is_multiple_of(nt) || pred.is_empty() {
-        return Err(DatasetError::Shape {
-            array: response.name().into(),
-            expected: format!("a whole number of records of nt = {nt} steps"),
-            got: format!("{} values", pred.len()),
-        });
-    }
     let t_arr = NdArray::new(vec![nt], ArrayData::F64(t.to_vec()))?;
-    let p_arr = NdArray::new(vec![pred.len() / nt, nt], ArrayData::F32(pred.to_vec()))?;
-    npz::write_npz_arrays(
-        &[("t", &t_arr), (response.name(), &p_arr)],
-        npz::Compression::Stored,
-    )
+    let mut arrays = vec![("t", t_arr)];
+    for (response, pred) in predictions {
+        if nt == 0 || !pred.len().is_multiple_of(nt) || pred.is_empty() {
+            return Err(DatasetError::Shape {
+                array: response.name().into(),
+                expected: format!("a whole number of records of nt = {nt} steps"),
+                got: format!("{} values", pred.len()),
+            });
+        }
+        let p = NdArray::new(vec![pred.len() / nt, nt], ArrayData::F32(pred.to_vec()))?;
+        arrays.push((response.name(), p));
+    }
+    let refs: Vec<(&str, &NdArray)> = arrays.iter().map(|(n, a)| (*n, a)).collect();
+    npz::write_npz_arrays(&refs, npz::Compression::Stored)
 }
 
 /// Writes predictions (see [`write_predictions_bytes`]) atomically to `path`.
 pub fn write_predictions(
     path: impl AsRef<Path>,
     t: &[f64],
-    response: Response,
-    pred: &[f32],
+    predictions: &[(Response, &[f32])],
 ) -> Result<()> {
-    let bytes = write_predictions_bytes(t, response, pred)?;
+    let bytes = write_predictions_bytes(t, predictions)?;
     atomic::write_atomic(path.as_ref(), &bytes)
 }

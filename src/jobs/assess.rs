@@ -184,7 +184,11 @@ fn load(ctx: &JobContext, dirs: &[String], response: Response) -> Result<Vec<Mem
                 .local_dir_blocking(d)
                 .map_err(|e| e.to_string())
                 .and_then(|dir| operators::load_checkpoint(&dir).map_err(|e| e.to_string()))
-                .and_then(|m| Member::new(m, response))
+                .and_then(|mut m| {
+                    // Only predicted with, window after window: the inference form, built once.
+                    m.prepare_for_inference();
+                    Member::new(m, response)
+                })
                 .map_err(|e| format!("loading the model in {d}: {e}"))
         })
         .collect()

@@ -305,15 +305,6 @@ impl Store {
         .await?))
     }
 
-    /// Jobs waiting in the queue.
-    pub async fn queued_jobs(&self) -> Result<i64, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_scalar(
-            "SELECT COUNT(*) FROM jobs WHERE state = 'queued'"
-        )
-        .fetch_one(p)
-        .await?))
-    }
-
     /// Claims the oldest queued job for `owner` with a lease of `lease_ms`.
     pub async fn claim_job(
         &self,
