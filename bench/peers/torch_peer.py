@@ -85,13 +85,15 @@ class SpectralConv1d(nn.Module):
         return torch.fft.irfft(mixed, n=n, dim=-1)
 
 
-class Fno(nn.Module):
-    """seakeep's Fno (src/operators/fno.rs) with padding 0 and zero ICs (2 input channels)."""
+class Layered(nn.Module):
+    """The frame seakeep's Fno and Wno share (src/operators/{fno,wno}.rs, zero ICs, no padding): eta and the
+    grid linspace(0, 1) as 2 channels, Linear(2, width) lift, layers h <- K_l h + W_l h (W_l: Conv1d(width,
+    width, 1)) with ReLU after every layer but the last, head Linear(width, head_width) + ReLU, out
+    Linear(head_width, 1). Subclasses give the integral operator K_l (`integral`)."""
 
-    def __init__(self, width=32, layers=4, modes=50, head_width=128, impl="bmm"):
+    def __init__(self, width, layers, head_width):
         super().__init__()
         self.lift = nn.Linear(2, width)
-        self.spectral = nn.ModuleList(SpectralConv1d(width, width, modes, impl) for _ in range(layers))
         self.pointwise = nn.ModuleList(nn.Conv1d(width, width, 1) for _ in range(layers))
         self.head = nn.Linear(width, head_width)
         self.out = nn.Linear(head_width, 1)
@@ -101,13 +103,24 @@ class Fno(nn.Module):
         grid = torch.linspace(0.0, 1.0, nt).view(1, 1, nt).expand(b, 1, nt)
         h = torch.cat([eta.unsqueeze(1), grid], 1)  # [batch, 2, nt]
         h = self.lift(h.permute(0, 2, 1)).permute(0, 2, 1)
-        last = len(self.spectral) - 1
-        for l, (k, w) in enumerate(zip(self.spectral, self.pointwise)):
-            h = k(h) + w(h)
+        last = len(self.pointwise) - 1
+        for l, w in enumerate(self.pointwise):
+            h = self.integral(l, h) + w(h)
             if l < last:
                 h = torch.relu(h)
         h = torch.relu(self.head(h.permute(0, 2, 1)))
         return self.out(h).squeeze(2)
+
+
+class Fno(Layered):
+    """seakeep's Fno (src/operators/fno.rs): K_l the spectral convolution on the lowest `modes` bins."""
+
+    def __init__(self, width=32, layers=4, modes=50, head_width=128, impl="bmm"):
+        super().__init__(width, layers, head_width)
+        self.spectral = nn.ModuleList(SpectralConv1d(width, width, modes, impl) for _ in range(layers))
+
+    def integral(self, l, h):
+        return self.spectral[l](h)
 
 
 class Gru(nn.Module):
@@ -123,14 +136,15 @@ class Gru(nn.Module):
         return self.head(out).squeeze(2)
 
 
-class Wno(nn.Module):
+class Wno(Layered):
     """seakeep's Wno (src/operators/wno.rs), paper preset for heave (tables S4/S7/S9): width 64, 4 wavelet
-    layers, db20 at level 6, ReLU, head 128. Written as the authors' WNO code writes it: pytorch_wavelets'
-    DWT1DForward / DWT1DInverse (mode "symmetric", as pywt and seakeep), channel mixing by einsum on the
-    approximation and the coarsest detail band, the finer detail bands passed through (WNO v1)."""
+    layers, db20 at level 6, ReLU, head 128. K_l written as the authors' WNO code writes it:
+    pytorch_wavelets' DWT1DForward / DWT1DInverse (mode "symmetric", as pywt and seakeep), channel mixing
+    by einsum on the approximation and the coarsest detail band, the finer detail bands passed through
+    (WNO v1)."""
 
     def __init__(self, nt=1000, width=64, layers=4, level=6, wave="db20", head_width=128):
-        super().__init__()
+        super().__init__(width, layers, head_width)
         from pytorch_wavelets import DWT1DForward, DWT1DInverse
 
         self.dwt = DWT1DForward(J=level, wave=wave, mode="symmetric")
@@ -138,28 +152,15 @@ class Wno(nn.Module):
         yl, yh = self.dwt(torch.zeros(1, 1, nt))
         la, ld = yl.shape[-1], yh[-1].shape[-1]
         scale = 1.0 / (width * width)
-        self.lift = nn.Linear(2, width)
         self.w_approx = nn.ParameterList(nn.Parameter(torch.rand(width, width, la) * scale) for _ in range(layers))
         self.w_detail = nn.ParameterList(nn.Parameter(torch.rand(width, width, ld) * scale) for _ in range(layers))
-        self.pointwise = nn.ModuleList(nn.Conv1d(width, width, 1) for _ in range(layers))
-        self.head = nn.Linear(width, head_width)
-        self.out = nn.Linear(head_width, 1)
 
-    def forward(self, eta):
-        b, nt = eta.shape
-        grid = torch.linspace(0.0, 1.0, nt).view(1, 1, nt).expand(b, 1, nt)
-        h = self.lift(torch.cat([eta.unsqueeze(1), grid], 1).permute(0, 2, 1)).permute(0, 2, 1)
-        last = len(self.pointwise) - 1
-        for l, (wa, wd, w) in enumerate(zip(self.w_approx, self.w_detail, self.pointwise)):
-            yl, yh = self.dwt(h)
-            yh = list(yh)
-            yh[-1] = torch.einsum("bix,iox->box", yh[-1], wd)
-            k = self.idwt((torch.einsum("bix,iox->box", yl, wa), yh))[..., :nt]
-            h = k + w(h)
-            if l < last:
-                h = torch.relu(h)
-        h = torch.relu(self.head(h.permute(0, 2, 1)))
-        return self.out(h).squeeze(2)
+    def integral(self, l, h):
+        yl, yh = self.dwt(h)
+        yh = list(yh)
+        yh[-1] = torch.einsum("bix,iox->box", yh[-1], self.w_detail[l])
+        approx = torch.einsum("bix,iox->box", yl, self.w_approx[l])
+        return self.idwt((approx, yh))[..., : h.shape[-1]]
 
 
 def mlp(sizes, last_activation):
