@@ -17,7 +17,7 @@ mod common;
 mod postgres;
 mod s3;
 
-use common::child::{free_port, start_child_with_env, ChildServer};
+use common::child::{free_port, get_json, start_child_with_env, wait_job, ChildServer};
 use common::{files_under, sample_npz};
 use s3::MotoServer;
 
@@ -78,10 +78,6 @@ fn start_worker(moto: &MotoServer, url: &str, artifacts: &str, cache: &std::path
     Worker(child)
 }
 
-async fn get(url: String) -> Value {
-    reqwest::get(url).await.unwrap().json().await.unwrap()
-}
-
 async fn post(url: String, body: &Value) -> Value {
     reqwest::Client::new()
         .post(url)
@@ -92,18 +88,6 @@ async fn post(url: String, body: &Value) -> Value {
         .json()
         .await
         .unwrap()
-}
-
-async fn wait_job(base: &str, job: &str, timeout_s: u64, pred: impl Fn(&Value) -> bool) -> Value {
-    let deadline = Instant::now() + Duration::from_secs(timeout_s);
-    loop {
-        let j = get(format!("{base}/v1/jobs/{job}")).await;
-        if pred(&j) {
-            return j;
-        }
-        assert!(Instant::now() < deadline, "job not as expected: {j}");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
 }
 
 fn finished(j: &Value) -> bool {
@@ -165,9 +149,9 @@ async fn datasets_and_checkpoints_live_in_the_bucket() {
         .await
         .unwrap();
     assert_eq!(served, object, "the download is the object");
-    let summary: Value = get(format!("{}/v1/datasets/{id}", server.base)).await;
+    let summary: Value = get_json(format!("{}/v1/datasets/{id}", server.base)).await;
     assert_eq!(summary["summary"]["n"], 30, "{summary}");
-    let records: Value = get(format!("{}/v1/datasets/{id}/records/3", server.base)).await;
+    let records: Value = get_json(format!("{}/v1/datasets/{id}/records/3", server.base)).await;
     assert_eq!(
         records["eta"].as_array().map(Vec::len),
         Some(64),

@@ -5,7 +5,6 @@
 //! step is there once.
 use std::collections::BTreeMap;
 use std::process::{Child, Command, Stdio};
-use std::time::{Duration, Instant};
 
 use seakeep::store::{Location, Store};
 use serde_json::{json, Value};
@@ -13,7 +12,7 @@ use serde_json::{json, Value};
 mod common;
 mod postgres;
 
-use common::child::start_child;
+use common::child::{get_json, start_child, wait_job};
 
 /// A worker process; killed when dropped so a failing assertion leaves none behind.
 struct Worker(Child);
@@ -39,22 +38,6 @@ fn start_worker(url: &str, artifacts: &std::path::Path) -> Worker {
     Worker(child)
 }
 
-async fn get(url: String) -> Value {
-    reqwest::get(url).await.unwrap().json().await.unwrap()
-}
-
-async fn wait_job(base: &str, job: &str, timeout_s: u64, pred: impl Fn(&Value) -> bool) -> Value {
-    let deadline = Instant::now() + Duration::from_secs(timeout_s);
-    loop {
-        let j = get(format!("{base}/v1/jobs/{job}")).await;
-        if pred(&j) {
-            return j;
-        }
-        assert!(Instant::now() < deadline, "job not as expected: {j}");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
-}
-
 /// The process id in a lease owner (`<pid>-<instance>-<thread>`).
 fn owner_pid(owner: &str) -> u32 {
     owner.split('-').next().unwrap().parse().unwrap()
@@ -75,7 +58,7 @@ async fn a_study_spreads_over_three_workers_and_survives_one_killed() {
         .await
         .unwrap();
 
-    let ready = get(format!("{}/readyz", api.base)).await;
+    let ready = get_json(format!("{}/readyz", api.base)).await;
     assert_eq!(ready["store"], "postgres", "{ready}");
     let r: Value = client
         .post(format!("{}/v1/datasets/generate", api.base))

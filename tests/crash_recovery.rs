@@ -2,32 +2,15 @@
 //! a training job, and restarted on the same data directory. The job resumes and finishes; its metric
 //! history has every epoch exactly once; the store passes SQLite's integrity check.
 use std::process::Command;
-use std::time::{Duration, Instant};
 
 use serde_json::{json, Value};
 
 mod common;
 
-use common::child::{start_child, ChildServer as Server};
+use common::child::{get_json, start_child, wait_job as wait, ChildServer as Server};
 
 async fn start(dir: &std::path::Path) -> Server {
     start_child(dir, &["--checkpoint-interval-s", "0"]).await
-}
-
-async fn get(url: String) -> Value {
-    reqwest::get(url).await.unwrap().json().await.unwrap()
-}
-
-async fn wait(base: &str, job: &str, timeout_s: u64, pred: impl Fn(&Value) -> bool) -> Value {
-    let deadline = Instant::now() + Duration::from_secs(timeout_s);
-    loop {
-        let j = get(format!("{base}/v1/jobs/{job}")).await;
-        if pred(&j) {
-            return j;
-        }
-        assert!(Instant::now() < deadline, "job not as expected: {j}");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
 }
 
 #[tokio::test]
@@ -86,7 +69,7 @@ async fn a_killed_server_resumes_its_training_job_without_losing_or_repeating_me
     assert_eq!(done["state"], "succeeded", "{done}");
     assert_eq!(done["attempts"].as_i64().unwrap(), kills + 1);
     let run = done["runs"][0]["id"].as_str().unwrap();
-    let m = get(format!(
+    let m = get_json(format!(
         "{}/v1/runs/{run}/metrics?name=train_loss",
         server.base
     ))

@@ -68,15 +68,11 @@ pub fn run(args: PredictArgs) -> anyhow::Result<()> {
         .iter()
         .enumerate()
         .map(|(k, &r)| {
-            let block: Vec<f32> = (0..input.n)
-                .flat_map(|i| {
-                    let start = (i * responses.len() + k) * nt;
-                    pred[start..start + nt].iter().copied()
-                })
-                .collect();
-            (r, block)
+            seakeep::jobs::platform::output_block(&pred, input.n, responses.len(), nt, k)
+                .map(|block| (r, block))
+                .map_err(|e| anyhow::anyhow!("{e}"))
         })
-        .collect();
+        .collect::<anyhow::Result<_>>()?;
     let arrays: Vec<(dataset::Response, &[f32])> = per_response
         .iter()
         .map(|(r, v)| (*r, v.as_slice()))

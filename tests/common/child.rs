@@ -73,3 +73,26 @@ pub async fn start_child_with_env(
     }
     ChildServer { child, base, port }
 }
+
+/// `GET url` as JSON (panics on a transport error or a body that is not JSON).
+pub async fn get_json(url: String) -> serde_json::Value {
+    reqwest::get(url).await.unwrap().json().await.unwrap()
+}
+
+/// Polls `GET /v1/jobs/{job}` every 50 ms until `pred` holds, failing after `timeout_s` seconds.
+pub async fn wait_job(
+    base: &str,
+    job: &str,
+    timeout_s: u64,
+    pred: impl Fn(&serde_json::Value) -> bool,
+) -> serde_json::Value {
+    let deadline = Instant::now() + Duration::from_secs(timeout_s);
+    loop {
+        let j = get_json(format!("{base}/v1/jobs/{job}")).await;
+        if pred(&j) {
+            return j;
+        }
+        assert!(Instant::now() < deadline, "job not as expected: {j}");
+        tokio::time::sleep(Duration::from_millis(50)).await;
+    }
+}
