@@ -288,3 +288,31 @@ async fn a_stream_of_a_multi_response_platform_answers_each_response_of_every_wi
         }
     }
 }
+
+/// A varying-IC assessment through one model of all four responses: each window runs the model once
+/// for every response, and tension is read from its own output, not from the output another response
+/// filled the window's prediction with (tension's offset is 1,500 kN, surge's 0). One window (from
+/// rest): a 2-epoch model's later windows start from its own motions and need not stay bounded.
+#[tokio::test]
+async fn a_varying_ic_assessment_reads_every_response_of_one_multi_response_model() {
+    let app = spawn_app().await;
+    let ds = app
+        .upload(four_response_npz(20, NT, true, 11), "four-varying")
+        .await;
+    let multi = train_multi(&app, &ds, &["surge", "heave", "pitch", "tension"]).await;
+    let p = create(&app, json!({"name": "varying-twin", "model": multi})).await;
+    let r = app
+        .post_json(
+            &format!("/v1/platforms/{}/assess", p["id"].as_str().unwrap()),
+            &json!({"hs": 3.0, "tz": 8.0, "duration_s": NT as f64 * 0.2, "seeds": [1]}),
+        )
+        .await;
+    assert_eq!(r.status(), 202, "{}", r.text().await.unwrap());
+    let job: Value = r.json().await.unwrap();
+    let done = wait_for_job(&app, job["id"].as_str().unwrap(), 120).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    assert_eq!(done["result"]["window"]["nt"], NT);
+    let stats = &done["result"]["statistics"];
+    let mean = stats["mean_kn"].as_f64().unwrap();
+    assert!((1000.0..2000.0).contains(&mean), "{stats}");
+}

@@ -9,6 +9,8 @@
 //! does), so they need surge, heave and pitch models. A multi-response model answers for each of its
 //! responses through that response's output channel (`Member`).
 
+use std::rc::Rc;
+
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
 
@@ -111,15 +113,15 @@ impl AssessRequest {
 }
 
 /// A loaded model answering for one response: a single-response model, or one output channel of a
-/// multi-response model.
+/// multi-response model (shared by the members of its responses, loaded once).
 pub struct Member {
-    model: TrainedModel,
+    model: Rc<TrainedModel>,
     output: usize,
 }
 
 impl Member {
     /// `model` answering for `response`; an error when it does not predict it.
-    pub fn new(model: TrainedModel, response: Response) -> Result<Self, String> {
+    pub fn new(model: Rc<TrainedModel>, response: Response) -> Result<Self, String> {
         let output = model
             .responses()
             .iter()
@@ -130,13 +132,31 @@ impl Member {
 
     /// `[n, nt]` row-major: this member's response for `n` records of eta (`[n, nt]`).
     fn predict(&self, eta: &[f32], n: usize, ic: Option<&[f32]>) -> Result<Vec<f32>, String> {
-        let values = operators::predict(&self.model, eta, n, ic).map_err(|e| e.to_string())?;
+        self.block(&self.raw(eta, n, ic)?, n)
+    }
+
+    /// The model's whole prediction, every output.
+    fn raw(&self, eta: &[f32], n: usize, ic: Option<&[f32]>) -> Result<Vec<f32>, String> {
+        operators::predict(&self.model, eta, n, ic).map_err(|e| e.to_string())
+    }
+
+    /// This member's output of a whole prediction (`raw`).
+    fn block(&self, values: &[f32], n: usize) -> Result<Vec<f32>, String> {
         let nt = self.model.spec().io().nt;
         let outputs = self.model.responses().len();
-        super::platform::output_block(&values, n, outputs, nt, self.output)
+        super::platform::output_block(values, n, outputs, nt, self.output)
             .map_err(|e| e.to_string())
     }
+
+    /// Identifies the loaded model (members of one multi-response model share it).
+    fn model_key(&self) -> usize {
+        Rc::as_ptr(&self.model) as usize
+    }
 }
+
+/// Loaded checkpoints by directory: a multi-response model standing for several responses is read
+/// and prepared once.
+type Loaded = std::collections::HashMap<String, Rc<TrainedModel>>;
 
 /// Predicts one response over `eta` records (`[n, len]`) window by window. `motions` supplies, for a
 /// varying-IC model, the initial state of a window starting at sample `s` of record `i`.
@@ -176,22 +196,36 @@ pub fn predict_long(
     Ok(out)
 }
 
-fn load(ctx: &JobContext, dirs: &[String], response: Response) -> Result<Vec<Member>, String> {
-    dirs.iter()
-        .map(|d| {
-            ctx.store
-                .artifacts()
-                .local_dir_blocking(d)
-                .map_err(|e| e.to_string())
-                .and_then(|dir| operators::load_checkpoint(&dir).map_err(|e| e.to_string()))
-                .and_then(|mut m| {
-                    // Only predicted with, window after window: the inference form, built once.
-                    m.prepare_for_inference();
-                    Member::new(m, response)
-                })
-                .map_err(|e| format!("loading the model in {d}: {e}"))
-        })
-        .collect()
+fn load(
+    ctx: &JobContext,
+    loaded: &mut Loaded,
+    dirs: &[String],
+    response: Response,
+) -> Result<Vec<Member>, String> {
+    let mut members = Vec::with_capacity(dirs.len());
+    for d in dirs {
+        let model = match loaded.get(d) {
+            Some(m) => m.clone(),
+            None => {
+                let m = ctx
+                    .store
+                    .artifacts()
+                    .local_dir_blocking(d)
+                    .map_err(|e| e.to_string())
+                    .and_then(|dir| operators::load_checkpoint(&dir).map_err(|e| e.to_string()))
+                    .map(|mut m| {
+                        // Only predicted with, window after window: the inference form, built once.
+                        m.prepare_for_inference();
+                        Rc::new(m)
+                    })
+                    .map_err(|e| format!("loading the model in {d}: {e}"))?;
+                loaded.insert(d.clone(), m.clone());
+                m
+            }
+        };
+        members.push(Member::new(model, response).map_err(|e| format!("the model in {d}: {e}"))?);
+    }
+    Ok(members)
 }
 
 pub fn run(ctx: &JobContext) -> JobOutcome {
@@ -241,7 +275,8 @@ fn run_inner(ctx: &JobContext) -> Result<Option<Value>, String> {
             .map(|(_, d)| d)
     };
     let tension_dirs = models_of(Response::Tension).ok_or("the platform has no tension model")?;
-    let tension_models = load(ctx, tension_dirs, Response::Tension)?;
+    let mut loaded = Loaded::new();
+    let tension_models = load(ctx, &mut loaded, tension_dirs, Response::Tension)?;
     let tension = if job.varying_ic {
         // Motions first, each window from the state predicted for its first sample.
         let mut motion_models = Vec::with_capacity(3);
@@ -252,7 +287,7 @@ fn run_inner(ctx: &JobContext) -> Result<Option<Value>, String> {
                     r.name()
                 )
             })?;
-            motion_models.push(load(ctx, dirs, r)?);
+            motion_models.push(load(ctx, &mut loaded, dirs, r)?);
         }
         predict_varying(
             &motion_models,
@@ -359,10 +394,18 @@ fn predict_varying(
             })
             .collect();
         let keep_from = nt - (end - prev_end);
-        let run = |models: &[Member], out: &mut Vec<Vec<f32>>| -> Result<(), String> {
+        // Every response of a window sees the same eta and state: a multi-response model runs once.
+        let mut raw: std::collections::HashMap<usize, Vec<f32>> = Default::default();
+        let mut run = |models: &[Member], out: &mut Vec<Vec<f32>>| -> Result<(), String> {
             let mut mean = vec![0.0f32; n * nt];
             for m in models {
-                let p = m.predict(&batch, n, Some(&ic))?;
+                let values = match raw.entry(m.model_key()) {
+                    std::collections::hash_map::Entry::Occupied(e) => e.into_mut(),
+                    std::collections::hash_map::Entry::Vacant(e) => {
+                        e.insert(m.raw(&batch, n, Some(&ic))?)
+                    }
+                };
+                let p = m.block(values, n)?;
                 for (a, b) in mean.iter_mut().zip(&p) {
                     *a += b / models.len() as f32;
                 }
