@@ -16,6 +16,30 @@ use crate::config::ServeConfig;
 use crate::jobs::Workers;
 use crate::store::artifacts::{Artifacts, Location};
 
+/// Tells glibc's allocator to keep the memory a prediction frees for the next one. By default it
+/// returns the freed top of a heap to the kernel (trim threshold 128 KiB) and serves blocks of 128
+/// KiB and more (a one-record activation of a width-64 network is 256 KiB) from fresh mappings, so
+/// every libtorch call refaults its working set page by page; measured by `examples/cold_call`. The
+/// cost is that a server keeps up to 16 MiB of freed heap per allocator arena. A no-op off glibc.
+pub fn keep_freed_memory() {
+    #[cfg(all(target_os = "linux", target_env = "gnu"))]
+    {
+        extern "C" {
+            fn mallopt(param: i32, value: i32) -> i32;
+        }
+        // <malloc.h>
+        const M_TRIM_THRESHOLD: i32 = -1;
+        const M_MMAP_THRESHOLD: i32 = -3;
+        // SAFETY: mallopt only sets allocator parameters; it is called before the server's threads
+        // start allocating at any rate.
+        unsafe {
+            mallopt(M_TRIM_THRESHOLD, 16 << 20);
+            // glibc caps this at 32 MiB on 64-bit (HEAP_MAX_SIZE / 2); bigger blocks stay mappings
+            mallopt(M_MMAP_THRESHOLD, 32 << 20);
+        }
+    }
+}
+
 /// A built server: data directory locked, store opened and migrated, orphaned jobs requeued, workers
 /// started, listener bound, not yet serving.
 pub struct Application {
@@ -54,6 +78,7 @@ impl Application {
     /// Opens the store under `config.data_dir`, records this start, and prepares to serve on `listener`
     /// (tests pass a listener bound to port 0).
     pub async fn build(config: ServeConfig, listener: TcpListener) -> anyhow::Result<Application> {
+        keep_freed_memory();
         crate::api::telemetry::handle();
         let location = crate::store::Location::parse(config.store.as_deref())?;
         let lease_ms = crate::config::lease_ms(config.lease_s)?;

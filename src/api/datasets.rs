@@ -34,10 +34,6 @@ pub fn router() -> Router<AppState> {
 }
 
 pub fn dataset_view(d: &DatasetRow) -> Value {
-    let parse = |t: &Option<String>| {
-        t.as_deref()
-            .and_then(|s| serde_json::from_str::<Value>(s).ok())
-    };
     json!({
         "id": d.id,
         "name": d.name,
@@ -46,8 +42,8 @@ pub fn dataset_view(d: &DatasetRow) -> Value {
         "format": d.format,
         "bytes": d.bytes,
         "sha256": d.sha256,
-        "summary": parse(&d.summary),
-        "recipe": parse(&d.recipe),
+        "summary": d.summary,
+        "recipe": d.recipe,
         "job_id": d.job_id,
         "error": d.error,
         "created_at": d.created_at,

@@ -55,7 +55,7 @@ impl From<JobRow> for JobView {
     fn from(j: JobRow) -> Self {
         JobView {
             request: parse_json(&j.request),
-            result: j.result.as_deref().map(parse_json),
+            result: j.result.map(|r| r.0),
             id: j.id,
             kind: j.kind,
             state: j.state,
@@ -288,11 +288,7 @@ pub async fn trainable_dataset(
             dataset.id, dataset.status
         )));
     }
-    let summary: Value = dataset
-        .summary
-        .as_deref()
-        .and_then(|s| serde_json::from_str(s).ok())
-        .unwrap_or(Value::Null);
+    let summary: &Value = dataset.summary.as_deref().unwrap_or(&Value::Null);
     for response in responses {
         let has = summary["responses"]
             .as_array()

@@ -34,7 +34,7 @@ pub fn model_view(m: &ModelRow) -> Value {
         "varying_ic": m.varying_ic,
         "nt": m.nt,
         "dt": m.dt,
-        "metrics": serde_json::from_str::<Value>(&m.metrics).unwrap_or(Value::Null),
+        "metrics": m.metrics,
         "created_at": m.created_at,
     })
 }

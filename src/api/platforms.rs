@@ -70,11 +70,7 @@ async fn resolve_choice(
                     response.name()
                 ))
             })?;
-            let result: Value = job
-                .result
-                .as_deref()
-                .and_then(|r| serde_json::from_str(r).ok())
-                .unwrap_or(Value::Null);
+            let result: Value = job.result.map(|r| r.0).unwrap_or(Value::Null);
             let ids: Vec<String> = result["trials"]
                 .as_array()
                 .into_iter()

@@ -86,8 +86,8 @@ pub async fn study_view(state: &AppState, study: &StudyRow) -> Result<Value, Api
         let run = state.store.runs_of_job(&job.id).await?.into_iter().next();
         let metrics: Value = run
             .as_ref()
-            .and_then(|r| r.test_metrics.as_deref())
-            .and_then(|m| serde_json::from_str(m).ok())
+            .and_then(|r| r.test_metrics.as_ref())
+            .map(|m| m.0.clone())
             .unwrap_or(Value::Null);
         let model_id = match &run {
             Some(r) => state
@@ -124,7 +124,7 @@ pub async fn study_view(state: &AppState, study: &StudyRow) -> Result<Value, Api
         "id": study.id,
         "name": study.name,
         "dataset_id": study.dataset_id,
-        "request": serde_json::from_str::<Value>(&study.request).unwrap_or(Value::Null),
+        "request": study.request,
         "created_at": study.created_at,
         "jobs": jobs.len(),
         "jobs_by_state": by_state,

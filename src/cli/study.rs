@@ -3,15 +3,14 @@
 
 use std::path::PathBuf;
 use std::sync::atomic::AtomicBool;
-use std::time::Instant;
 
 use anyhow::Context;
 
 use super::progress::Progress;
 use seakeep::dataset::{self, Response};
 use seakeep::jobs::study::{comparison, format_table, OneOrMany, StudyRequest, TrialResult};
-use seakeep::jobs::train::{inference_ms_per_record, DatasetShape};
-use seakeep::operators;
+use seakeep::jobs::train::DatasetShape;
+use seakeep::jobs::trial::{train_trial, TrialPlan};
 use seakeep::store::jobs::JobState;
 
 #[derive(Debug, clap::Args)]
@@ -94,17 +93,16 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         let resolved = job
             .resolve(shape, Some(threads))
             .map_err(|e| anyhow::anyhow!(e))?;
-        let started = Instant::now();
-        let outcome = operators::train(
-            &ds,
-            response,
-            &resolved.spec,
-            &resolved.options,
-            &mut |_| {},
-            &cancel,
-        );
-        let result = match outcome {
-            Ok(o) => TrialResult {
+        let plan = TrialPlan {
+            dataset: &ds,
+            targets: &[response],
+            spec: &resolved.spec,
+            options: &resolved.options,
+            warm: None,
+            resume: None,
+        };
+        let result = match train_trial(&plan, &mut |_| {}, &cancel) {
+            Ok(t) => TrialResult {
                 kind: kind.clone(),
                 response: response.name().into(),
                 seed: job.seed,
@@ -112,16 +110,12 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
                 state: JobState::Succeeded,
                 run_id: None,
                 model_id: None,
-                test_mse: Some(o.test.mse),
-                test_rel_l2: Some(o.test.rel_l2),
-                test_skill: Some(o.skill()).filter(|v| v.is_finite()),
-                test_fluct_rel_l2: Some(o.test.fluct_rel_l2),
-                train_seconds: Some(started.elapsed().as_secs_f64()),
-                inference_ms_per_record: inference_ms_per_record(
-                    &o.model,
-                    &ds,
-                    resolved.spec.io().initial_conditions,
-                ),
+                test_mse: Some(t.report.metrics.test_mse),
+                test_rel_l2: Some(t.report.metrics.test_rel_l2),
+                test_skill: t.report.metrics.test_skill,
+                test_fluct_rel_l2: Some(t.report.metrics.test_fluct_rel_l2),
+                train_seconds: Some(t.train_seconds),
+                inference_ms_per_record: t.report.inference_ms_per_record,
             },
             Err(e) => {
                 eprintln!("\n{kind} for {}: {e}", response.name());

@@ -10,6 +10,7 @@ use serde_json::json;
 use super::progress::Progress;
 use seakeep::dataset::{self, Response};
 use seakeep::jobs::train::{DatasetShape, NormalizerMode, Parent, TrainRequest};
+use seakeep::jobs::trial::{train_trial, Trial, TrialPlan};
 use seakeep::operators::{self, Budget, ModelSpec, TrainOptions};
 
 #[derive(Debug, clap::Args)]
@@ -159,16 +160,17 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         from: &p.model,
         keep_normalizer: request.normalizer.unwrap_or_default() == NormalizerMode::Keep,
     });
-    let outcome = operators::train_from(
-        &ds,
-        response,
-        &resolved.spec,
-        &resolved.options,
-        &mut progress,
-        &cancel,
-        None,
-        warm.as_ref(),
-    )?;
+    let plan = TrialPlan {
+        dataset: &ds,
+        targets: &[response],
+        spec: &resolved.spec,
+        options: &resolved.options,
+        warm: warm.as_ref(),
+        resume: None,
+    };
+    let Trial {
+        outcome, report, ..
+    } = train_trial(&plan, &mut progress, &cancel)?;
     bar.finish();
     operators::save_checkpoint(&outcome.model, &args.out)
         .with_context(|| format!("writing {}", args.out.display()))?;
@@ -176,26 +178,15 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
     let history = args.out.join(super::plot::HISTORY_FILE);
     seakeep::dataset::atomic::write_atomic(&history, &serde_json::to_vec(&outcome.history)?)
         .with_context(|| format!("writing {}", history.display()))?;
-    let line = json!({
-        "kind": resolved.spec.kind(),
-        "response": response.name(),
-        "test_mse": outcome.test.mse,
-        "test_rel_l2": outcome.test.rel_l2,
-        "trivial_test_mse": outcome.trivial_test.mse,
-        "trivial_test_rel_l2": outcome.trivial_test.rel_l2,
-        "test_skill": seakeep::jobs::train::finite(outcome.skill()),
-        "test_fluct_rel_l2": outcome.test.fluct_rel_l2,
-        "trivial_test_fluct_rel_l2": outcome.trivial_test.fluct_rel_l2,
-        "train_seconds": outcome.train_seconds,
-        "epochs": outcome.epochs,
-        "best_epoch": outcome.best_epoch,
-        "split_sizes": outcome.split_sizes,
-        "parameters": outcome.model.meta.parameters,
-        "checkpoint": args.out,
-        "from_model": request.from_model.as_ref().map(|m| json!({
-            "checkpoint": m, "normalizer": request.normalizer.unwrap_or_default().name(),
-        })),
-    });
+    // The trial's report (the API's `test_metrics`), with what this command adds.
+    let mut line = report.to_json();
+    line["kind"] = json!(resolved.spec.kind());
+    line["response"] = json!(response.name());
+    line["train_seconds"] = json!(outcome.train_seconds);
+    line["checkpoint"] = json!(args.out);
+    line["from_model"] = json!(request.from_model.as_ref().map(|m| json!({
+        "checkpoint": m, "normalizer": request.normalizer.unwrap_or_default().name(),
+    })));
     println!("{line}");
     Ok(())
 }

@@ -1,7 +1,8 @@
 //! Serving predictions: a small LRU cache of loaded checkpoints, and a bound on concurrent predictions
-//! (each runs on the blocking pool with `--threads` libtorch threads, under no-grad). When every slot
-//! is busy past a short wait the caller is told to retry (429 at the API). A big batch also takes the
-//! slots that are free at that moment, one libtorch thread each, so it uses the idle cores.
+//! (each runs with `--threads` libtorch threads, under no-grad, on one of the server's long-lived
+//! prediction threads, one per slot). When every slot is busy past a short wait the caller is told to
+//! retry (429 at the API). A big batch also takes the slots that are free at that moment, one libtorch
+//! thread each, so it uses the idle cores.
 
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
@@ -65,6 +66,61 @@ pub struct Inference {
     wait: Duration,
     cache: Mutex<Vec<(String, Loaded)>>,
     batchers: Mutex<std::collections::HashMap<String, Arc<Batcher>>>,
+    executor: Executor,
+}
+
+type Task = Box<dyn FnOnce() + Send>;
+
+/// Long-lived prediction threads, one per slot, fed by one queue (as text-embeddings-inference keeps
+/// its backend on threads of its own). Predictions stay off tokio's blocking pool, whose threads come
+/// and go and also run file I/O; here the same few threads run every forward pass, and a caller holds
+/// a slot's permit before it queues, so a task never waits for a thread.
+struct Executor {
+    queue: Mutex<std::sync::mpsc::Sender<Task>>,
+}
+
+impl Executor {
+    fn start(threads: usize) -> Executor {
+        let (tx, rx) = std::sync::mpsc::channel::<Task>();
+        let rx = Arc::new(Mutex::new(rx));
+        for i in 0..threads {
+            let rx = rx.clone();
+            std::thread::Builder::new()
+                .name(format!("seakeep-predict-{i}"))
+                .spawn(move || loop {
+                    let task = rx.lock().unwrap_or_else(|e| e.into_inner()).recv();
+                    match task {
+                        // A panicking prediction answers its caller with an error (its reply is
+                        // dropped) and leaves the thread serving.
+                        Ok(task) => {
+                            let _ = std::panic::catch_unwind(std::panic::AssertUnwindSafe(task));
+                        }
+                        Err(_) => break,
+                    }
+                })
+                .expect("spawning a prediction thread");
+        }
+        Executor {
+            queue: Mutex::new(tx),
+        }
+    }
+
+    async fn run<T: Send + 'static>(
+        &self,
+        f: impl FnOnce() -> T + Send + 'static,
+    ) -> Result<T, InferenceError> {
+        let (tx, rx) = tokio::sync::oneshot::channel();
+        let task: Task = Box::new(move || {
+            let _ = tx.send(f());
+        });
+        self.queue
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .send(task)
+            .map_err(|_| InferenceError::Internal("the prediction threads are gone".into()))?;
+        rx.await
+            .map_err(|_| InferenceError::Internal("a prediction thread panicked".into()))
+    }
 }
 
 impl Inference {
@@ -78,6 +134,7 @@ impl Inference {
             wait,
             cache: Mutex::new(Vec::new()),
             batchers: Mutex::new(std::collections::HashMap::new()),
+            executor: Executor::start(slots),
         }
     }
 
@@ -282,7 +339,7 @@ impl Inference {
             }
         }
         let threads = self.threads.max(1 + borrowed.len());
-        let result = tokio::task::spawn_blocking(move || {
+        let work = move || {
             let _permits = (permit, borrowed);
             tch::set_num_threads(threads as i32);
             let started = Instant::now();
@@ -295,9 +352,8 @@ impl Inference {
                 input.prefix.as_deref(),
             );
             (values, started.elapsed().as_secs_f64())
-        })
-        .await
-        .map_err(|e| InferenceError::Internal(e.to_string()))?;
+        };
+        let result = self.executor.run(work).await?;
         let (values, seconds) = result;
         let values = values.map_err(|e| match e {
             operators::OperatorError::Shape { .. } => InferenceError::Invalid(e.to_string()),
@@ -305,5 +361,40 @@ impl Inference {
         })?;
         metrics::histogram!("seakeep_prediction_seconds").record(seconds);
         Ok(Prediction { values, seconds })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[tokio::test]
+    async fn prediction_threads_are_long_lived_and_survive_a_panic() {
+        let executor = Executor::start(2);
+        let name = || {
+            std::thread::current()
+                .name()
+                .unwrap_or_default()
+                .to_string()
+        };
+        let mut seen = std::collections::BTreeSet::new();
+        for _ in 0..20 {
+            seen.insert(executor.run(name).await.unwrap());
+        }
+        // the same named threads run every task
+        assert!(!seen.is_empty() && seen.len() <= 2, "{seen:?}");
+        assert!(seen.iter().all(|n| n.starts_with("seakeep-predict-")));
+        let failed = executor
+            .run(|| -> usize { panic!("a failing forward pass") })
+            .await;
+        assert!(matches!(failed, Err(InferenceError::Internal(_))));
+        // both threads still serve: two tasks that each wait for the other finish
+        let barrier = Arc::new(std::sync::Barrier::new(2));
+        let (a, b) = (barrier.clone(), barrier);
+        let (x, y) = tokio::join!(
+            executor.run(move || a.wait().is_leader()),
+            executor.run(move || b.wait().is_leader())
+        );
+        assert_ne!(x.unwrap(), y.unwrap());
     }
 }

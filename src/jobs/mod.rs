@@ -14,6 +14,7 @@ pub mod platform_stream;
 pub mod retention;
 pub mod study;
 pub mod train;
+pub mod trial;
 pub mod worker;
 
 pub use worker::{JobContext, JobOutcome, StopReason, WorkerSettings, WorkerWaker, Workers};

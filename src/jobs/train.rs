@@ -9,7 +9,6 @@
 //! place (the store keys metrics by step), so the history has no gap and no duplicate.
 
 use std::path::PathBuf;
-use std::time::Instant;
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
@@ -501,9 +500,10 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
     let target_names: Vec<&str> = targets.iter().map(|r| r.name()).collect();
     let multi = targets.len() > 1;
     let normalizer = request.normalizer.unwrap_or_default();
-    let lineage = parent
-        .as_ref()
-        .map(|p| json!({"model_id": p.id, "normalizer": normalizer.name()}));
+    let lineage = parent.as_ref().map(|p| super::trial::Lineage {
+        model_id: p.id.clone(),
+        normalizer: normalizer.name().to_string(),
+    });
     let warm = parent.as_ref().map(|p| operators::WarmStart {
         from: &p.model,
         keep_normalizer: normalizer == NormalizerMode::Keep,
@@ -524,7 +524,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
                 .unwrap_or_default();
             summaries.push(json!({
                 "trial": trial, "run_id": done.id, "model_id": models.first().map(|m| m.id.clone()),
-                "test": done.test_metrics.as_deref().and_then(|m| serde_json::from_str::<Value>(m).ok()),
+                "test": done.test_metrics.as_deref(),
                 "train_seconds": done.train_seconds, "resumed": true,
             }));
             continue;
@@ -533,7 +533,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
         options.seed = request.seed + trial as u64;
         let mut params = json!({"spec": resolved.spec, "options": options, "seed": options.seed});
         if let Some(l) = &lineage {
-            params["from_model"] = l.clone();
+            params["from_model"] = json!(l);
         }
         // A multi-response run is listed under its first response; its params name them all.
         if multi {
@@ -561,7 +561,6 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             })
             .unwrap_or_else(|| (dataset.len() as f64 * options.split_fractions.0).round() as usize);
         let total = epochs_planned(&options, n_train);
-        let started = Instant::now();
         // On object storage the state is mirrored so that another node can resume the run.
         let mut mirror = artifacts.resume_mirror(&run.id);
         if let Some(m) = mirror.as_mut() {
@@ -577,16 +576,15 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             dir: artifacts.resume_dir(&run.id),
             interval: ctx.resume_interval,
         };
-        let trained = operators::train_multi_from(
-            &dataset,
-            &targets,
-            &resolved.spec,
-            &options,
-            &mut progress,
-            &ctx.stop,
-            Some(&resume),
-            warm.as_ref(),
-        );
+        let plan = super::trial::TrialPlan {
+            dataset: &dataset,
+            targets: &targets,
+            spec: &resolved.spec,
+            options: &options,
+            warm: warm.as_ref(),
+            resume: Some(&resume),
+        };
+        let trained = super::trial::train_trial(&plan, &mut progress, &ctx.stop);
         // Keep the saved state only for a run that will be resumed (stopped by shutdown or a lost
         // lease), and for a finished one until its model is registered: a crash in between resumes at
         // the last epoch instead of training the trial again.
@@ -598,8 +596,12 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
         if !resumable {
             artifacts.remove_resume_blocking(&run.id);
         }
-        let outcome = match trained {
-            Ok(o) => o,
+        let super::trial::Trial {
+            outcome,
+            report: mut test,
+            train_seconds,
+        } = match trained {
+            Ok(t) => t,
             Err(OperatorError::Cancelled) => {
                 // A cancelled run ends here; one stopped by shutdown stays open for the resumed job.
                 if ctx.stop_reason() == Some(super::StopReason::Cancelled) {
@@ -618,41 +620,14 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
                 return JobOutcome::Failed(msg);
             }
         };
-        let train_seconds = started.elapsed().as_secs_f64();
-        let inference_ms = inference_ms_per_record(
-            &outcome.model,
-            &dataset,
-            resolved.spec.io().initial_conditions,
-        );
         let model_id = uuid::Uuid::now_v7().to_string();
         if let Err(e) = save_checkpoint_atomically(&artifacts, &outcome.model, &model_id) {
             artifacts.remove_resume_blocking(&run.id);
             return JobOutcome::Failed(format!("saving the checkpoint failed: {e}"));
         }
-        let mut test = json!({
-            "test_mse": outcome.test.mse,
-            "test_rel_l2": outcome.test.rel_l2,
-            "trivial_test_mse": outcome.trivial_test.mse,
-            "trivial_test_rel_l2": outcome.trivial_test.rel_l2,
-            "test_skill": finite(outcome.skill()),
-            "test_fluct_rel_l2": outcome.test.fluct_rel_l2,
-            "trivial_test_fluct_rel_l2": outcome.trivial_test.fluct_rel_l2,
-            "best_epoch": outcome.best_epoch,
-            "epochs": outcome.epochs,
-            "iterations": outcome.iterations,
-            "split_sizes": outcome.split_sizes,
-            "parameters": outcome.model.meta.parameters,
-            "inference_ms_per_record": inference_ms,
-        });
         // lineage: a fine-tuned model names the model it started from (GET /v1/models/{id}.metrics)
-        if let Some(l) = &lineage {
-            test["from_model"] = l.clone();
-        }
-        // A multi-response model's top-level metrics are its first response's; every one's are here.
-        if multi {
-            test["responses"] = json!(target_names);
-            test["per_response"] = per_response_metrics(&outcome.per_response);
-        }
+        test.from_model = lineage.clone();
+        let test = test.to_json();
         let name = request.name.clone().unwrap_or_else(|| {
             format!(
                 "{}-{}-{}",
@@ -686,50 +661,6 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
         }));
     }
     JobOutcome::Succeeded(json!({"trials": summaries, "summary": summarize_trials(&summaries)}))
-}
-
-/// Prediction time per record, measured on up to 100 of the dataset's records in one batch.
-pub fn inference_ms_per_record(
-    model: &operators::TrainedModel,
-    dataset: &Dataset,
-    with_ic: bool,
-) -> Option<f64> {
-    let k = dataset.len().min(100);
-    let nt = dataset.nt();
-    let ic = with_ic.then(|| &dataset.ic[..k * 6]);
-    let started = Instant::now();
-    operators::predict(model, &dataset.eta[..k * nt], k, ic).ok()?;
-    Some(started.elapsed().as_secs_f64() * 1e3 / k.max(1) as f64)
-}
-
-/// A number, or JSON null for NaN/infinity (the skill of a dataset with nothing to explain).
-pub fn finite(v: f64) -> Value {
-    if v.is_finite() {
-        Value::from(v)
-    } else {
-        Value::Null
-    }
-}
-
-/// Each response's test metrics of a multi-response outcome, by name: MSE, relative L2, skill and
-/// fluctuation relative L2, beside the trivial predictor's.
-pub fn per_response_metrics(per_response: &[operators::ResponseMetrics]) -> Value {
-    let mut out = serde_json::Map::new();
-    for m in per_response {
-        out.insert(
-            m.response.name().to_string(),
-            json!({
-                "test_mse": m.test.mse,
-                "test_rel_l2": m.test.rel_l2,
-                "test_skill": finite(m.skill()),
-                "test_fluct_rel_l2": m.test.fluct_rel_l2,
-                "trivial_test_mse": m.trivial_test.mse,
-                "trivial_test_rel_l2": m.trivial_test.rel_l2,
-                "trivial_test_fluct_rel_l2": m.trivial_test.fluct_rel_l2,
-            }),
-        );
-    }
-    Value::Object(out)
 }
 
 const SUMMARY_METRICS: [&str; 4] = ["test_mse", "test_rel_l2", "test_skill", "test_fluct_rel_l2"];

@@ -3,7 +3,7 @@
 use serde_json::Value;
 use sqlx::FromRow;
 
-use super::{now_rfc3339, Store, StoreError};
+use super::{now_rfc3339, JsonText, Store, StoreError};
 
 text_enum!(
     "dataset status",
@@ -27,8 +27,8 @@ pub struct DatasetRow {
     pub path: Option<String>,
     pub bytes: Option<i64>,
     pub sha256: Option<String>,
-    pub summary: Option<String>,
-    pub recipe: Option<String>,
+    pub summary: Option<JsonText<serde_json::Value>>,
+    pub recipe: Option<JsonText<serde_json::Value>>,
     pub job_id: Option<String>,
     pub error: Option<String>,
     pub created_at: String,

@@ -9,7 +9,7 @@ use serde::Serialize;
 use serde_json::Value;
 use sqlx::FromRow;
 
-use super::{now_ms, now_rfc3339, Engine, Store, StoreError, Tx};
+use super::{now_ms, now_rfc3339, Engine, JsonText, Store, StoreError, Tx};
 
 text_enum!(
     "job state",
@@ -58,7 +58,7 @@ pub struct JobRow {
     pub progress: f64,
     pub message: Option<String>,
     pub error: Option<String>,
-    pub result: Option<String>,
+    pub result: Option<JsonText<serde_json::Value>>,
     pub dataset_id: Option<String>,
     pub created_at: String,
     pub started_at: Option<String>,

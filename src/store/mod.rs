@@ -117,6 +117,45 @@ macro_rules! text_enum {
     };
 }
 
+/// A JSON document in a TEXT column of either engine, parsed once where its row is read. (sqlx's own
+/// `Json` wants Postgres's `json` type; these columns are TEXT on both engines.) Written as
+/// `value.to_string()`; a stored document that does not parse fails the query instead of reading as
+/// null.
+#[derive(Debug, Clone, PartialEq, Default, serde::Serialize)]
+#[serde(transparent)]
+pub struct JsonText<T>(pub T);
+
+impl<T> std::ops::Deref for JsonText<T> {
+    type Target = T;
+    fn deref(&self) -> &T {
+        &self.0
+    }
+}
+
+impl<T, DB: sqlx::Database> sqlx::Type<DB> for JsonText<T>
+where
+    str: sqlx::Type<DB>,
+{
+    fn type_info() -> DB::TypeInfo {
+        <str as sqlx::Type<DB>>::type_info()
+    }
+    fn compatible(ty: &DB::TypeInfo) -> bool {
+        <str as sqlx::Type<DB>>::compatible(ty)
+    }
+}
+
+impl<'r, T: serde::de::DeserializeOwned, DB: sqlx::Database> sqlx::Decode<'r, DB> for JsonText<T>
+where
+    &'r str: sqlx::Decode<'r, DB>,
+{
+    fn decode(
+        value: <DB as sqlx::Database>::ValueRef<'r>,
+    ) -> Result<Self, sqlx::error::BoxDynError> {
+        let text = <&'r str as sqlx::Decode<'r, DB>>::decode(value)?;
+        Ok(JsonText(serde_json::from_str(text)?))
+    }
+}
+
 pub mod artifacts;
 pub mod datasets;
 pub mod jobs;

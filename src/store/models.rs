@@ -4,7 +4,7 @@
 
 use sqlx::FromRow;
 
-use super::{now_rfc3339, Store, StoreError};
+use super::{now_rfc3339, JsonText, Store, StoreError};
 
 #[derive(Debug, Clone, FromRow)]
 pub struct ModelRow {
@@ -17,20 +17,20 @@ pub struct ModelRow {
     pub varying_ic: bool,
     pub nt: i64,
     pub dt: f64,
-    pub metrics: String,
+    pub metrics: JsonText<serde_json::Value>,
     pub checkpoint_path: String,
     pub created_at: String,
     /// JSON array of every response of a multi-response model, in output order; `None` for a
     /// single-response model (it answers for `response`).
-    pub responses: Option<String>,
+    pub responses: Option<JsonText<Vec<String>>>,
 }
 
 impl ModelRow {
     /// The responses this model answers for, in the order of its output blocks.
     pub fn responses(&self) -> Vec<String> {
         self.responses
-            .as_deref()
-            .and_then(|r| serde_json::from_str::<Vec<String>>(r).ok())
+            .as_ref()
+            .map(|r| r.0.clone())
             .filter(|r| !r.is_empty())
             .unwrap_or_else(|| vec![self.response.clone()])
     }

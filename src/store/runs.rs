@@ -6,7 +6,7 @@ use serde::Serialize;
 use serde_json::Value;
 use sqlx::FromRow;
 
-use super::{now_ms, now_rfc3339, Store, StoreError};
+use super::{now_ms, now_rfc3339, JsonText, Store, StoreError};
 use crate::build_info;
 
 #[derive(Debug, Clone, FromRow)]
@@ -17,10 +17,10 @@ pub struct RunRow {
     pub kind: String,
     pub response: String,
     pub dataset_id: String,
-    pub params: String,
+    pub params: JsonText<Value>,
     pub state: String,
     pub code_version: String,
-    pub test_metrics: Option<String>,
+    pub test_metrics: Option<JsonText<Value>>,
     pub train_seconds: Option<f64>,
     pub started_at: String,
     pub finished_at: Option<String>,

@@ -12,7 +12,7 @@ pub struct StudyRow {
     pub id: String,
     pub name: String,
     pub dataset_id: String,
-    pub request: String,
+    pub request: super::JsonText<serde_json::Value>,
     pub created_at: String,
 }
 

@@ -21,6 +21,7 @@ use std::time::Instant;
 use anyhow::Context;
 
 use seakeep::dataset::{self, Dataset, Response};
+use seakeep::jobs::trial::{train_trial, Trial, TrialPlan};
 use seakeep::operators::{self, preset, split::split_indices, Budget, KINDS};
 use seakeep::sea::{self, CaseRequest, SimulateRequest};
 
@@ -474,35 +475,48 @@ fn train_one(
     o.max_seconds = args.max_train_s;
     o.max_cpu_seconds = args.max_train_cpu_s;
     let t = Instant::now();
-    let out = match operators::train(&d.ds, d.response, &spec, &o, &mut |_| {}, cancel) {
-        Ok(out) => out,
+    let plan = TrialPlan {
+        dataset: &d.ds,
+        targets: &[d.response],
+        spec: &spec,
+        options: &o,
+        warm: None,
+        resume: None,
+    };
+    let Trial {
+        outcome: out,
+        report,
+        ..
+    } = match train_trial(&plan, &mut |_| {}, cancel) {
+        Ok(t) => t,
         Err(e) => {
             row.error = Some(e.to_string());
             row.train_s = t.elapsed().as_secs_f64();
             return (row, None);
         }
     };
-    row.params = out.model.parameters();
-    row.epochs = out.epochs;
-    row.iterations = out.iterations;
+    row.params = report.parameters;
+    row.epochs = report.epochs;
+    row.iterations = report.iterations;
     row.capped = match o.budget {
-        Budget::Epochs(e) => out.epochs < e,
-        Budget::Iterations(i) => out.iterations < i,
+        Budget::Epochs(e) => report.epochs < e,
+        Budget::Iterations(i) => report.iterations < i,
     } && o.patience.is_none();
-    row.best_epoch = out.best_epoch;
+    row.best_epoch = report.best_epoch;
     row.train_s = out.train_seconds;
     // Records passed through the network: whole epochs, plus the share of a cut-short last epoch.
     let n = d.sizes[0].max(1);
     let per_epoch = n.div_ceil(o.batch_size.min(n).max(1));
-    let passes = out.iterations as f64 * n as f64 / per_epoch as f64;
+    let passes = report.iterations as f64 * n as f64 / per_epoch as f64;
     row.records_per_s = passes / out.train_seconds.max(1e-9);
     row.projected_full_s = full_passes / row.records_per_s;
-    row.mse = out.test.mse;
-    row.rel_l2 = out.test.rel_l2;
-    row.trivial_mse = out.trivial_test.mse;
-    row.trivial_rel_l2 = out.trivial_test.rel_l2;
-    row.skill = out.skill();
-    row.fluct_rel_l2 = out.test.fluct_rel_l2;
+    let m = &report.metrics;
+    row.mse = m.test_mse;
+    row.rel_l2 = m.test_rel_l2;
+    row.trivial_mse = m.trivial_test_mse;
+    row.trivial_rel_l2 = m.trivial_test_rel_l2;
+    row.skill = m.test_skill.unwrap_or(f64::NAN);
+    row.fluct_rel_l2 = m.test_fluct_rel_l2;
     if trial == 0 {
         let key = serde_json::to_string(out.model.spec()).unwrap_or_default();
         row.predict_1000_s = *predict_times
