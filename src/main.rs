@@ -46,6 +46,8 @@ enum Command {
 
 fn main() -> std::process::ExitCode {
     seakeep::telemetry::init();
+    // the same allocator settings for the server and the commands that run libtorch in-process
+    seakeep::server::keep_freed_memory();
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Serve(config) => serve(config),

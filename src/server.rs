@@ -16,22 +16,31 @@ use crate::config::ServeConfig;
 use crate::jobs::Workers;
 use crate::store::artifacts::{Artifacts, Location};
 
-/// Tells glibc's allocator to keep the memory a prediction frees for the next one. By default it
-/// returns the freed top of a heap to the kernel (trim threshold 128 KiB) and serves blocks of 128
-/// KiB and more (a one-record activation of a width-64 network is 256 KiB) from fresh mappings, so
-/// every libtorch call refaults its working set page by page; measured by `examples/cold_call`. The
-/// cost is that a server keeps up to 16 MiB of freed heap per allocator arena. A no-op off glibc.
+/// Tells glibc's allocator to keep the memory libtorch frees for its next use. By default glibc gives
+/// the freed top of a heap back to the kernel (trim threshold 128 KiB) and serves blocks of 128 KiB
+/// and more (a one-record activation of a width-32 network, a 16-record chunk's) from fresh mappings,
+/// so every forward pass faults its working set in again, page by page, zeroed by the kernel:
+/// `examples/cold_call` counts 218 faults a one-record call before, none after. The cost is that up to
+/// 16 MiB of freed heap stays with each allocator arena. Batch work gains nothing measurable (glibc's
+/// dynamic mmap threshold already adapts to repeated big blocks: `bench operators` fno trains and
+/// predicts at the same speed either way); one-record calls 15-20 % (bench/results/twin.md). glibc's
+/// own `MALLOC_TRIM_THRESHOLD_` or `MALLOC_MMAP_THRESHOLD_` in the environment wins over this. A
+/// no-op off glibc.
 pub fn keep_freed_memory() {
     #[cfg(all(target_os = "linux", target_env = "gnu"))]
     {
+        if std::env::var_os("MALLOC_TRIM_THRESHOLD_").is_some()
+            || std::env::var_os("MALLOC_MMAP_THRESHOLD_").is_some()
+        {
+            return;
+        }
         extern "C" {
             fn mallopt(param: i32, value: i32) -> i32;
         }
         // <malloc.h>
         const M_TRIM_THRESHOLD: i32 = -1;
         const M_MMAP_THRESHOLD: i32 = -3;
-        // SAFETY: mallopt only sets allocator parameters; it is called before the server's threads
-        // start allocating at any rate.
+        // SAFETY: mallopt only sets the allocator's parameters, under its own lock.
         unsafe {
             mallopt(M_TRIM_THRESHOLD, 16 << 20);
             // glibc caps this at 32 MiB on 64-bit (HEAP_MAX_SIZE / 2); bigger blocks stay mappings
