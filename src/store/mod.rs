@@ -42,6 +42,23 @@ macro_rules! on_tx {
     };
 }
 
+/// sqlx's `Type` of a value stored in a TEXT column of either engine: the engine's `str` type.
+macro_rules! text_column {
+    ([$($g:ident),*] $ty:ty) => {
+        impl<$($g,)* DB: sqlx::Database> sqlx::Type<DB> for $ty
+        where
+            str: sqlx::Type<DB>,
+        {
+            fn type_info() -> DB::TypeInfo {
+                <str as sqlx::Type<DB>>::type_info()
+            }
+            fn compatible(ty: &DB::TypeInfo) -> bool {
+                <str as sqlx::Type<DB>>::compatible(ty)
+            }
+        }
+    };
+}
+
 /// An enum stored as its name in a TEXT column of either engine, and named so in JSON: one list of
 /// variants and names gives `ALL`, `as_str`, `Display`, `FromStr` (its error names the values) and
 /// sqlx's `Type`/`Encode`/`Decode` through `str`.
@@ -79,17 +96,7 @@ macro_rules! text_enum {
             }
         }
 
-        impl<DB: sqlx::Database> sqlx::Type<DB> for $name
-        where
-            str: sqlx::Type<DB>,
-        {
-            fn type_info() -> DB::TypeInfo {
-                <str as sqlx::Type<DB>>::type_info()
-            }
-            fn compatible(ty: &DB::TypeInfo) -> bool {
-                <str as sqlx::Type<DB>>::compatible(ty)
-            }
-        }
+        text_column!([] $name);
 
         impl<'q, DB: sqlx::Database> sqlx::Encode<'q, DB> for $name
         where
@@ -132,17 +139,7 @@ impl<T> std::ops::Deref for JsonText<T> {
     }
 }
 
-impl<T, DB: sqlx::Database> sqlx::Type<DB> for JsonText<T>
-where
-    str: sqlx::Type<DB>,
-{
-    fn type_info() -> DB::TypeInfo {
-        <str as sqlx::Type<DB>>::type_info()
-    }
-    fn compatible(ty: &DB::TypeInfo) -> bool {
-        <str as sqlx::Type<DB>>::compatible(ty)
-    }
-}
+text_column!([T] JsonText<T>);
 
 impl<'r, T: serde::de::DeserializeOwned, DB: sqlx::Database> sqlx::Decode<'r, DB> for JsonText<T>
 where
