@@ -148,6 +148,12 @@ impl Member {
             .map_err(|e| e.to_string())
     }
 
+    /// The training mean and standard deviation of this member's response (physical units).
+    fn training_stats(&self) -> Option<(f64, f64)> {
+        let stats = &self.model.meta.normalizer.response;
+        Some((*stats.mean.get(self.output)?, *stats.std.get(self.output)?))
+    }
+
     /// Identifies the loaded model (members of one multi-response model share it).
     fn model_key(&self) -> usize {
         Rc::as_ptr(&self.model) as usize
@@ -357,8 +363,42 @@ pub fn difference(
     })
 }
 
+/// How far a chained prediction may stray before the assessment calls it diverged: this many training
+/// standard deviations from the training mean. A stable model's responses stay within a few; a rollout
+/// that feeds its own errors back as the next window's state grows without bound.
+const DIVERGED_STDS: f64 = 50.0;
+
+/// An error naming where `values` (samples from `first` on, at `dt`) of `response` leave the finite
+/// range, or stray beyond `DIVERGED_STDS` of the training statistics `stats`.
+fn check_rollout(
+    response: Response,
+    values: &[f32],
+    first: usize,
+    dt: f64,
+    stats: Option<(f64, f64)>,
+    record: usize,
+) -> Result<(), String> {
+    let bad = |v: f32| {
+        !v.is_finite()
+            || stats.is_some_and(|(mean, std)| (v as f64 - mean).abs() > DIVERGED_STDS * std)
+    };
+    match values.iter().position(|v| bad(*v)) {
+        None => Ok(()),
+        Some(k) => Err(format!(
+            "the chained prediction diverged: {} of seeds[{}] reached {} {} at t = {:.1} s, beyond {DIVERGED_STDS} \
+             training standard deviations (each window starts from the state the model predicted for \
+             it, so its errors feed back); a model that predicts longer records stably is needed",
+            response.name(),
+            record,
+            values[k],
+            response.unit(),
+            (first + k) as f64 * dt
+        )),
+    }
+}
+
 /// Varying-IC prediction: window by window, surge/heave/pitch first (their history sets the next
-/// window's state), then tension with the same state.
+/// window's state), then tension with the same state. Fails, naming where, once a motion diverges.
 fn predict_varying(
     motion_models: &[Vec<Member>],
     tension_models: &[Member],
@@ -418,6 +458,12 @@ fn predict_varying(
         };
         for (d, models) in motion_models.iter().enumerate() {
             run(models, &mut history[d])?;
+            let response = [Response::Surge, Response::Heave, Response::Pitch][d];
+            let stats = models.first().and_then(Member::training_stats);
+            for (i, record) in history[d].iter().enumerate() {
+                let from = start + keep_from;
+                check_rollout(response, &record[from..end], from, dt, stats, i)?;
+            }
         }
         run(tension_models, &mut tension)?;
         if end >= len {
@@ -427,4 +473,25 @@ fn predict_varying(
         end = (end + stride).min(len);
     }
     Ok(tension)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_rollout_that_runs_away_or_turns_non_finite_is_named() {
+        let stats = Some((0.0, 0.5));
+        let calm = [0.1f32, -0.8, 2.0, -1.5];
+        assert!(check_rollout(Response::Heave, &calm, 0, 0.2, stats, 0).is_ok());
+        let away = [0.1f32, 3.0, 30.0, 300.0];
+        let e = check_rollout(Response::Heave, &away, 100, 0.2, stats, 2).unwrap_err();
+        assert!(
+            e.contains("heave of seeds[2] reached 30 m at t = 20.4 s"),
+            "{e}"
+        );
+        let nan = [0.1f32, f32::NAN];
+        let e = check_rollout(Response::Pitch, &nan, 0, 0.2, None, 0).unwrap_err();
+        assert!(e.contains("pitch of seeds[0] reached NaN"), "{e}");
+    }
 }
