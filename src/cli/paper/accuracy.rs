@@ -120,10 +120,10 @@ pub struct Row {
 }
 
 /// Validation relative L2 of one response against the budget's clock (trial 0, for the figures).
-type Curve = Vec<(f64, f64)>;
+pub(super) type Curve = Vec<(f64, f64)>;
 /// A case dataset with what a linear filter explains of each response, and the ceiling of its held-out
 /// sea state (`sea::ceiling`; `None` with `--ceiling-records 0`).
-type CaseWithPredictability = (
+pub(super) type CaseWithPredictability = (
     CaseData,
     Vec<(Response, Result<operators::Predictability, String>)>,
     Option<Result<sea::ceiling::Ceiling, String>>,
@@ -295,11 +295,7 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
         load_before,
         load_after: std::fs::read_to_string("/proc/loadavg").unwrap_or_default(),
     };
-    write_csv(&args.out.join("results.csv"), &rows)?;
-    let summary = summarise(&rows);
-    write_summary_csv(&args.out.join("summary.csv"), &summary)?;
-    let report = report(&args, &meta, &data, &summary, &curves);
-    std::fs::write(args.out.join("report.md"), report)?;
+    write_outputs(&args, &meta, &data, &rows, &curves)?;
     eprintln!(
         "wrote {} ({} rows in {:.0} s)",
         args.out.join("report.md").display(),
@@ -622,6 +618,22 @@ fn case_ceiling(
     )?)
 }
 
+/// `results.csv`, `summary.csv` and `report.md`.
+pub(super) fn write_outputs(
+    args: &AccuracyArgs,
+    meta: &Meta,
+    data: &[CaseWithPredictability],
+    rows: &[Row],
+    curves: &BTreeMap<(u8, String), Vec<(String, Curve)>>,
+) -> anyhow::Result<()> {
+    write_csv(&args.out.join("results.csv"), rows)?;
+    let summary = summarise(rows);
+    write_summary_csv(&args.out.join("summary.csv"), &summary)?;
+    let report = report(args, meta, data, &summary, curves);
+    std::fs::write(args.out.join("report.md"), report)?;
+    Ok(())
+}
+
 fn write_csv(path: &Path, rows: &[Row]) -> anyhow::Result<()> {
     let mut s = String::from(
         "case,response,model,trial,seed,params,epochs,iterations,best_epoch,train_s,cpu_s,rel_l2,skill,fluct_rel_l2,mse,trivial_rel_l2,reach_0_1_s,reach_0_05_s,predict_1000_s,error\n",
@@ -742,11 +754,11 @@ fn write_figures(
     Ok(())
 }
 
-struct Meta {
-    command: String,
-    seconds: f64,
-    load_before: String,
-    load_after: String,
+pub(super) struct Meta {
+    pub command: String,
+    pub seconds: f64,
+    pub load_before: String,
+    pub load_after: String,
 }
 
 /// The targets of the accuracy issue on case 2 (zero initial conditions): relative L2 of heave,

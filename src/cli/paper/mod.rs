@@ -9,6 +9,8 @@
 //! not the paper's budgets. The report says which budget each run reached.
 
 pub mod accuracy;
+#[cfg(test)]
+mod golden;
 mod peers;
 mod published;
 mod report;
