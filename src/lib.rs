@@ -4,6 +4,7 @@
 //! library functions as the server.
 
 pub mod api;
+pub mod bench;
 pub mod config;
 pub mod dataset;
 pub mod figures;

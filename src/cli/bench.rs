@@ -57,15 +57,7 @@ pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     }
 }
 
-/// The median (the mean of the middle two for an even count; NaN for none).
-pub fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    match v.len() {
-        0 => f64::NAN,
-        n if n % 2 == 1 => v[n / 2],
-        n => (v[n / 2 - 1] + v[n / 2]) / 2.0,
-    }
-}
+pub use seakeep::bench::median;
 
 fn simulate(n: usize, threads: usize) -> anyhow::Result<()> {
     let pool = rayon::ThreadPoolBuilder::new()

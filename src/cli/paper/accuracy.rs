@@ -26,14 +26,12 @@ use seakeep::figures::{self, Panel, Series};
 use seakeep::operators::{self, preset, Budget, EpochProgress, KINDS, MULTI_RESPONSE_KINDS};
 use seakeep::sea;
 
-use super::{
-    case_data, default_cache, list, mean_std, parse_response, predict_1000, CaseAt, CaseData,
-};
+use super::{case_data, default_cache, list, parse_response, predict_1000, CaseAt, CaseData};
+pub use seakeep::bench::accuracy::Row;
+use seakeep::bench::accuracy::{multi_reading, reading, summarise, Cell, LEVELS};
 
 /// The kinds of the accuracy issue: the floor and one of each family.
 const DEFAULT_KINDS: &str = "linear,fno,pod-deeponet,deeponet-history,w-deeponet,sa-wno,gru";
-/// Validation relative L2 levels whose time to reach is reported.
-const LEVELS: [f64; 2] = [0.1, 0.05];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Clock {
@@ -89,36 +87,6 @@ pub struct AccuracyArgs {
     pub command_line: Option<String>,
 }
 
-/// One response of one training.
-#[derive(Debug, Clone, Default, serde::Serialize)]
-pub struct Row {
-    pub case: u8,
-    pub response: String,
-    /// The kind; "fno (multi)" for one network predicting every response, "neuraloperator fno" for the peer.
-    pub model: String,
-    pub trial: usize,
-    pub seed: u64,
-    pub params: i64,
-    pub epochs: usize,
-    pub iterations: usize,
-    pub best_epoch: usize,
-    /// Wall seconds and CPU seconds of the training (one multi-response training: the same for each response).
-    pub train_s: f64,
-    pub cpu_s: f64,
-    pub rel_l2: f64,
-    pub skill: f64,
-    pub fluct_rel_l2: f64,
-    pub mse: f64,
-    pub trivial_rel_l2: f64,
-    /// Seconds of the budget's clock at the end of the first epoch whose validation relative L2 was at
-    /// most 0.1 / 0.05 (empty: never within the budget).
-    pub reach_0_1_s: Option<f64>,
-    pub reach_0_05_s: Option<f64>,
-    /// Wall time to predict 1,000 records (trial 0).
-    pub predict_1000_s: Option<f64>,
-    pub error: Option<String>,
-}
-
 /// Validation relative L2 of one response against the budget's clock (trial 0, for the figures).
 pub(super) type Curve = Vec<(f64, f64)>;
 /// A case dataset with what a linear filter explains of each response, and the ceiling of its held-out
@@ -128,9 +96,6 @@ pub(super) type CaseWithPredictability = (
     Vec<(Response, Result<operators::Predictability, String>)>,
     Option<Result<sea::ceiling::Ceiling, String>>,
 );
-/// (case, response, model): the key of a summary cell.
-type CellKey = (u8, String, String);
-
 pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let cases = list(&args.cases, |c| {
@@ -534,66 +499,6 @@ fn peer(
     (row, Some(curve))
 }
 
-/// Mean and spread over trials of one (case, response, model) cell.
-#[derive(Debug, Clone, Default)]
-pub struct Cell {
-    pub case: u8,
-    pub response: String,
-    pub model: String,
-    pub trials: usize,
-    pub failed: usize,
-    pub rel_l2: Option<(f64, f64)>,
-    pub skill: Option<(f64, f64)>,
-    pub fluct_rel_l2: Option<(f64, f64)>,
-    /// Median over trials that reached it, and how many did.
-    pub reach: [(Option<f64>, usize); 2],
-    pub epochs: f64,
-    pub cpu_s: f64,
-    pub params: i64,
-    pub predict_1000_s: Option<f64>,
-    pub error: Option<String>,
-}
-
-fn summarise(rows: &[Row]) -> Vec<Cell> {
-    let mut groups: Vec<(CellKey, Vec<&Row>)> = Vec::new();
-    for r in rows {
-        let key = (r.case, r.response.clone(), r.model.clone());
-        match groups.iter_mut().find(|(k, _)| *k == key) {
-            Some((_, v)) => v.push(r),
-            None => groups.push((key, vec![r])),
-        }
-    }
-    groups
-        .into_iter()
-        .map(|((case, response, model), rs)| {
-            let ok: Vec<&&Row> = rs.iter().filter(|r| r.error.is_none()).collect();
-            let of = |f: fn(&Row) -> f64| mean_std(&ok.iter().map(|r| f(r)).collect::<Vec<_>>());
-            let reach = |f: fn(&Row) -> Option<f64>| {
-                let hit: Vec<f64> = ok.iter().filter_map(|r| f(r)).collect();
-                let n = hit.len();
-                ((n > 0).then(|| super::super::bench::median(hit)), n)
-            };
-            let mean = |f: fn(&Row) -> f64| of(f).map_or(f64::NAN, |m| m.0);
-            Cell {
-                case,
-                response,
-                model,
-                trials: rs.len(),
-                failed: rs.len() - ok.len(),
-                rel_l2: of(|r| r.rel_l2),
-                skill: of(|r| r.skill),
-                fluct_rel_l2: of(|r| r.fluct_rel_l2),
-                reach: [reach(|r| r.reach_0_1_s), reach(|r| r.reach_0_05_s)],
-                epochs: mean(|r| r.epochs as f64),
-                cpu_s: mean(|r| r.cpu_s),
-                params: ok.first().map_or(0, |r| r.params),
-                predict_1000_s: rs.iter().find_map(|r| r.predict_1000_s),
-                error: rs.iter().find_map(|r| r.error.clone()),
-            }
-        })
-        .collect()
-}
-
 /// The ceiling of a case's held-out sea state, on the simulator the case data came from.
 fn case_ceiling(
     case: u8,
@@ -759,25 +664,6 @@ pub(super) struct Meta {
     pub seconds: f64,
     pub load_before: String,
     pub load_after: String,
-}
-
-/// The targets of the accuracy issue on case 2 (zero initial conditions): relative L2 of heave,
-/// pitch and surge, the fluctuation relative L2 of tension.
-fn target(response: &str) -> Option<(f64, &'static str)> {
-    match response {
-        "heave" | "pitch" => Some((0.05, "relative L2")),
-        "tension" => Some((0.15, "fluctuation relative L2")),
-        "surge" => Some((0.25, "relative L2")),
-        _ => None,
-    }
-}
-
-fn target_value(c: &Cell) -> Option<f64> {
-    if c.response == "tension" {
-        c.fluct_rel_l2.map(|m| m.0)
-    } else {
-        c.rel_l2.map(|m| m.0)
-    }
 }
 
 fn report(
@@ -972,133 +858,5 @@ fn report(
         }
     }
     s.push_str(&multi_reading(cells));
-    s
-}
-
-/// What one case and response's table says: the best neural kind against the floor, the ceiling and
-/// (case 2) the issue's target.
-fn reading(
-    case: u8,
-    response: &str,
-    pred: Option<&operators::Predictability>,
-    best_possible: Option<f64>,
-    cells: &[&Cell],
-) -> String {
-    let mut s = String::new();
-    let score = |c: &&&Cell| target_value(c).unwrap_or(f64::INFINITY);
-    let linear = cells.iter().find(|c| c.model == "linear");
-    let best = cells
-        .iter()
-        .filter(|c| c.model != "linear" && !c.model.starts_with("neuraloperator"))
-        .min_by(|a, b| score(a).total_cmp(&score(b)));
-    let what = if response == "tension" {
-        "fluctuation relative L2"
-    } else {
-        "relative L2"
-    };
-    if let (Some(b), Some(l)) = (best, linear) {
-        let (bv, lv) = (target_value(b), target_value(l));
-        if let (Some(bv), Some(lv)) = (bv, lv) {
-            let verdict = if bv < lv {
-                format!(
-                    "beats `linear` ({lv:.4}) by {:.0} %",
-                    100.0 * (1.0 - bv / lv)
-                )
-            } else {
-                format!("does not beat `linear` ({lv:.4})")
-            };
-            let room = pred.map(|p| 1.0 - p.explained_variance);
-            let why = match room {
-                Some(room) if bv >= lv && room < 0.02 => format!(
-                    " A linear filter already explains {:.1} % of the held-out variance: the {:.1} % left is \
-                     little room for a nonlinear model to show, and the budget is spent learning what the \
-                     filter gets in closed form.",
-                    100.0 * (1.0 - room),
-                    100.0 * room
-                ),
-                Some(room) if bv >= lv => format!(
-                    " The linear filter leaves {:.1} % of the held-out variance unexplained, room this budget \
-                     did not let any neural kind use.",
-                    100.0 * room
-                ),
-                _ => String::new(),
-            };
-            let _ = write!(
-                s,
-                "Best neural kind by {what}: **{}** at {bv:.4}, which {verdict}.{why}",
-                b.model
-            );
-            if let Some(c) = best_possible.filter(|c| c.is_finite() && lv > *c) {
-                let _ = if bv < lv {
-                    write!(
-                        s,
-                        " The best possible given the record is {c:.4}: the best neural kind has \
-                         closed {:.0} % of the gap from `linear` to it.",
-                        100.0 * ((lv - bv) / (lv - c)).min(1.0)
-                    )
-                } else {
-                    write!(
-                        s,
-                        " The best possible given the record is {c:.4}: the whole gap from `linear` \
-                         to it is still open."
-                    )
-                };
-            }
-        }
-    }
-    if case == 2 {
-        if let (Some((goal, name)), Some(b)) = (target(response), best) {
-            let v = target_value(b).unwrap_or(f64::NAN);
-            let _ = write!(
-                s,
-                " Target for case 2: {name} <= {goal}: {}.",
-                if v <= goal {
-                    format!("met ({v:.4})")
-                } else {
-                    format!("not met ({v:.4})")
-                }
-            );
-        }
-    }
-    s.push_str("\n\n");
-    s
-}
-
-/// Multi-response networks beside one network per response: accuracy per response, and cost (one
-/// budget for all responses against one budget each).
-fn multi_reading(cells: &[Cell]) -> String {
-    let multi: Vec<&Cell> = cells
-        .iter()
-        .filter(|c| c.model.ends_with(" (multi)"))
-        .collect();
-    if multi.is_empty() {
-        return String::new();
-    }
-    let mut s = String::from(
-        "## Multi-response networks\n\nOne network predicting every response (one output channel each, \
-         each response normalised on its own) trains under one budget; one network per response needs \
-         one budget per response, so the multi-response form costs 1/R of the training time for R \
-         responses, and one prediction pass instead of R.\n\n\
-         | case | response | kind | one network per response: rel. L2 / skill | multi-response: rel. L2 / skill |\n|---|---|---|---|---|\n",
-    );
-    for m in multi {
-        let kind = m.model.trim_end_matches(" (multi)");
-        let single = cells
-            .iter()
-            .find(|c| c.case == m.case && c.response == m.response && c.model == kind);
-        let f = |c: Option<&Cell>| match c.and_then(|c| Some((c.rel_l2?, c.skill?))) {
-            Some((r, k)) => format!("{:.4} / {:.4}", r.0, k.0),
-            None => "-".into(),
-        };
-        let _ = writeln!(
-            s,
-            "| {} | {} | {kind} | {} | {} |",
-            m.case,
-            m.response,
-            f(single),
-            f(Some(m))
-        );
-    }
-    s.push('\n');
     s
 }

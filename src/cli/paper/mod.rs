@@ -15,13 +15,13 @@ mod peers;
 mod published;
 mod report;
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use anyhow::Context;
 
+pub use seakeep::bench::paper::TrialRow;
 use seakeep::dataset::{self, Dataset, Response};
 use seakeep::jobs::trial::{train_trial, Trial, TrialPlan};
 use seakeep::operators::{self, preset, split::split_indices, Budget, KINDS};
@@ -102,43 +102,6 @@ pub struct CaseData {
     /// What a linear filter explains of the response (`operators::predictability`); the error when
     /// it could not be computed.
     pub predictability: Result<operators::Predictability, String>,
-}
-
-/// One trained trial.
-#[derive(Debug, Clone, Default, serde::Serialize)]
-pub struct TrialRow {
-    pub case: u8,
-    pub response: String,
-    pub kind: String,
-    pub trial: usize,
-    pub seed: u64,
-    pub params: i64,
-    pub n_train: usize,
-    pub n_test: usize,
-    /// The preset's budget at full scale, e.g. "epochs 300" or "iterations 100000".
-    pub paper_budget: String,
-    pub epochs: usize,
-    pub iterations: usize,
-    /// True when --max-train-s stopped training before the scaled budget.
-    pub capped: bool,
-    pub best_epoch: usize,
-    pub train_s: f64,
-    pub records_per_s: f64,
-    /// Training time at the paper's full data and budget, extrapolated from this run's rate.
-    pub projected_full_s: f64,
-    pub mse: f64,
-    pub rel_l2: f64,
-    pub trivial_mse: f64,
-    pub trivial_rel_l2: f64,
-    /// 1 - mse / trivial_mse.
-    pub skill: f64,
-    /// Relative L2 of the fluctuation about each record's own mean (`operators::metrics`).
-    pub fluct_rel_l2: f64,
-    /// Wall time to predict 1,000 records (trial 0 only).
-    pub predict_1000_s: Option<f64>,
-    /// A change to the preset this run needed (e.g. fewer POD modes than the paper's on a scaled case).
-    pub note: Option<String>,
-    pub error: Option<String>,
 }
 
 fn list<T>(text: &str, parse: impl Fn(&str) -> anyhow::Result<T>) -> anyhow::Result<Vec<T>> {
@@ -555,21 +518,4 @@ pub fn test_records(ds: &Dataset) -> Vec<usize> {
     split_indices(ds, (0.8, 0.1), 0)
         .map(|i| i[2].iter().map(|&r| r as usize).collect())
         .unwrap_or_default()
-}
-
-/// Mean and sample standard deviation of the finite values (failed or diverged trials give none).
-pub fn mean_std(xs: &[f64]) -> Option<(f64, f64)> {
-    let finite: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
-    seakeep::jobs::study::mean_sample_std(&finite)
-}
-
-/// Rows grouped by (case, response, kind), in first-seen order of kinds.
-pub fn grouped(rows: &[TrialRow]) -> BTreeMap<(u8, String, String), Vec<&TrialRow>> {
-    let mut out: BTreeMap<(u8, String, String), Vec<&TrialRow>> = BTreeMap::new();
-    for r in rows {
-        out.entry((r.case, r.response.clone(), r.kind.clone()))
-            .or_default()
-            .push(r);
-    }
-    out
 }

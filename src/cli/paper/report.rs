@@ -4,7 +4,6 @@
 //! records, validation-loss curves) and `report.md`, which puts it together with a reading of the
 //! paper's observations computed from the numbers.
 
-use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
@@ -12,10 +11,11 @@ use anyhow::Context;
 
 use super::peers::PeerReport;
 use super::published::{surge_mse, surge_train_s};
-use super::{grouped, mean_std, test_records, CaseData, Curve, PaperArgs, TrialRow};
+use super::{test_records, CaseData, Curve, PaperArgs, TrialRow};
+use seakeep::bench::paper::{best_kind, failed, grouped, kinds, ok_rows, reading, stat, Groups};
+use seakeep::bench::{mean, mean_std, stat as stat_of, Metric};
 use seakeep::dataset::Response;
 use seakeep::figures::{self, Panel, Series};
-use seakeep::jobs::study::ranking_metric;
 use seakeep::operators::{self, TrainedModel};
 
 pub struct Meta {
@@ -26,19 +26,6 @@ pub struct Meta {
     pub load_before: String,
     pub load_after: String,
 }
-
-/// The vanilla forms the paper compares first (its Fig. 5): DeepONet, FNO, WNO and GRU.
-const VANILLA: [&str; 4] = ["deeponet", "fno", "wno", "gru"];
-const NEURAL_OPERATORS: [&str; 8] = [
-    "deeponet",
-    "pod-deeponet",
-    "deeponet-history",
-    "sa-deeponet",
-    "w-deeponet",
-    "fno",
-    "wno",
-    "sa-wno",
-];
 
 fn figure_name(case: u8, response: Response, what: &str) -> String {
     format!("case{case}-{}-{what}.svg", response.name())
@@ -170,27 +157,50 @@ fn secs(v: f64) -> String {
     }
 }
 
-type Groups<'a> = BTreeMap<(u8, String, String), Vec<&'a TrialRow>>;
-
-fn ok_rows<'a>(g: &'a Groups, case: u8, response: &str, kind: &str) -> Vec<&'a TrialRow> {
-    g.get(&(case, response.to_string(), kind.to_string()))
-        .map(|v| v.iter().copied().filter(|r| r.error.is_none()).collect())
-        .unwrap_or_default()
+/// What the sections of `report.md` are written from.
+struct Sections<'a> {
+    meta: &'a Meta,
+    data: &'a [CaseData],
+    rows: &'a [TrialRow],
+    g: Groups<'a>,
+    /// The cases and responses of the data in the order run (responses in the paper's order).
+    cases: Vec<u8>,
+    responses: Vec<Response>,
+    /// The kinds in the order run.
+    kinds: Vec<String>,
 }
 
-fn stat(
-    g: &Groups,
-    case: u8,
-    response: &str,
-    kind: &str,
-    f: fn(&TrialRow) -> f64,
-) -> Option<(f64, f64)> {
-    mean_std(
-        &ok_rows(g, case, response, kind)
-            .iter()
-            .map(|r| f(r))
-            .collect::<Vec<_>>(),
-    )
+impl<'a> Sections<'a> {
+    fn new(meta: &'a Meta, data: &'a [CaseData], rows: &'a [TrialRow]) -> Self {
+        let g = grouped(rows);
+        let cases: Vec<u8> = {
+            let mut c: Vec<u8> = data.iter().map(|d| d.case).collect();
+            c.dedup();
+            c
+        };
+        let mut responses: Vec<Response> = data.iter().map(|d| d.response).collect();
+        responses.sort_by_key(|r| r.name());
+        responses.dedup();
+        let order = [
+            Response::Heave,
+            Response::Pitch,
+            Response::Tension,
+            Response::Surge,
+        ];
+        let responses: Vec<Response> = order
+            .into_iter()
+            .filter(|r| responses.contains(r))
+            .collect();
+        Sections {
+            meta,
+            data,
+            rows,
+            g,
+            cases,
+            responses,
+            kinds: kinds(rows),
+        }
+    }
 }
 
 pub fn write(
@@ -201,34 +211,28 @@ pub fn write(
     peer: Option<&PeerReport>,
 ) -> anyhow::Result<()> {
     write_csvs(out, rows)?;
-    let g = grouped(rows);
-    let cases: Vec<u8> = {
-        let mut c: Vec<u8> = data.iter().map(|d| d.case).collect();
-        c.dedup();
-        c
-    };
-    let mut responses: Vec<Response> = data.iter().map(|d| d.response).collect();
-    responses.sort_by_key(|r| r.name());
-    responses.dedup();
-    let order = [
-        Response::Heave,
-        Response::Pitch,
-        Response::Tension,
-        Response::Surge,
-    ];
-    let responses: Vec<Response> = order
-        .into_iter()
-        .filter(|r| responses.contains(r))
-        .collect();
-    let mut kinds: Vec<String> = Vec::new();
-    for r in rows {
-        if !kinds.contains(&r.kind) {
-            kinds.push(r.kind.clone());
-        }
-    }
-
+    let c = Sections::new(meta, data, rows);
     let mut md = String::new();
-    let a = &meta.args;
+    header(&mut md, &c);
+    data_table(&mut md, &c);
+    accuracy_tables(&mut md, &c);
+    skill_tables(&mut md, &c);
+    predictability_table(&mut md, &c);
+    notes_and_failures(&mut md, &c);
+    surge_beside_paper(&mut md, &c);
+    time_table(&mut md, &c);
+    if let Some(p) = peer {
+        let _ = writeln!(md, "{}", p.markdown());
+    }
+    reading_section(&mut md, &c);
+    figure_links(&mut md, &c);
+    std::fs::write(out.join("report.md"), md).context("writing report.md")?;
+    Ok(())
+}
+
+/// The title, the command, the build, the machine and the scale of the run.
+fn header(md: &mut String, s: &Sections) {
+    let (meta, a) = (s.meta, &s.meta.args);
     let _ = writeln!(md, "# The paper's study, reproduced with seakeep\n");
     let _ = writeln!(
         md,
@@ -286,7 +290,11 @@ pub fn write(
              not as the paper's converged accuracy; the full-scale command is in the README.\n"
         );
     }
+}
 
+/// The case datasets: record counts, sea states and simulation time.
+fn data_table(md: &mut String, s: &Sections) {
+    let data = s.data;
     // datasets
     let _ = writeln!(md, "## Data\n");
     let _ = writeln!(
@@ -312,7 +320,11 @@ pub fn write(
         "\nRecords are 200 s at 0.2 s (1,000 points) from seakeep's simulator (`docs/simulator.md`), not \
          OrcaFlex; test records come from the held-out sea state of each case.\n"
     );
+}
 
+/// Test MSE (and relative L2) per kind and case, one table per response, the best kind in bold.
+fn accuracy_tables(md: &mut String, s: &Sections) {
+    let (g, cases, kinds, responses) = (&s.g, &s.cases, &s.kinds, &s.responses);
     // accuracy
     let _ = writeln!(md, "## Test accuracy\n");
     let _ = writeln!(
@@ -323,7 +335,7 @@ pub fn write(
          beat. Bold: the best of the column by the paper's metric (MSE; relative L2 for tension), which the \
          reading below uses too.\n"
     );
-    for r in &responses {
+    for r in responses.iter() {
         let rn = r.name();
         let _ = writeln!(md, "### {rn}\n");
         let header: Vec<String> = cases.iter().map(|c| format!("case {c}")).collect();
@@ -333,24 +345,21 @@ pub fn write(
             .iter()
             .map(|&c| {
                 best_kind(
-                    &g,
+                    g,
                     c,
                     rn,
                     &kinds.iter().map(String::as_str).collect::<Vec<_>>(),
                 )
             })
             .collect();
-        for k in &kinds {
+        for k in kinds.iter() {
             let cells: Vec<String> = cases
                 .iter()
                 .zip(&best)
                 .map(|(&c, b)| {
-                    let mse = stat(&g, c, rn, k, |r| r.mse);
-                    let rel = stat(&g, c, rn, k, |r| r.rel_l2);
-                    let failed = g
-                        .get(&(c, rn.to_string(), k.clone()))
-                        .map(|v| v.iter().filter(|r| r.error.is_some()).count())
-                        .unwrap_or(0);
+                    let mse = stat(g, c, rn, k, Metric::Mse);
+                    let rel = stat(g, c, rn, k, Metric::RelL2);
+                    let failed = failed(g, c, rn, k);
                     let mut s = match (mse, rel) {
                         (Some(m), Some(l)) => format!("{} ({:.2})", pm(Some(m)), l.0),
                         _ => "–".into(),
@@ -371,7 +380,7 @@ pub fn write(
             .map(|&c| {
                 let all: Vec<f64> = kinds
                     .iter()
-                    .flat_map(|k| ok_rows(&g, c, rn, k))
+                    .flat_map(|k| ok_rows(g, c, rn, k))
                     .map(|r| r.trivial_mse)
                     .collect();
                 sci(mean_std(&all).map(|m| m.0).unwrap_or(f64::NAN))
@@ -379,7 +388,11 @@ pub fn write(
             .collect();
         let _ = writeln!(md, "| trivial | {} |\n", trivial.join(" | "));
     }
+}
 
+/// Skill and fluctuation relative L2 per kind and case, one table per response.
+fn skill_tables(md: &mut String, s: &Sections) {
+    let (g, cases, kinds, responses) = (&s.g, &s.cases, &s.kinds, &s.responses);
     // skill and fluctuation error
     let _ = writeln!(md, "## Skill and fluctuation error\n");
     let _ = writeln!(
@@ -390,19 +403,19 @@ pub fn write(
          not flattered by a large mean such as tension's pretension. Means over the trials; `linear` is \
          the classical ridge-regression filter, the floor a neural operator should beat.\n"
     );
-    for r in &responses {
+    for r in responses.iter() {
         let rn = r.name();
         let _ = writeln!(md, "### {rn}\n");
         let header: Vec<String> = cases.iter().map(|c| format!("case {c}")).collect();
         let _ = writeln!(md, "| kind | {} |", header.join(" | "));
         let _ = writeln!(md, "|---|{}", "---|".repeat(cases.len()));
-        for k in &kinds {
+        for k in kinds.iter() {
             let cells: Vec<String> = cases
                 .iter()
                 .map(|&c| {
                     match (
-                        stat(&g, c, rn, k, |r| r.skill),
-                        stat(&g, c, rn, k, |r| r.fluct_rel_l2),
+                        stat(g, c, rn, k, Metric::Skill),
+                        stat(g, c, rn, k, Metric::FluctRelL2),
                     ) {
                         (Some(s), Some(f)) => format!("{:.3} ({:.3})", s.0, f.0),
                         _ => "–".into(),
@@ -413,7 +426,11 @@ pub fn write(
         }
         let _ = writeln!(md);
     }
+}
 
+/// What a linear filter explains of each case's response.
+fn predictability_table(md: &mut String, s: &Sections) {
+    let data = s.data;
     // predictability
     let _ = writeln!(md, "## Predictability\n");
     let _ = writeln!(
@@ -456,6 +473,11 @@ pub fn write(
         }
     }
     let _ = writeln!(md);
+}
+
+/// The presets changed to fit a scaled case, and the failed trials.
+fn notes_and_failures(md: &mut String, s: &Sections) {
+    let rows = s.rows;
 
     let mut notes: Vec<String> = rows
         .iter()
@@ -486,7 +508,11 @@ pub fn write(
         }
         let _ = writeln!(md);
     }
+}
 
+/// Surge test MSE beside the paper's table S1.
+fn surge_beside_paper(md: &mut String, s: &Sections) {
+    let (g, cases, kinds, responses) = (&s.g, &s.cases, &s.kinds, &s.responses);
     // surge against the paper
     if responses.contains(&Response::Surge) {
         let _ = writeln!(md, "## Surge beside the paper (its table S1)\n");
@@ -502,14 +528,14 @@ pub fn write(
             .collect();
         let _ = writeln!(md, "| kind | {} |", header.join(" | "));
         let _ = writeln!(md, "|---|{}", "---|---|".repeat(cases.len()));
-        for k in &kinds {
+        for k in kinds.iter() {
             let cells: Vec<String> = cases
                 .iter()
                 .map(|&c| {
                     format!(
                         "{} | {}",
                         pm(surge_mse(k, c)),
-                        pm(stat(&g, c, "surge", k, |r| r.mse))
+                        pm(stat(g, c, "surge", k, Metric::Mse))
                     )
                 })
                 .collect();
@@ -517,7 +543,11 @@ pub fn write(
         }
         let _ = writeln!(md);
     }
+}
 
+/// Training and prediction time per case and kind, with the paper's table S10.
+fn time_table(md: &mut String, s: &Sections) {
+    let (g, cases, kinds, responses) = (&s.g, &s.cases, &s.kinds, &s.responses);
     // time
     let _ = writeln!(md, "## Training and prediction time\n");
     let _ = writeln!(
@@ -538,26 +568,22 @@ pub fn write(
         md,
         "| case | kind | paper budget | reached | train (s) | records/s | projected full (s) | paper (s) | predict 1,000 (s) |\n|---|---|---|---|---|---|---|---|---|"
     );
-    for &c in &cases {
-        for k in &kinds {
-            let rs = ok_rows(&g, c, time_response, k);
+    for &c in cases.iter() {
+        for k in kinds.iter() {
+            let rs = ok_rows(g, c, time_response, k);
             let Some(first) = rs.first() else { continue };
-            let m = |f: fn(&TrialRow) -> f64| {
-                mean_std(&rs.iter().map(|r| f(r)).collect::<Vec<_>>())
-                    .map(|v| v.0)
-                    .unwrap_or(f64::NAN)
-            };
+            let m = |metric| mean(&rs, metric);
             let capped = rs.iter().any(|r| r.capped);
             let _ = writeln!(
                 md,
                 "| {c} | {k} | {} | {:.0} ep / {:.0} it{} | {} | {} | {} | {} | {} |",
                 first.paper_budget,
-                m(|r| r.epochs as f64),
-                m(|r| r.iterations as f64),
+                m(Metric::Epochs),
+                m(Metric::Iterations),
                 if capped { "*" } else { "" },
-                secs(m(|r| r.train_s)),
-                secs(m(|r| r.records_per_s)),
-                secs(m(|r| r.projected_full_s)),
+                secs(m(Metric::TrainS)),
+                secs(m(Metric::RecordsPerS)),
+                secs(m(Metric::ProjectedFullS)),
                 if time_response == "surge" {
                     surge_train_s(k, c).map(secs).unwrap_or_else(|| "–".into())
                 } else {
@@ -571,17 +597,21 @@ pub fn write(
         }
     }
     let _ = writeln!(md);
+}
 
-    if let Some(p) = peer {
-        let _ = writeln!(md, "{}", p.markdown());
-    }
-
+/// The paper's four headline observations checked against the run.
+fn reading_section(md: &mut String, s: &Sections) {
     let _ = writeln!(md, "## Reading: the paper's observations on our data\n");
-    for line in reading(&g, &cases, &responses) {
+    let names: Vec<&str> = s.responses.iter().map(|r| r.name()).collect();
+    for line in reading(&s.g, &s.cases, &names) {
         let _ = writeln!(md, "- {line}");
     }
     let _ = writeln!(md);
+}
 
+/// Links to the figures of each case and response, the first record shown.
+fn figure_links(md: &mut String, s: &Sections) {
+    let (data, a) = (s.data, &s.meta.args);
     let _ = writeln!(md, "## Figures\n");
     let _ = writeln!(
         md,
@@ -623,153 +653,6 @@ pub fn write(
         "\nEvery trial's numbers: [results.csv](results.csv); means and standard deviations with the \
          paper's surge figures: [summary.csv](summary.csv)."
     );
-    std::fs::write(out.join("report.md"), md).context("writing report.md")?;
-    Ok(())
-}
-
-/// The metric the paper ranks `response` by: MSE, relative L2 for tension.
-fn paper_metric(response: &str) -> fn(&TrialRow) -> f64 {
-    if ranking_metric(response) == "test_rel_l2" {
-        |r| r.rel_l2
-    } else {
-        |r| r.mse
-    }
-}
-
-/// The kind with the lowest mean of the paper's metric for `response`.
-fn best_kind(g: &Groups, case: u8, response: &str, among: &[&str]) -> Option<String> {
-    let metric = paper_metric(response);
-    among
-        .iter()
-        .filter_map(|k| stat(g, case, response, k, metric).map(|m| (m.0, k.to_string())))
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|m| m.1)
-}
-
-fn verdict(hits: usize, of: usize) -> &'static str {
-    if of == 0 {
-        "not tested in this run"
-    } else if hits == of {
-        "holds"
-    } else if hits * 3 >= of * 2 {
-        "mostly holds"
-    } else if hits > 0 {
-        "holds only in part"
-    } else {
-        "does not hold"
-    }
-}
-
-/// The paper's four headline observations, checked against this run's means.
-fn reading(g: &Groups, cases: &[u8], responses: &[Response]) -> Vec<String> {
-    let mut lines = Vec::new();
-    let names: Vec<&str> = responses.iter().map(|r| r.name()).collect();
-    // (1) FNO best among the vanilla forms for the narrow-band responses
-    let mut cells = Vec::new();
-    for &c in cases {
-        for r in names.iter().filter(|r| **r != "surge") {
-            if let Some(b) = best_kind(g, c, r, &VANILLA) {
-                cells.push((c, *r, b));
-            }
-        }
-    }
-    let hits = cells.iter().filter(|x| x.2 == "fno").count();
-    let misses: Vec<String> = cells
-        .iter()
-        .filter(|x| x.2 != "fno")
-        .map(|x| format!("case {} {}: {}", x.0, x.1, x.2))
-        .collect();
-    lines.push(format!(
-        "**FNO is the most accurate vanilla operator for the narrow-band responses (heave, pitch, \
-         tension)**: {}: FNO is the best of DeepONet, FNO, WNO and GRU by the paper's metric in {hits} of {} case × \
-         response cells{}.",
-        verdict(hits, cells.len()),
-        cells.len(),
-        if misses.is_empty() {
-            String::new()
-        } else {
-            format!(" (elsewhere the best is {})", misses.join("; "))
-        }
-    ));
-    // (2) DeepONet with history best for surge
-    let all: Vec<&str> = NEURAL_OPERATORS.iter().copied().chain(["gru"]).collect();
-    let surge: Vec<(u8, String)> = if names.contains(&"surge") {
-        cases
-            .iter()
-            .filter_map(|&c| best_kind(g, c, "surge", &all).map(|b| (c, b)))
-            .collect()
-    } else {
-        vec![]
-    };
-    let hits = surge.iter().filter(|x| x.1 == "deeponet-history").count();
-    lines.push(format!(
-        "**DeepONet with history is the most accurate for surge**: {}: it is the best of all kinds in {hits} \
-         of {} cases{}.",
-        verdict(hits, surge.len()),
-        surge.len(),
-        if surge.is_empty() {
-            String::new()
-        } else {
-            format!(
-                " (best per case: {})",
-                surge
-                    .iter()
-                    .map(|x| format!("case {}: {}", x.0, x.1))
-                    .collect::<Vec<_>>()
-                    .join(", ")
-            )
-        }
-    ));
-    // (3) neural operators ahead of GRU outside case 1 (and 6)
-    let mut cells = Vec::new();
-    for &c in cases.iter().filter(|c| **c != 1 && **c != 6) {
-        for r in &names {
-            let best_no = best_kind(g, c, r, &NEURAL_OPERATORS);
-            let no = best_no
-                .as_ref()
-                .and_then(|k| stat(g, c, r, k, paper_metric(r)));
-            let gru = stat(g, c, r, "gru", paper_metric(r));
-            if let (Some(no), Some(gru)) = (no, gru) {
-                cells.push((c, *r, no.0 < gru.0));
-            }
-        }
-    }
-    let hits = cells.iter().filter(|x| x.2).count();
-    lines.push(format!(
-        "**Neural operators beat the GRU outside case 1**: {}: the best neural operator is ahead of the GRU \
-         by the paper's metric in {hits} of {} case × response cells (cases other than 1 and 6).",
-        verdict(hits, cells.len()),
-        cells.len()
-    ));
-    // (4) accuracy rises from case 3 to case 5 (more data), and 8 to 10
-    let mut cells = Vec::new();
-    for (a, b, c) in [(3u8, 4u8, 5u8), (8, 9, 10)] {
-        if ![a, b, c].iter().all(|x| cases.contains(x)) {
-            continue;
-        }
-        for r in &names {
-            for k in &all {
-                let m = |case| stat(g, case, r, k, paper_metric(r)).map(|v| v.0);
-                if let (Some(x), Some(y), Some(z)) = (m(a), m(b), m(c)) {
-                    cells.push(x > y && y > z);
-                }
-            }
-        }
-    }
-    let hits = cells.iter().filter(|x| **x).count();
-    lines.push(format!(
-        "**Accuracy rises from case 3 to case 5 (and 8 to 10) as the training data grow**: {}{}.",
-        verdict(hits, cells.len()),
-        if cells.is_empty() {
-            " (needs cases 3, 4 and 5 or 8, 9 and 10: run the full command)".to_string()
-        } else {
-            format!(
-                ": the paper's metric falls case by case for {hits} of {} kind × response pairs",
-                cells.len()
-            )
-        }
-    ));
-    lines
 }
 
 fn machine() -> String {
@@ -844,11 +727,14 @@ fn write_csvs(out: &Path, rows: &[TrialRow]) -> anyhow::Result<()> {
          skill_mean,fluct_rel_l2_mean\n",
     );
     for ((case, response, kind), group) in grouped(rows) {
-        let ok: Vec<&&TrialRow> = group.iter().filter(|r| r.error.is_none()).collect();
-        let ms = |f: fn(&TrialRow) -> f64| mean_std(&ok.iter().map(|r| f(r)).collect::<Vec<_>>());
-        let (mm, msd) = ms(|r| r.mse).unwrap_or((f64::NAN, f64::NAN));
-        let (rm, rsd) = ms(|r| r.rel_l2).unwrap_or((f64::NAN, f64::NAN));
-        let mean = |f: fn(&TrialRow) -> f64| ms(f).map(|v| v.0).unwrap_or(f64::NAN);
+        let ok: Vec<&TrialRow> = group
+            .iter()
+            .copied()
+            .filter(|r| r.error.is_none())
+            .collect();
+        let (mm, msd) = stat_of(&ok, Metric::Mse).unwrap_or((f64::NAN, f64::NAN));
+        let (rm, rsd) = stat_of(&ok, Metric::RelL2).unwrap_or((f64::NAN, f64::NAN));
+        let mean = |metric| mean(&ok, metric);
         let paper = (response == "surge")
             .then(|| surge_mse(&kind, case))
             .flatten();
@@ -860,11 +746,11 @@ fn write_csvs(out: &Path, rows: &[TrialRow]) -> anyhow::Result<()> {
             "{case},{response},{kind},{},{},{mm:e},{msd:e},{rm:e},{rsd:e},{:.3},{:.1},{:.1},{},{:.0},{},{},{},{},{:.6},{:e}",
             group.len(),
             group.len() - ok.len(),
-            mean(|r| r.train_s),
-            mean(|r| r.epochs as f64),
-            mean(|r| r.iterations as f64),
+            mean(Metric::TrainS),
+            mean(Metric::Epochs),
+            mean(Metric::Iterations),
             ok.iter().filter(|r| r.capped).count(),
-            mean(|r| r.projected_full_s),
+            mean(Metric::ProjectedFullS),
             group
                 .first()
                 .and_then(|r| r.predict_1000_s)
@@ -873,8 +759,8 @@ fn write_csvs(out: &Path, rows: &[TrialRow]) -> anyhow::Result<()> {
             paper.map(|p| format!("{:e}", p.0)).unwrap_or_default(),
             paper.map(|p| format!("{:e}", p.1)).unwrap_or_default(),
             paper_t.map(|p| format!("{p}")).unwrap_or_default(),
-            mean(|r| r.skill),
-            mean(|r| r.fluct_rel_l2),
+            mean(Metric::Skill),
+            mean(Metric::FluctRelL2),
         );
     }
     std::fs::write(out.join("summary.csv"), sum)?;
