@@ -3,37 +3,24 @@
 
 use std::fmt::Write as _;
 
-use super::{median, Measured, Metric};
+use super::{median, Measured, Metric, TrialResult};
 use crate::operators::Predictability;
 
 /// One response of one training.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct Row {
-    pub case: u8,
-    pub response: String,
+    /// `train_s` is the wall seconds of the training (one multi-response training: the same for each
+    /// response).
+    #[serde(flatten)]
+    pub result: TrialResult,
     /// The kind; "fno (multi)" for one network predicting every response, "neuraloperator fno" for the peer.
     pub model: String,
-    pub trial: usize,
-    pub seed: u64,
-    pub params: i64,
-    pub epochs: usize,
-    pub iterations: usize,
-    pub best_epoch: usize,
-    /// Wall seconds and CPU seconds of the training (one multi-response training: the same for each response).
-    pub train_s: f64,
+    /// CPU seconds of the training.
     pub cpu_s: f64,
-    pub rel_l2: f64,
-    pub skill: f64,
-    pub fluct_rel_l2: f64,
-    pub mse: f64,
-    pub trivial_rel_l2: f64,
     /// Seconds of the budget's clock at the end of the first epoch whose validation relative L2 was at
     /// most 0.1 / 0.05 (empty: never within the budget).
     pub reach_0_1_s: Option<f64>,
     pub reach_0_05_s: Option<f64>,
-    /// Wall time to predict 1,000 records (trial 0).
-    pub predict_1000_s: Option<f64>,
-    pub error: Option<String>,
 }
 
 /// Validation relative L2 levels whose time to reach is reported.
@@ -49,19 +36,12 @@ impl Row {
 impl Measured for Row {
     fn value(&self, metric: Metric) -> f64 {
         match metric {
-            Metric::Mse => self.mse,
-            Metric::RelL2 => self.rel_l2,
-            Metric::Skill => self.skill,
-            Metric::FluctRelL2 => self.fluct_rel_l2,
-            Metric::TrainS => self.train_s,
             Metric::CpuS => self.cpu_s,
-            Metric::Epochs => self.epochs as f64,
-            Metric::Iterations => self.iterations as f64,
-            Metric::TrivialMse | Metric::RecordsPerS | Metric::ProjectedFullS => f64::NAN,
+            _ => self.result.value(metric).unwrap_or(f64::NAN),
         }
     }
     fn failed(&self) -> bool {
-        self.error.is_some()
+        self.result.error.is_some()
     }
 }
 
@@ -105,7 +85,7 @@ impl Cell {
 pub fn summarise(rows: &[Row]) -> Vec<Cell> {
     let mut groups: Vec<(CellKey, Vec<&Row>)> = Vec::new();
     for r in rows {
-        let key = (r.case, r.response.clone(), r.model.clone());
+        let key = (r.result.case, r.result.response.clone(), r.model.clone());
         match groups.iter_mut().find(|(k, _)| *k == key) {
             Some((_, v)) => v.push(r),
             None => groups.push((key, vec![r])),
@@ -132,9 +112,9 @@ pub fn summarise(rows: &[Row]) -> Vec<Cell> {
                 reach: [reach(0), reach(1)],
                 epochs: super::mean(&ok, Metric::Epochs),
                 cpu_s: super::mean(&ok, Metric::CpuS),
-                params: ok.first().map_or(0, |r| r.params),
-                predict_1000_s: rs.iter().find_map(|r| r.predict_1000_s),
-                error: rs.iter().find_map(|r| r.error.clone()),
+                params: ok.first().map_or(0, |r| r.result.params),
+                predict_1000_s: rs.iter().find_map(|r| r.result.predict_1000_s),
+                error: rs.iter().find_map(|r| r.result.error.clone()),
             }
         })
         .collect()
@@ -301,14 +281,23 @@ mod tests {
 
     fn row(model: &str, rel_l2: f64, skill: f64, fluct_rel_l2: f64) -> Row {
         Row {
-            case: 2,
-            response: "heave".into(),
+            result: TrialResult {
+                case: 2,
+                response: "heave".into(),
+                rel_l2,
+                skill,
+                fluct_rel_l2,
+                ..Default::default()
+            },
             model: model.into(),
-            rel_l2,
-            skill,
-            fluct_rel_l2,
             ..Default::default()
         }
+    }
+
+    /// `row` with changes to its shared part.
+    fn with(mut r: Row, change: impl FnOnce(&mut TrialResult)) -> Row {
+        change(&mut r.result);
+        r
     }
 
     fn predictability(explained_variance: f64) -> Predictability {
@@ -338,28 +327,27 @@ mod tests {
     fn summarise_keeps_first_seen_order_and_leaves_failed_trials_out() {
         let rows = vec![
             Row {
-                trial: 0,
-                epochs: 4,
                 cpu_s: 100.0,
-                params: 7,
                 reach_0_1_s: Some(10.0),
-                predict_1000_s: Some(0.5),
-                ..row("fno", 0.1, 0.9, 0.2)
+                ..with(row("fno", 0.1, 0.9, 0.2), |r| {
+                    (r.trial, r.epochs, r.params) = (0, 4, 7);
+                    r.predict_1000_s = Some(0.5);
+                })
             },
             row("linear", 0.2, 0.8, 0.3),
             Row {
-                trial: 1,
-                epochs: 6,
                 cpu_s: 200.0,
-                params: 7,
                 reach_0_1_s: Some(30.0),
-                ..row("fno", 0.3, 0.7, 0.4)
+                ..with(row("fno", 0.3, 0.7, 0.4), |r| {
+                    (r.trial, r.epochs, r.params) = (1, 6, 7);
+                })
             },
             Row {
-                trial: 2,
                 reach_0_1_s: Some(1.0),
-                error: Some("out of memory".into()),
-                ..row("fno", 9.0, -9.0, 9.0)
+                ..with(row("fno", 9.0, -9.0, 9.0), |r| {
+                    r.trial = 2;
+                    r.error = Some("out of memory".into());
+                })
             },
         ];
         let cells = summarise(&rows);
@@ -393,10 +381,8 @@ mod tests {
     fn tension_is_judged_by_its_fluctuation() {
         assert_eq!(target_metric("tension"), Metric::FluctRelL2);
         assert_eq!(target_metric("surge"), Metric::RelL2);
-        let cells = summarise(&[Row {
-            response: "tension".into(),
-            ..row("fno", 0.01, 0.5, 0.4)
-        }]);
+        let tension = |r: &mut TrialResult| r.response = "tension".into();
+        let cells = summarise(&[with(row("fno", 0.01, 0.5, 0.4), tension)]);
         assert_eq!(target_value(&cells[0]), Some(0.4));
         assert_eq!(target("tension"), Some((0.15, "fluctuation relative L2")));
         assert_eq!(target("heave"), Some((0.05, "relative L2")));
@@ -428,15 +414,10 @@ mod tests {
 
     #[test]
     fn a_kind_behind_linear_is_told_how_much_room_the_filter_left() {
+        let tension = |r: &mut TrialResult| r.response = "tension".into();
         let cells = summarise(&[
-            Row {
-                response: "tension".into(),
-                ..row("linear", 0.01, 0.8, 0.4)
-            },
-            Row {
-                response: "tension".into(),
-                ..row("fno", 0.001, 0.9, 0.5)
-            },
+            with(row("linear", 0.01, 0.8, 0.4), tension),
+            with(row("fno", 0.001, 0.9, 0.5), tension),
         ]);
         let here: Vec<&Cell> = cells.iter().collect();
         let text = reading(2, "tension", Some(&predictability(0.99)), Some(0.1), &here);

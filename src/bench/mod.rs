@@ -74,6 +74,47 @@ impl Metric {
     }
 }
 
+/// What both benches record of one response of one trained trial; their rows add what only they keep.
+#[derive(Debug, Clone, Default, serde::Serialize)]
+pub struct TrialResult {
+    pub case: u8,
+    pub response: String,
+    pub trial: usize,
+    pub seed: u64,
+    pub params: i64,
+    pub epochs: usize,
+    pub iterations: usize,
+    pub best_epoch: usize,
+    /// Wall seconds of the training.
+    pub train_s: f64,
+    pub mse: f64,
+    pub rel_l2: f64,
+    pub trivial_rel_l2: f64,
+    /// 1 - mse / trivial mse.
+    pub skill: f64,
+    /// Relative L2 of the fluctuation about each record's own mean (`operators::metrics`).
+    pub fluct_rel_l2: f64,
+    /// Wall time to predict 1,000 records (trial 0 only).
+    pub predict_1000_s: Option<f64>,
+    pub error: Option<String>,
+}
+
+impl TrialResult {
+    /// The value of `metric`, if this part of a row records it.
+    pub fn value(&self, metric: Metric) -> Option<f64> {
+        Some(match metric {
+            Metric::Mse => self.mse,
+            Metric::RelL2 => self.rel_l2,
+            Metric::Skill => self.skill,
+            Metric::FluctRelL2 => self.fluct_rel_l2,
+            Metric::TrainS => self.train_s,
+            Metric::Epochs => self.epochs as f64,
+            Metric::Iterations => self.iterations as f64,
+            _ => return None,
+        })
+    }
+}
+
 /// A trial row: the value of a metric (NaN where the row does not record it) and whether it failed.
 pub trait Measured {
     fn value(&self, metric: Metric) -> f64;

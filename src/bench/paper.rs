@@ -4,7 +4,7 @@
 
 use std::collections::BTreeMap;
 
-use super::{Measured, Metric};
+use super::{Measured, Metric, TrialResult};
 
 /// The vanilla forms the paper compares first (its Fig. 5): DeepONet, FNO, WNO and GRU.
 pub const VANILLA: [&str; 4] = ["deeponet", "fno", "wno", "gru"];
@@ -23,61 +23,36 @@ pub const NEURAL_OPERATORS: [&str; 8] = [
 /// One trained trial.
 #[derive(Debug, Clone, Default, serde::Serialize)]
 pub struct TrialRow {
-    pub case: u8,
-    pub response: String,
+    #[serde(flatten)]
+    pub result: TrialResult,
     pub kind: String,
-    pub trial: usize,
-    pub seed: u64,
-    pub params: i64,
     pub n_train: usize,
     pub n_test: usize,
     /// The preset's budget at full scale, e.g. "epochs 300" or "iterations 100000".
     pub paper_budget: String,
-    pub epochs: usize,
-    pub iterations: usize,
     /// True when --max-train-s stopped training before the scaled budget.
     pub capped: bool,
-    pub best_epoch: usize,
-    pub train_s: f64,
     pub records_per_s: f64,
     /// Training time at the paper's full data and budget, extrapolated from this run's rate.
     pub projected_full_s: f64,
-    pub mse: f64,
-    pub rel_l2: f64,
     pub trivial_mse: f64,
-    pub trivial_rel_l2: f64,
-    /// 1 - mse / trivial_mse.
-    pub skill: f64,
-    /// Relative L2 of the fluctuation about each record's own mean (`operators::metrics`).
-    pub fluct_rel_l2: f64,
-    /// Wall time to predict 1,000 records (trial 0 only).
-    pub predict_1000_s: Option<f64>,
     /// A change to the preset this run needed (e.g. fewer POD modes than the paper's on a scaled case).
     pub note: Option<String>,
-    pub error: Option<String>,
 }
 
 impl Measured for TrialRow {
     fn value(&self, metric: Metric) -> f64 {
         match metric {
-            Metric::Mse => self.mse,
-            Metric::RelL2 => self.rel_l2,
             Metric::TrivialMse => self.trivial_mse,
-            Metric::Skill => self.skill,
-            Metric::FluctRelL2 => self.fluct_rel_l2,
-            Metric::TrainS => self.train_s,
-            Metric::CpuS => f64::NAN,
-            Metric::Epochs => self.epochs as f64,
-            Metric::Iterations => self.iterations as f64,
             Metric::RecordsPerS => self.records_per_s,
             Metric::ProjectedFullS => self.projected_full_s,
+            _ => self.result.value(metric).unwrap_or(f64::NAN),
         }
     }
     fn failed(&self) -> bool {
-        self.error.is_some()
+        self.result.error.is_some()
     }
 }
-
 /// Rows per (case, response, kind), each cell's rows in the order given.
 pub type Groups<'a> = BTreeMap<(u8, String, String), Vec<&'a TrialRow>>;
 
@@ -85,7 +60,7 @@ pub type Groups<'a> = BTreeMap<(u8, String, String), Vec<&'a TrialRow>>;
 pub fn grouped(rows: &[TrialRow]) -> Groups<'_> {
     let mut out: Groups = BTreeMap::new();
     for r in rows {
-        out.entry((r.case, r.response.clone(), r.kind.clone()))
+        out.entry((r.result.case, r.result.response.clone(), r.kind.clone()))
             .or_default()
             .push(r);
     }
@@ -112,7 +87,12 @@ pub fn failed(g: &Groups, case: u8, response: &str, kind: &str) -> usize {
 /// The rows of one cell that did not fail.
 pub fn ok_rows<'a>(g: &Groups<'a>, case: u8, response: &str, kind: &str) -> Vec<&'a TrialRow> {
     g.get(&(case, response.to_string(), kind.to_string()))
-        .map(|v| v.iter().copied().filter(|r| r.error.is_none()).collect())
+        .map(|v| {
+            v.iter()
+                .copied()
+                .filter(|r| r.result.error.is_none())
+                .collect()
+        })
         .unwrap_or_default()
 }
 
@@ -274,22 +254,24 @@ mod tests {
 
     fn row(case: u8, response: &str, kind: &str, mse: f64, rel_l2: f64) -> TrialRow {
         TrialRow {
-            case,
-            response: response.into(),
+            result: TrialResult {
+                case,
+                response: response.into(),
+                mse,
+                rel_l2,
+                ..Default::default()
+            },
             kind: kind.into(),
-            mse,
-            rel_l2,
             ..Default::default()
         }
     }
 
     fn failed_row(case: u8, response: &str, kind: &str) -> TrialRow {
-        TrialRow {
-            error: Some("diverged".into()),
-            // a failed trial's numbers must not count
-            mse: 1e-9,
-            ..row(case, response, kind, 0.0, 0.0)
-        }
+        let mut r = row(case, response, kind, 0.0, 0.0);
+        r.result.error = Some("diverged".into());
+        // a failed trial's numbers must not count
+        r.result.mse = 1e-9;
+        r
     }
 
     #[test]

@@ -29,6 +29,7 @@ use seakeep::sea;
 use super::{case_data, default_cache, list, parse_response, predict_1000, CaseAt, CaseData};
 pub use seakeep::bench::accuracy::Row;
 use seakeep::bench::accuracy::{multi_reading, reading, summarise, Cell, LEVELS};
+use seakeep::bench::TrialResult;
 
 /// The kinds of the accuracy issue: the floor and one of each family.
 const DEFAULT_KINDS: &str = "linear,fno,pod-deeponet,deeponet-history,w-deeponet,sa-wno,gru";
@@ -274,15 +275,15 @@ fn log_rows(rows: &[Row]) {
     for r in rows {
         eprintln!(
             "case {} {} {} trial {}: {}",
-            r.case,
-            r.response,
+            r.result.case,
+            r.result.response,
             r.model,
-            r.trial,
-            match &r.error {
+            r.result.trial,
+            match &r.result.error {
                 Some(e) => format!("failed: {e}"),
                 None => format!(
                     "rel_l2 {:.4} skill {:.4} fluct_l2 {:.4} ({} epochs, {:.0} s wall, {:.0} s CPU)",
-                    r.rel_l2, r.skill, r.fluct_rel_l2, r.epochs, r.train_s, r.cpu_s
+                    r.result.rel_l2, r.result.skill, r.result.fluct_rel_l2, r.result.epochs, r.result.train_s, r.cpu_s
                 ),
             }
         );
@@ -333,24 +334,28 @@ fn train_cell(
 ) -> (Vec<Row>, Vec<Curve>) {
     let multi = responses.len() > 1;
     let seed = args.seed + trial as u64;
-    let base = |response: Response| Row {
+    let base = |response: Response| TrialResult {
         case: d.case,
         response: response.name().to_string(),
-        model: if multi {
-            format!("{kind} (multi)")
-        } else {
-            kind.to_string()
-        },
         trial,
         seed,
         ..Default::default()
+    };
+    let model = if multi {
+        format!("{kind} (multi)")
+    } else {
+        kind.to_string()
     };
     let failed = |e: String| -> (Vec<Row>, Vec<Curve>) {
         let rows = responses
             .iter()
             .map(|&r| Row {
-                error: Some(e.clone()),
-                ..base(r)
+                result: TrialResult {
+                    error: Some(e.clone()),
+                    ..base(r)
+                },
+                model: model.clone(),
+                ..Default::default()
             })
             .collect();
         (rows, vec![])
@@ -392,21 +397,24 @@ fn train_cell(
         .iter()
         .enumerate()
         .map(|(i, m)| Row {
-            params: out.model.parameters(),
-            epochs: out.epochs,
-            iterations: out.iterations,
-            best_epoch: out.best_epoch,
-            train_s: out.train_seconds,
+            result: TrialResult {
+                params: out.model.parameters(),
+                epochs: out.epochs,
+                iterations: out.iterations,
+                best_epoch: out.best_epoch,
+                train_s: out.train_seconds,
+                rel_l2: m.test.rel_l2,
+                skill: m.skill(),
+                fluct_rel_l2: m.test.fluct_rel_l2,
+                mse: m.test.mse,
+                trivial_rel_l2: m.trivial_test.rel_l2,
+                predict_1000_s,
+                ..base(m.response)
+            },
+            model: model.clone(),
             cpu_s: out.cpu_seconds.unwrap_or(f64::NAN),
-            rel_l2: m.test.rel_l2,
-            skill: m.skill(),
-            fluct_rel_l2: m.test.fluct_rel_l2,
-            mse: m.test.mse,
-            trivial_rel_l2: m.trivial_test.rel_l2,
             reach_0_1_s: reach(args, &out.history, m.response, i, LEVELS[0]),
             reach_0_05_s: reach(args, &out.history, m.response, i, LEVELS[1]),
-            predict_1000_s,
-            ..base(m.response)
         })
         .collect();
     let curves = responses
@@ -430,11 +438,14 @@ fn peer(
     trial: usize,
 ) -> (Row, Option<Curve>) {
     let mut row = Row {
-        case: d.case,
-        response: response.name().to_string(),
+        result: TrialResult {
+            case: d.case,
+            response: response.name().to_string(),
+            trial,
+            seed: args.seed + trial as u64,
+            ..Default::default()
+        },
         model: "neuraloperator fno".into(),
-        trial,
-        seed: args.seed + trial as u64,
         ..Default::default()
     };
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/peers/accuracy_peer.py");
@@ -448,16 +459,16 @@ fn peer(
         .args(["--response", response.name(), "--case", &d.case.to_string()])
         .args(["--budget-s", &budget.to_string(), "--clock", clock])
         .args(["--threads", &args.threads.to_string()])
-        .args(["--seed", &row.seed.to_string()])
+        .args(["--seed", &row.result.seed.to_string()])
         .output();
     let v: serde_json::Value = match out {
         Err(e) => {
-            row.error = Some(format!("{}: {e}", args.peer_python.display()));
+            row.result.error = Some(format!("{}: {e}", args.peer_python.display()));
             return (row, None);
         }
         Ok(o) if !o.status.success() => {
             let err = String::from_utf8_lossy(&o.stderr);
-            row.error = Some(err.lines().last().unwrap_or("failed").to_string());
+            row.result.error = Some(err.lines().last().unwrap_or("failed").to_string());
             return (row, None);
         }
         Ok(o) => match String::from_utf8_lossy(&o.stdout)
@@ -467,24 +478,24 @@ fn peer(
         {
             Some(Ok(v)) => v,
             _ => {
-                row.error = Some("the peer printed no JSON line".into());
+                row.result.error = Some("the peer printed no JSON line".into());
                 return (row, None);
             }
         },
     };
     let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
     let u = |k: &str| v[k].as_u64().unwrap_or(0) as usize;
-    row.params = v["params"].as_i64().unwrap_or(0);
-    row.epochs = u("epochs");
-    row.iterations = u("iterations");
-    row.best_epoch = u("best_epoch");
-    row.train_s = f("train_s");
+    row.result.params = v["params"].as_i64().unwrap_or(0);
+    row.result.epochs = u("epochs");
+    row.result.iterations = u("iterations");
+    row.result.best_epoch = u("best_epoch");
+    row.result.train_s = f("train_s");
     row.cpu_s = f("cpu_s");
-    row.rel_l2 = f("test_rel_l2");
-    row.mse = f("test_mse");
-    row.trivial_rel_l2 = f("trivial_rel_l2");
-    row.skill = operators::skill(row.mse, f("trivial_mse"));
-    row.fluct_rel_l2 = f("test_fluct_rel_l2");
+    row.result.rel_l2 = f("test_rel_l2");
+    row.result.mse = f("test_mse");
+    row.result.trivial_rel_l2 = f("trivial_rel_l2");
+    row.result.skill = operators::skill(row.result.mse, f("trivial_mse"));
+    row.result.fluct_rel_l2 = f("test_fluct_rel_l2");
     let curve: Curve = v["curve"]
         .as_array()
         .map(|a| {
@@ -548,26 +559,30 @@ fn write_csv(path: &Path, rows: &[Row]) -> anyhow::Result<()> {
         writeln!(
             s,
             "{},{},{},{},{},{},{},{},{},{:.2},{:.2},{:.6},{:.6},{:.6},{:.6e},{:.6},{},{},{},{}",
-            r.case,
-            r.response,
+            r.result.case,
+            r.result.response,
             r.model,
-            r.trial,
-            r.seed,
-            r.params,
-            r.epochs,
-            r.iterations,
-            r.best_epoch,
-            r.train_s,
+            r.result.trial,
+            r.result.seed,
+            r.result.params,
+            r.result.epochs,
+            r.result.iterations,
+            r.result.best_epoch,
+            r.result.train_s,
             r.cpu_s,
-            r.rel_l2,
-            r.skill,
-            r.fluct_rel_l2,
-            r.mse,
-            r.trivial_rel_l2,
+            r.result.rel_l2,
+            r.result.skill,
+            r.result.fluct_rel_l2,
+            r.result.mse,
+            r.result.trivial_rel_l2,
             opt(r.reach_0_1_s),
             opt(r.reach_0_05_s),
-            opt(r.predict_1000_s),
-            r.error.as_deref().unwrap_or("").replace([',', '\n'], ";")
+            opt(r.result.predict_1000_s),
+            r.result
+                .error
+                .as_deref()
+                .unwrap_or("")
+                .replace([',', '\n'], ";")
         )?;
     }
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))

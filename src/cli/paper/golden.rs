@@ -5,6 +5,7 @@
 use std::collections::BTreeMap;
 use std::path::PathBuf;
 
+use seakeep::bench::TrialResult;
 use seakeep::dataset::{Dataset, Response};
 use seakeep::operators::Predictability;
 
@@ -15,61 +16,78 @@ fn root() -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))
 }
 
-fn csv(path: &str) -> Vec<Vec<String>> {
+/// A committed results.csv, each row a map from column name to text.
+fn csv(path: &str) -> Vec<BTreeMap<String, String>> {
     let text = std::fs::read_to_string(root().join(path)).unwrap();
-    text.lines()
-        .skip(1)
-        .map(|l| l.split(',').map(str::to_string).collect())
+    let mut lines = text.lines();
+    let header: Vec<&str> = lines.next().unwrap().split(',').collect();
+    lines
+        .map(|l| {
+            let cells = l.split(',').map(str::to_string);
+            header.iter().map(|h| h.to_string()).zip(cells).collect()
+        })
         .collect()
 }
 
-fn opt_f(s: &str) -> Option<f64> {
-    (!s.is_empty()).then(|| s.parse().unwrap())
+/// The column `name` of a CSV row, parsed (an empty cell: none).
+fn get<T: std::str::FromStr>(c: &BTreeMap<String, String>, name: &str) -> Option<T>
+where
+    T::Err: std::fmt::Debug,
+{
+    let v = &c[name];
+    (!v.is_empty()).then(|| v.parse().unwrap())
 }
 
-fn opt_s(s: &str) -> Option<String> {
-    (!s.is_empty()).then(|| s.to_string())
+/// The columns both benches write.
+fn result(c: &BTreeMap<String, String>) -> TrialResult {
+    let f = |name: &str| -> f64 { get(c, name).unwrap() };
+    TrialResult {
+        case: f("case") as u8,
+        response: c["response"].clone(),
+        trial: f("trial") as usize,
+        seed: f("seed") as u64,
+        params: f("params") as i64,
+        epochs: f("epochs") as usize,
+        iterations: f("iterations") as usize,
+        best_epoch: f("best_epoch") as usize,
+        train_s: f("train_s"),
+        mse: f("mse"),
+        rel_l2: f("rel_l2"),
+        trivial_rel_l2: f("trivial_rel_l2"),
+        skill: f("skill"),
+        fluct_rel_l2: f("fluct_rel_l2"),
+        predict_1000_s: get(c, "predict_1000_s"),
+        error: get(c, "error"),
+    }
 }
 
 pub fn paper_rows() -> Vec<TrialRow> {
     let mut rows: Vec<TrialRow> = csv("bench/results/paper/results.csv")
         .into_iter()
         .map(|c| TrialRow {
-            case: c[0].parse().unwrap(),
-            response: c[1].clone(),
-            kind: c[2].clone(),
-            trial: c[3].parse().unwrap(),
-            seed: c[4].parse().unwrap(),
-            params: c[5].parse().unwrap(),
-            n_train: c[6].parse().unwrap(),
-            n_test: c[7].parse().unwrap(),
-            paper_budget: c[8].clone(),
-            epochs: c[9].parse().unwrap(),
-            iterations: c[10].parse().unwrap(),
-            capped: c[11].parse().unwrap(),
-            best_epoch: c[12].parse().unwrap(),
-            train_s: c[13].parse().unwrap(),
-            records_per_s: c[14].parse().unwrap(),
-            projected_full_s: c[15].parse().unwrap(),
-            mse: c[16].parse().unwrap(),
-            rel_l2: c[17].parse().unwrap(),
-            trivial_mse: c[18].parse().unwrap(),
-            predict_1000_s: opt_f(&c[19]),
-            note: opt_s(&c[20]),
-            error: opt_s(&c[21]),
-            trivial_rel_l2: c[22].parse().unwrap(),
-            skill: c[23].parse().unwrap(),
-            fluct_rel_l2: c[24].parse().unwrap(),
+            result: result(&c),
+            kind: c["kind"].clone(),
+            n_train: get(&c, "n_train").unwrap(),
+            n_test: get(&c, "n_test").unwrap(),
+            paper_budget: c["paper_budget"].clone(),
+            capped: get(&c, "capped").unwrap(),
+            records_per_s: get(&c, "records_per_s").unwrap(),
+            projected_full_s: get(&c, "projected_full_s").unwrap(),
+            trivial_mse: get(&c, "trivial_mse").unwrap(),
+            note: get(&c, "note"),
         })
         .collect();
     // one failed trial, so that the failure paths are written too
     rows.push(TrialRow {
-        case: 2,
-        response: "surge".into(),
+        result: TrialResult {
+            case: 2,
+            response: "surge".into(),
+            trial: 9,
+            seed: 9,
+            error: Some("diverged".into()),
+            ..Default::default()
+        },
         kind: "gru".into(),
-        trial: 9,
-        seed: 9,
-        error: Some("diverged".into()),
         ..Default::default()
     });
     rows
@@ -79,33 +97,21 @@ pub fn accuracy_rows() -> Vec<accuracy::Row> {
     let mut rows: Vec<accuracy::Row> = csv("bench/results/accuracy/results.csv")
         .into_iter()
         .map(|c| accuracy::Row {
-            case: c[0].parse().unwrap(),
-            response: c[1].clone(),
-            model: c[2].clone(),
-            trial: c[3].parse().unwrap(),
-            seed: c[4].parse().unwrap(),
-            params: c[5].parse().unwrap(),
-            epochs: c[6].parse().unwrap(),
-            iterations: c[7].parse().unwrap(),
-            best_epoch: c[8].parse().unwrap(),
-            train_s: c[9].parse().unwrap(),
-            cpu_s: c[10].parse().unwrap(),
-            rel_l2: c[11].parse().unwrap(),
-            skill: c[12].parse().unwrap(),
-            fluct_rel_l2: c[13].parse().unwrap(),
-            mse: c[14].parse().unwrap(),
-            trivial_rel_l2: c[15].parse().unwrap(),
-            reach_0_1_s: opt_f(&c[16]),
-            reach_0_05_s: opt_f(&c[17]),
-            predict_1000_s: opt_f(&c[18]),
-            error: opt_s(&c[19]),
+            result: result(&c),
+            model: c["model"].clone(),
+            cpu_s: get(&c, "cpu_s").unwrap(),
+            reach_0_1_s: get(&c, "reach_0_1_s"),
+            reach_0_05_s: get(&c, "reach_0_05_s"),
         })
         .collect();
     rows.push(accuracy::Row {
-        case: 7,
-        response: "heave".into(),
+        result: TrialResult {
+            case: 7,
+            response: "heave".into(),
+            error: Some("out of memory".into()),
+            ..Default::default()
+        },
         model: "wno".into(),
-        error: Some("out of memory".into()),
         ..Default::default()
     });
     rows

@@ -22,6 +22,7 @@ use std::time::Instant;
 use anyhow::Context;
 
 pub use seakeep::bench::paper::TrialRow;
+use seakeep::bench::TrialResult;
 use seakeep::dataset::{self, Dataset, Response};
 use seakeep::jobs::trial::{train_trial, Trial, TrialPlan};
 use seakeep::operators::{self, preset, split::split_indices, Budget, KINDS};
@@ -204,17 +205,17 @@ pub fn run(args: PaperArgs) -> anyhow::Result<()> {
                     done + 1,
                     d.case,
                     d.response.name(),
-                    match &row.error {
+                    match &row.result.error {
                         Some(e) => format!("failed: {e}"),
                         None => format!(
                             "mse {:.3e} rel_l2 {:.3} skill {:.3} fluct_l2 {:.3} in {:.1} s ({} epochs, {} iterations{})",
-                            row.mse,
-                            row.rel_l2,
-                            row.skill,
-                            row.fluct_rel_l2,
-                            row.train_s,
-                            row.epochs,
-                            row.iterations,
+                            row.result.mse,
+                            row.result.rel_l2,
+                            row.result.skill,
+                            row.result.fluct_rel_l2,
+                            row.result.train_s,
+                            row.result.epochs,
+                            row.result.iterations,
                             if row.capped { ", capped" } else { "" }
                         ),
                     }
@@ -390,11 +391,14 @@ fn train_one(
     predict_times: &mut std::collections::HashMap<String, Option<f64>>,
 ) -> (TrialRow, Option<(operators::TrainedModel, Curve)>) {
     let mut row = TrialRow {
-        case: d.case,
-        response: d.response.name().to_string(),
+        result: TrialResult {
+            case: d.case,
+            response: d.response.name().to_string(),
+            trial,
+            seed: args.seed + trial as u64,
+            ..Default::default()
+        },
         kind: kind.to_string(),
-        trial,
-        seed: args.seed + trial as u64,
         n_train: d.sizes[0],
         n_test: d.sizes[2],
         ..Default::default()
@@ -409,7 +413,7 @@ fn train_one(
     ) {
         Ok(p) => p,
         Err(e) => {
-            row.error = Some(e.to_string());
+            row.result.error = Some(e.to_string());
             return (row, None);
         }
     };
@@ -435,7 +439,7 @@ fn train_one(
         Budget::Iterations(i) => (i * o.batch_size.min(d.full_train)) as f64,
     };
     o.budget = scale_budget(o.budget, budget_scale);
-    o.seed = row.seed;
+    o.seed = row.result.seed;
     o.threads = Some(args.threads);
     o.max_seconds = args.max_train_s;
     o.max_cpu_seconds = args.max_train_cpu_s;
@@ -455,20 +459,20 @@ fn train_one(
     } = match train_trial(&plan, &mut |_| {}, cancel) {
         Ok(t) => t,
         Err(e) => {
-            row.error = Some(e.to_string());
-            row.train_s = t.elapsed().as_secs_f64();
+            row.result.error = Some(e.to_string());
+            row.result.train_s = t.elapsed().as_secs_f64();
             return (row, None);
         }
     };
-    row.params = report.parameters;
-    row.epochs = report.epochs;
-    row.iterations = report.iterations;
+    row.result.params = report.parameters;
+    row.result.epochs = report.epochs;
+    row.result.iterations = report.iterations;
     row.capped = match o.budget {
         Budget::Epochs(e) => report.epochs < e,
         Budget::Iterations(i) => report.iterations < i,
     } && o.patience.is_none();
-    row.best_epoch = report.best_epoch;
-    row.train_s = out.train_seconds;
+    row.result.best_epoch = report.best_epoch;
+    row.result.train_s = out.train_seconds;
     // Records passed through the network: whole epochs, plus the share of a cut-short last epoch.
     let n = d.sizes[0].max(1);
     let per_epoch = n.div_ceil(o.batch_size.min(n).max(1));
@@ -476,15 +480,15 @@ fn train_one(
     row.records_per_s = passes / out.train_seconds.max(1e-9);
     row.projected_full_s = full_passes / row.records_per_s;
     let m = &report.metrics;
-    row.mse = m.test_mse;
-    row.rel_l2 = m.test_rel_l2;
+    row.result.mse = m.test_mse;
+    row.result.rel_l2 = m.test_rel_l2;
     row.trivial_mse = m.trivial_test_mse;
-    row.trivial_rel_l2 = m.trivial_test_rel_l2;
-    row.skill = m.test_skill.unwrap_or(f64::NAN);
-    row.fluct_rel_l2 = m.test_fluct_rel_l2;
+    row.result.trivial_rel_l2 = m.trivial_test_rel_l2;
+    row.result.skill = m.test_skill.unwrap_or(f64::NAN);
+    row.result.fluct_rel_l2 = m.test_fluct_rel_l2;
     if trial == 0 {
         let key = serde_json::to_string(out.model.spec()).unwrap_or_default();
-        row.predict_1000_s = *predict_times
+        row.result.predict_1000_s = *predict_times
             .entry(key)
             .or_insert_with(|| predict_1000(&out.model, &d.ds, varying));
     }

@@ -482,18 +482,24 @@ fn notes_and_failures(md: &mut String, s: &Sections) {
     let mut notes: Vec<String> = rows
         .iter()
         .filter_map(|r| {
-            r.note
-                .as_ref()
-                .map(|n| format!("case {} {} {}: {n}", r.case, r.response, r.kind))
+            r.note.as_ref().map(|n| {
+                format!(
+                    "case {} {} {}: {n}",
+                    r.result.case, r.result.response, r.kind
+                )
+            })
         })
         .collect();
     notes.dedup();
     let mut errors: Vec<String> = rows
         .iter()
         .filter_map(|r| {
-            r.error
-                .as_ref()
-                .map(|e| format!("case {} {} {}: {e}", r.case, r.response, r.kind))
+            r.result.error.as_ref().map(|e| {
+                format!(
+                    "case {} {} {}: {e}",
+                    r.result.case, r.result.response, r.kind
+                )
+            })
         })
         .collect();
     errors.dedup();
@@ -590,6 +596,7 @@ fn time_table(md: &mut String, s: &Sections) {
                     "–".into()
                 },
                 first
+                    .result
                     .predict_1000_s
                     .map(|s| format!("{s:.2}"))
                     .unwrap_or_else(|| "–".into()),
@@ -691,33 +698,33 @@ fn write_csvs(out: &Path, rows: &[TrialRow]) -> anyhow::Result<()> {
         let _ = writeln!(
             csv,
             "{},{},{},{},{},{},{},{},{},{},{},{},{},{:.3},{:.1},{:.0},{:e},{:e},{:e},{},{},{},{:e},{:.6},{:e}",
-            r.case,
-            r.response,
+            r.result.case,
+            r.result.response,
             r.kind,
-            r.trial,
-            r.seed,
-            r.params,
+            r.result.trial,
+            r.result.seed,
+            r.result.params,
             r.n_train,
             r.n_test,
             r.paper_budget,
-            r.epochs,
-            r.iterations,
+            r.result.epochs,
+            r.result.iterations,
             r.capped,
-            r.best_epoch,
-            r.train_s,
+            r.result.best_epoch,
+            r.result.train_s,
             r.records_per_s,
             r.projected_full_s,
-            r.mse,
-            r.rel_l2,
+            r.result.mse,
+            r.result.rel_l2,
             r.trivial_mse,
-            r.predict_1000_s
+            r.result.predict_1000_s
                 .map(|s| format!("{s:.3}"))
                 .unwrap_or_default(),
             r.note.as_deref().unwrap_or("").replace([',', '\n'], ";"),
-            r.error.as_deref().unwrap_or("").replace([',', '\n'], ";"),
-            r.trivial_rel_l2,
-            r.skill,
-            r.fluct_rel_l2,
+            r.result.error.as_deref().unwrap_or("").replace([',', '\n'], ";"),
+            r.result.trivial_rel_l2,
+            r.result.skill,
+            r.result.fluct_rel_l2,
         );
     }
     std::fs::write(out.join("results.csv"), csv)?;
@@ -730,7 +737,7 @@ fn write_csvs(out: &Path, rows: &[TrialRow]) -> anyhow::Result<()> {
         let ok: Vec<&TrialRow> = group
             .iter()
             .copied()
-            .filter(|r| r.error.is_none())
+            .filter(|r| r.result.error.is_none())
             .collect();
         let (mm, msd) = stat_of(&ok, Metric::Mse).unwrap_or((f64::NAN, f64::NAN));
         let (rm, rsd) = stat_of(&ok, Metric::RelL2).unwrap_or((f64::NAN, f64::NAN));
@@ -753,7 +760,7 @@ fn write_csvs(out: &Path, rows: &[TrialRow]) -> anyhow::Result<()> {
             mean(Metric::ProjectedFullS),
             group
                 .first()
-                .and_then(|r| r.predict_1000_s)
+                .and_then(|r| r.result.predict_1000_s)
                 .map(|s| format!("{s:.3}"))
                 .unwrap_or_default(),
             paper.map(|p| format!("{:e}", p.0)).unwrap_or_default(),
