@@ -8,17 +8,13 @@ use super::{Measured, Metric, TrialResult};
 
 /// The vanilla forms the paper compares first (its Fig. 5): DeepONet, FNO, WNO and GRU.
 pub const VANILLA: [&str; 4] = ["deeponet", "fno", "wno", "gru"];
-/// The neural operators of the paper (every kind but the GRU and `linear`).
-pub const NEURAL_OPERATORS: [&str; 8] = [
-    "deeponet",
-    "pod-deeponet",
-    "deeponet-history",
-    "sa-deeponet",
-    "w-deeponet",
-    "fno",
-    "wno",
-    "sa-wno",
-];
+/// The neural operators of the paper: every kind but the GRU and `linear`, in `operators::KINDS` order.
+pub fn neural_operators() -> Vec<&'static str> {
+    crate::operators::KINDS
+        .into_iter()
+        .filter(|k| !["gru", "linear"].contains(k))
+        .collect()
+}
 
 /// One trained trial.
 #[derive(Debug, Clone, Default, serde::Serialize)]
@@ -169,7 +165,8 @@ pub fn reading(g: &Groups, cases: &[u8], responses: &[&str]) -> Vec<String> {
         }
     ));
     // (2) DeepONet with history best for surge
-    let all: Vec<&str> = NEURAL_OPERATORS.iter().copied().chain(["gru"]).collect();
+    let neural = neural_operators();
+    let all: Vec<&str> = neural.iter().copied().chain(["gru"]).collect();
     let surge: Vec<(u8, String)> = if names.contains(&"surge") {
         cases
             .iter()
@@ -202,7 +199,7 @@ pub fn reading(g: &Groups, cases: &[u8], responses: &[&str]) -> Vec<String> {
     for &c in cases.iter().filter(|c| **c != 1 && **c != 6) {
         for r in names {
             let metric = Metric::paper(r);
-            let no = best_kind(g, c, r, &NEURAL_OPERATORS).and_then(|k| stat(g, c, r, &k, metric));
+            let no = best_kind(g, c, r, &neural).and_then(|k| stat(g, c, r, &k, metric));
             let gru = stat(g, c, r, "gru", metric);
             if let (Some(no), Some(gru)) = (no, gru) {
                 cells.push(metric.better(no.0, gru.0));
@@ -317,6 +314,23 @@ mod tests {
         );
         assert_eq!(best_kind(&g, 2, "heave", &["deeponet"]), None);
         assert_eq!(best_kind(&g, 1, "heave", &among), None);
+    }
+
+    #[test]
+    fn the_neural_operators_are_the_papers_eight() {
+        assert_eq!(
+            neural_operators(),
+            [
+                "deeponet",
+                "pod-deeponet",
+                "deeponet-history",
+                "sa-deeponet",
+                "w-deeponet",
+                "fno",
+                "wno",
+                "sa-wno"
+            ]
+        );
     }
 
     #[test]

@@ -23,10 +23,13 @@ use anyhow::Context;
 
 use seakeep::dataset::Response;
 use seakeep::figures::{self, Panel, Series};
-use seakeep::operators::{self, preset, Budget, EpochProgress, KINDS, MULTI_RESPONSE_KINDS};
+use seakeep::operators::{self, preset, Budget, EpochProgress, MULTI_RESPONSE_KINDS};
 use seakeep::sea;
 
-use super::{case_data, default_cache, list, parse_response, predict_1000, CaseAt, CaseData};
+use super::{
+    case_data, list, parse_cases, parse_kinds, parse_response, predict_1000, setup, CaseAt,
+    CaseData, Setup,
+};
 pub use seakeep::bench::accuracy::Row;
 use seakeep::bench::accuracy::{multi_reading, reading, summarise, Cell, LEVELS};
 use seakeep::bench::TrialResult;
@@ -99,19 +102,9 @@ pub(super) type CaseWithPredictability = (
 );
 pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
     let started = Instant::now();
-    let cases = list(&args.cases, |c| {
-        let n: u8 = c.parse().with_context(|| format!("bad case '{c}'"))?;
-        anyhow::ensure!((1..=10).contains(&n), "case {n} is not one of 1..10");
-        Ok(n)
-    })?;
+    let cases = parse_cases(&args.cases)?;
     let responses = list(&args.responses, parse_response)?;
-    let kinds = list(&args.kinds, |k| {
-        anyhow::ensure!(
-            KINDS.contains(&k),
-            "unknown model kind '{k}'; expected {KINDS:?}"
-        );
-        Ok(k.to_string())
-    })?;
+    let kinds = parse_kinds(&args.kinds)?;
     anyhow::ensure!(
         args.budget_s.is_finite() && args.budget_s > 0.0,
         "--budget-s must be a positive number of seconds"
@@ -124,14 +117,11 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
             "this system does not expose the process's CPU time (/proc/self/stat): use --clock wall"
         );
     }
-    let cache = args.cache_dir.clone().unwrap_or_else(default_cache);
-    std::fs::create_dir_all(args.out.join("figures"))
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    let load_before = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
-    tch::set_num_threads(args.threads as i32);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()?;
+    let Setup {
+        cache,
+        load_before,
+        pool,
+    } = setup(&args.out, args.cache_dir.as_deref(), args.threads)?;
 
     let cancel = AtomicBool::new(false);
     let mut rows: Vec<Row> = Vec::new();

@@ -182,6 +182,17 @@ fn stable(text: &str) -> String {
         .join("\n")
 }
 
+/// report.md (less the machine and the build), results.csv and summary.csv of a bench written to `dir`.
+fn outputs(dir: &std::path::Path) -> String {
+    let read = |f: &str| std::fs::read_to_string(dir.join(f)).unwrap();
+    format!(
+        "{}\n==== results.csv\n{}\n==== summary.csv\n{}",
+        stable(&read("report.md")),
+        read("results.csv"),
+        read("summary.csv")
+    )
+}
+
 pub fn paper_report() -> String {
     let dir = tempfile::tempdir().unwrap();
     let mut data = Vec::new();
@@ -227,13 +238,7 @@ pub fn paper_report() -> String {
         load_after: "4.00 5.00 6.00 2/100 43\n".into(),
     };
     report::write(dir.path(), &meta, &data, &paper_rows(), None).unwrap();
-    let read = |f: &str| std::fs::read_to_string(dir.path().join(f)).unwrap();
-    format!(
-        "{}\n==== results.csv\n{}\n==== summary.csv\n{}",
-        stable(&read("report.md")),
-        read("results.csv"),
-        read("summary.csv")
-    )
+    outputs(dir.path())
 }
 
 pub fn accuracy_report() -> String {
@@ -294,13 +299,7 @@ pub fn accuracy_report() -> String {
         load_after: "3.00 4.00\n".into(),
     };
     accuracy::write_outputs(&args, &meta, &data, &rows, &curves).unwrap();
-    let read = |f: &str| std::fs::read_to_string(dir.path().join(f)).unwrap();
-    format!(
-        "{}\n==== results.csv\n{}\n==== summary.csv\n{}",
-        stable(&read("report.md")),
-        read("results.csv"),
-        read("summary.csv")
-    )
+    outputs(dir.path())
 }
 
 #[test]

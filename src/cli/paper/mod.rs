@@ -117,24 +117,34 @@ fn parse_response(r: &str) -> anyhow::Result<Response> {
     Response::parse(r).with_context(|| format!("unknown response '{r}'"))
 }
 
-pub fn run(args: PaperArgs) -> anyhow::Result<()> {
-    let started = Instant::now();
-    let cases = list(&args.cases, |c| {
+/// Comma-separated case numbers, each one of 1..10.
+fn parse_cases(text: &str) -> anyhow::Result<Vec<u8>> {
+    list(text, |c| {
         let n: u8 = c.parse().with_context(|| format!("bad case '{c}'"))?;
         anyhow::ensure!((1..=10).contains(&n), "case {n} is not one of 1..10");
         Ok(n)
-    })?;
+    })
+}
+
+/// Comma-separated model kinds, each one of `KINDS`.
+fn parse_kinds(text: &str) -> anyhow::Result<Vec<String>> {
+    list(text, |k| {
+        anyhow::ensure!(
+            KINDS.contains(&k),
+            "unknown model kind '{k}'; expected {KINDS:?}"
+        );
+        Ok(k.to_string())
+    })
+}
+
+pub fn run(args: PaperArgs) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let cases = parse_cases(&args.cases)?;
     let responses = list(&args.responses, parse_response)?;
     let kinds: Vec<String> = if args.models == "all" {
         KINDS.iter().map(|k| k.to_string()).collect()
     } else {
-        list(&args.models, |k| {
-            anyhow::ensure!(
-                KINDS.contains(&k),
-                "unknown model kind '{k}'; expected {KINDS:?}"
-            );
-            Ok(k.to_string())
-        })?
+        parse_kinds(&args.models)?
     };
     let budget_scale = args.budget_scale.unwrap_or(args.scale);
     anyhow::ensure!(
@@ -142,14 +152,11 @@ pub fn run(args: PaperArgs) -> anyhow::Result<()> {
         "--budget-scale must be in (0, 1]"
     );
     anyhow::ensure!(args.trials >= 1, "--trials must be at least 1");
-    let cache = args.cache_dir.clone().unwrap_or_else(default_cache);
-    std::fs::create_dir_all(args.out.join("figures"))
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    let load_before = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
-    tch::set_num_threads(args.threads as i32);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()?;
+    let Setup {
+        cache,
+        load_before,
+        pool,
+    } = setup(&args.out, args.cache_dir.as_deref(), args.threads)?;
 
     let mut data = Vec::new();
     for &case in &cases {
@@ -254,6 +261,30 @@ pub fn run(args: PaperArgs) -> anyhow::Result<()> {
         meta.seconds
     );
     Ok(())
+}
+
+/// What both benches set up before they simulate: the data cache, the load average before the run
+/// and the thread pool of `threads` (libtorch's threads too).
+struct Setup {
+    cache: PathBuf,
+    load_before: String,
+    pool: rayon::ThreadPool,
+}
+
+fn setup(out: &Path, cache_dir: Option<&Path>, threads: usize) -> anyhow::Result<Setup> {
+    let cache = cache_dir.map_or_else(default_cache, Path::to_path_buf);
+    std::fs::create_dir_all(out.join("figures"))
+        .with_context(|| format!("creating {}", out.display()))?;
+    let load_before = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    tch::set_num_threads(threads as i32);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
+    Ok(Setup {
+        cache,
+        load_before,
+        pool,
+    })
 }
 
 fn default_cache() -> PathBuf {

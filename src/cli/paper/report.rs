@@ -322,6 +322,14 @@ fn data_table(md: &mut String, s: &Sections) {
     );
 }
 
+/// The heading of a response's table of kinds by case.
+fn kind_by_case_head(md: &mut String, response: &str, cases: &[u8]) {
+    let _ = writeln!(md, "### {response}\n");
+    let header: Vec<String> = cases.iter().map(|c| format!("case {c}")).collect();
+    let _ = writeln!(md, "| kind | {} |", header.join(" | "));
+    let _ = writeln!(md, "|---|{}", "---|".repeat(cases.len()));
+}
+
 /// Test MSE (and relative L2) per kind and case, one table per response, the best kind in bold.
 fn accuracy_tables(md: &mut String, s: &Sections) {
     let (g, cases, kinds, responses) = (&s.g, &s.cases, &s.kinds, &s.responses);
@@ -337,10 +345,7 @@ fn accuracy_tables(md: &mut String, s: &Sections) {
     );
     for r in responses.iter() {
         let rn = r.name();
-        let _ = writeln!(md, "### {rn}\n");
-        let header: Vec<String> = cases.iter().map(|c| format!("case {c}")).collect();
-        let _ = writeln!(md, "| kind | {} |", header.join(" | "));
-        let _ = writeln!(md, "|---|{}", "---|".repeat(cases.len()));
+        kind_by_case_head(md, rn, cases);
         let best: Vec<Option<String>> = cases
             .iter()
             .map(|&c| {
@@ -405,10 +410,7 @@ fn skill_tables(md: &mut String, s: &Sections) {
     );
     for r in responses.iter() {
         let rn = r.name();
-        let _ = writeln!(md, "### {rn}\n");
-        let header: Vec<String> = cases.iter().map(|c| format!("case {c}")).collect();
-        let _ = writeln!(md, "| kind | {} |", header.join(" | "));
-        let _ = writeln!(md, "|---|{}", "---|".repeat(cases.len()));
+        kind_by_case_head(md, rn, cases);
         for k in kinds.iter() {
             let cells: Vec<String> = cases
                 .iter()
