@@ -317,20 +317,10 @@ mod tests {
     }
 
     #[test]
-    fn the_neural_operators_are_the_papers_eight() {
-        assert_eq!(
-            neural_operators(),
-            [
-                "deeponet",
-                "pod-deeponet",
-                "deeponet-history",
-                "sa-deeponet",
-                "w-deeponet",
-                "fno",
-                "wno",
-                "sa-wno"
-            ]
-        );
+    fn the_neural_operators_are_every_kind_but_the_gru_and_linear() {
+        let kinds = crate::operators::KINDS;
+        assert_eq!(&kinds[8..], ["gru", "linear"]);
+        assert_eq!(neural_operators(), kinds[..8]);
     }
 
     #[test]

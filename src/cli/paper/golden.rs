@@ -160,7 +160,7 @@ fn case_data(case: u8, response: Response, k: usize) -> CaseData {
         path: PathBuf::from(format!("case{case}.npz")),
         ds: empty_dataset(),
         sim_seconds: 12.5 * k as f64 + 0.25,
-        cached: k % 2 == 0,
+        cached: k.is_multiple_of(2),
         sizes: [40 + k, 5, 6],
         sea_states: 3 + k,
         full_train: 4000,
