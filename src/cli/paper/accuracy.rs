@@ -23,17 +23,19 @@ use anyhow::Context;
 
 use seakeep::dataset::Response;
 use seakeep::figures::{self, Panel, Series};
-use seakeep::operators::{self, preset, Budget, EpochProgress, KINDS, MULTI_RESPONSE_KINDS};
+use seakeep::operators::{self, preset, Budget, EpochProgress, MULTI_RESPONSE_KINDS};
 use seakeep::sea;
 
 use super::{
-    case_data, default_cache, list, mean_std, parse_response, predict_1000, CaseAt, CaseData,
+    case_data, list, parse_cases, parse_kinds, parse_response, predict_1000, setup, CaseAt,
+    CaseData, Setup,
 };
+pub use seakeep::bench::accuracy::Row;
+use seakeep::bench::accuracy::{multi_reading, reading, summarise, Cell, LEVELS};
+use seakeep::bench::TrialResult;
 
 /// The kinds of the accuracy issue: the floor and one of each family.
 const DEFAULT_KINDS: &str = "linear,fno,pod-deeponet,deeponet-history,w-deeponet,sa-wno,gru";
-/// Validation relative L2 levels whose time to reach is reported.
-const LEVELS: [f64; 2] = [0.1, 0.05];
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Clock {
@@ -89,63 +91,20 @@ pub struct AccuracyArgs {
     pub command_line: Option<String>,
 }
 
-/// One response of one training.
-#[derive(Debug, Clone, Default, serde::Serialize)]
-pub struct Row {
-    pub case: u8,
-    pub response: String,
-    /// The kind; "fno (multi)" for one network predicting every response, "neuraloperator fno" for the peer.
-    pub model: String,
-    pub trial: usize,
-    pub seed: u64,
-    pub params: i64,
-    pub epochs: usize,
-    pub iterations: usize,
-    pub best_epoch: usize,
-    /// Wall seconds and CPU seconds of the training (one multi-response training: the same for each response).
-    pub train_s: f64,
-    pub cpu_s: f64,
-    pub rel_l2: f64,
-    pub skill: f64,
-    pub fluct_rel_l2: f64,
-    pub mse: f64,
-    pub trivial_rel_l2: f64,
-    /// Seconds of the budget's clock at the end of the first epoch whose validation relative L2 was at
-    /// most 0.1 / 0.05 (empty: never within the budget).
-    pub reach_0_1_s: Option<f64>,
-    pub reach_0_05_s: Option<f64>,
-    /// Wall time to predict 1,000 records (trial 0).
-    pub predict_1000_s: Option<f64>,
-    pub error: Option<String>,
-}
-
 /// Validation relative L2 of one response against the budget's clock (trial 0, for the figures).
-type Curve = Vec<(f64, f64)>;
+pub(super) type Curve = Vec<(f64, f64)>;
 /// A case dataset with what a linear filter explains of each response, and the ceiling of its held-out
 /// sea state (`sea::ceiling`; `None` with `--ceiling-records 0`).
-type CaseWithPredictability = (
+pub(super) type CaseWithPredictability = (
     CaseData,
     Vec<(Response, Result<operators::Predictability, String>)>,
     Option<Result<sea::ceiling::Ceiling, String>>,
 );
-/// (case, response, model): the key of a summary cell.
-type CellKey = (u8, String, String);
-
 pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
     let started = Instant::now();
-    let cases = list(&args.cases, |c| {
-        let n: u8 = c.parse().with_context(|| format!("bad case '{c}'"))?;
-        anyhow::ensure!((1..=10).contains(&n), "case {n} is not one of 1..10");
-        Ok(n)
-    })?;
+    let cases = parse_cases(&args.cases)?;
     let responses = list(&args.responses, parse_response)?;
-    let kinds = list(&args.kinds, |k| {
-        anyhow::ensure!(
-            KINDS.contains(&k),
-            "unknown model kind '{k}'; expected {KINDS:?}"
-        );
-        Ok(k.to_string())
-    })?;
+    let kinds = parse_kinds(&args.kinds)?;
     anyhow::ensure!(
         args.budget_s.is_finite() && args.budget_s > 0.0,
         "--budget-s must be a positive number of seconds"
@@ -158,14 +117,11 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
             "this system does not expose the process's CPU time (/proc/self/stat): use --clock wall"
         );
     }
-    let cache = args.cache_dir.clone().unwrap_or_else(default_cache);
-    std::fs::create_dir_all(args.out.join("figures"))
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    let load_before = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
-    tch::set_num_threads(args.threads as i32);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()?;
+    let Setup {
+        cache,
+        load_before,
+        pool,
+    } = setup(&args.out, args.cache_dir.as_deref(), args.threads)?;
 
     let cancel = AtomicBool::new(false);
     let mut rows: Vec<Row> = Vec::new();
@@ -295,11 +251,7 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
         load_before,
         load_after: std::fs::read_to_string("/proc/loadavg").unwrap_or_default(),
     };
-    write_csv(&args.out.join("results.csv"), &rows)?;
-    let summary = summarise(&rows);
-    write_summary_csv(&args.out.join("summary.csv"), &summary)?;
-    let report = report(&args, &meta, &data, &summary, &curves);
-    std::fs::write(args.out.join("report.md"), report)?;
+    write_outputs(&args, &meta, &data, &rows, &curves)?;
     eprintln!(
         "wrote {} ({} rows in {:.0} s)",
         args.out.join("report.md").display(),
@@ -313,15 +265,15 @@ fn log_rows(rows: &[Row]) {
     for r in rows {
         eprintln!(
             "case {} {} {} trial {}: {}",
-            r.case,
-            r.response,
+            r.result.case,
+            r.result.response,
             r.model,
-            r.trial,
-            match &r.error {
+            r.result.trial,
+            match &r.result.error {
                 Some(e) => format!("failed: {e}"),
                 None => format!(
                     "rel_l2 {:.4} skill {:.4} fluct_l2 {:.4} ({} epochs, {:.0} s wall, {:.0} s CPU)",
-                    r.rel_l2, r.skill, r.fluct_rel_l2, r.epochs, r.train_s, r.cpu_s
+                    r.result.rel_l2, r.result.skill, r.result.fluct_rel_l2, r.result.epochs, r.result.train_s, r.cpu_s
                 ),
             }
         );
@@ -372,24 +324,28 @@ fn train_cell(
 ) -> (Vec<Row>, Vec<Curve>) {
     let multi = responses.len() > 1;
     let seed = args.seed + trial as u64;
-    let base = |response: Response| Row {
+    let base = |response: Response| TrialResult {
         case: d.case,
         response: response.name().to_string(),
-        model: if multi {
-            format!("{kind} (multi)")
-        } else {
-            kind.to_string()
-        },
         trial,
         seed,
         ..Default::default()
+    };
+    let model = if multi {
+        format!("{kind} (multi)")
+    } else {
+        kind.to_string()
     };
     let failed = |e: String| -> (Vec<Row>, Vec<Curve>) {
         let rows = responses
             .iter()
             .map(|&r| Row {
-                error: Some(e.clone()),
-                ..base(r)
+                result: TrialResult {
+                    error: Some(e.clone()),
+                    ..base(r)
+                },
+                model: model.clone(),
+                ..Default::default()
             })
             .collect();
         (rows, vec![])
@@ -431,21 +387,24 @@ fn train_cell(
         .iter()
         .enumerate()
         .map(|(i, m)| Row {
-            params: out.model.parameters(),
-            epochs: out.epochs,
-            iterations: out.iterations,
-            best_epoch: out.best_epoch,
-            train_s: out.train_seconds,
+            result: TrialResult {
+                params: out.model.parameters(),
+                epochs: out.epochs,
+                iterations: out.iterations,
+                best_epoch: out.best_epoch,
+                train_s: out.train_seconds,
+                rel_l2: m.test.rel_l2,
+                skill: m.skill(),
+                fluct_rel_l2: m.test.fluct_rel_l2,
+                mse: m.test.mse,
+                trivial_rel_l2: m.trivial_test.rel_l2,
+                predict_1000_s,
+                ..base(m.response)
+            },
+            model: model.clone(),
             cpu_s: out.cpu_seconds.unwrap_or(f64::NAN),
-            rel_l2: m.test.rel_l2,
-            skill: m.skill(),
-            fluct_rel_l2: m.test.fluct_rel_l2,
-            mse: m.test.mse,
-            trivial_rel_l2: m.trivial_test.rel_l2,
             reach_0_1_s: reach(args, &out.history, m.response, i, LEVELS[0]),
             reach_0_05_s: reach(args, &out.history, m.response, i, LEVELS[1]),
-            predict_1000_s,
-            ..base(m.response)
         })
         .collect();
     let curves = responses
@@ -469,11 +428,14 @@ fn peer(
     trial: usize,
 ) -> (Row, Option<Curve>) {
     let mut row = Row {
-        case: d.case,
-        response: response.name().to_string(),
+        result: TrialResult {
+            case: d.case,
+            response: response.name().to_string(),
+            trial,
+            seed: args.seed + trial as u64,
+            ..Default::default()
+        },
         model: "neuraloperator fno".into(),
-        trial,
-        seed: args.seed + trial as u64,
         ..Default::default()
     };
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/peers/accuracy_peer.py");
@@ -487,16 +449,16 @@ fn peer(
         .args(["--response", response.name(), "--case", &d.case.to_string()])
         .args(["--budget-s", &budget.to_string(), "--clock", clock])
         .args(["--threads", &args.threads.to_string()])
-        .args(["--seed", &row.seed.to_string()])
+        .args(["--seed", &row.result.seed.to_string()])
         .output();
     let v: serde_json::Value = match out {
         Err(e) => {
-            row.error = Some(format!("{}: {e}", args.peer_python.display()));
+            row.result.error = Some(format!("{}: {e}", args.peer_python.display()));
             return (row, None);
         }
         Ok(o) if !o.status.success() => {
             let err = String::from_utf8_lossy(&o.stderr);
-            row.error = Some(err.lines().last().unwrap_or("failed").to_string());
+            row.result.error = Some(err.lines().last().unwrap_or("failed").to_string());
             return (row, None);
         }
         Ok(o) => match String::from_utf8_lossy(&o.stdout)
@@ -506,24 +468,24 @@ fn peer(
         {
             Some(Ok(v)) => v,
             _ => {
-                row.error = Some("the peer printed no JSON line".into());
+                row.result.error = Some("the peer printed no JSON line".into());
                 return (row, None);
             }
         },
     };
     let f = |k: &str| v[k].as_f64().unwrap_or(f64::NAN);
     let u = |k: &str| v[k].as_u64().unwrap_or(0) as usize;
-    row.params = v["params"].as_i64().unwrap_or(0);
-    row.epochs = u("epochs");
-    row.iterations = u("iterations");
-    row.best_epoch = u("best_epoch");
-    row.train_s = f("train_s");
+    row.result.params = v["params"].as_i64().unwrap_or(0);
+    row.result.epochs = u("epochs");
+    row.result.iterations = u("iterations");
+    row.result.best_epoch = u("best_epoch");
+    row.result.train_s = f("train_s");
     row.cpu_s = f("cpu_s");
-    row.rel_l2 = f("test_rel_l2");
-    row.mse = f("test_mse");
-    row.trivial_rel_l2 = f("trivial_rel_l2");
-    row.skill = operators::skill(row.mse, f("trivial_mse"));
-    row.fluct_rel_l2 = f("test_fluct_rel_l2");
+    row.result.rel_l2 = f("test_rel_l2");
+    row.result.mse = f("test_mse");
+    row.result.trivial_rel_l2 = f("trivial_rel_l2");
+    row.result.skill = operators::skill(row.result.mse, f("trivial_mse"));
+    row.result.fluct_rel_l2 = f("test_fluct_rel_l2");
     let curve: Curve = v["curve"]
         .as_array()
         .map(|a| {
@@ -536,66 +498,6 @@ fn peer(
     row.reach_0_1_s = at(LEVELS[0]);
     row.reach_0_05_s = at(LEVELS[1]);
     (row, Some(curve))
-}
-
-/// Mean and spread over trials of one (case, response, model) cell.
-#[derive(Debug, Clone, Default)]
-pub struct Cell {
-    pub case: u8,
-    pub response: String,
-    pub model: String,
-    pub trials: usize,
-    pub failed: usize,
-    pub rel_l2: Option<(f64, f64)>,
-    pub skill: Option<(f64, f64)>,
-    pub fluct_rel_l2: Option<(f64, f64)>,
-    /// Median over trials that reached it, and how many did.
-    pub reach: [(Option<f64>, usize); 2],
-    pub epochs: f64,
-    pub cpu_s: f64,
-    pub params: i64,
-    pub predict_1000_s: Option<f64>,
-    pub error: Option<String>,
-}
-
-fn summarise(rows: &[Row]) -> Vec<Cell> {
-    let mut groups: Vec<(CellKey, Vec<&Row>)> = Vec::new();
-    for r in rows {
-        let key = (r.case, r.response.clone(), r.model.clone());
-        match groups.iter_mut().find(|(k, _)| *k == key) {
-            Some((_, v)) => v.push(r),
-            None => groups.push((key, vec![r])),
-        }
-    }
-    groups
-        .into_iter()
-        .map(|((case, response, model), rs)| {
-            let ok: Vec<&&Row> = rs.iter().filter(|r| r.error.is_none()).collect();
-            let of = |f: fn(&Row) -> f64| mean_std(&ok.iter().map(|r| f(r)).collect::<Vec<_>>());
-            let reach = |f: fn(&Row) -> Option<f64>| {
-                let hit: Vec<f64> = ok.iter().filter_map(|r| f(r)).collect();
-                let n = hit.len();
-                ((n > 0).then(|| super::super::bench::median(hit)), n)
-            };
-            let mean = |f: fn(&Row) -> f64| of(f).map_or(f64::NAN, |m| m.0);
-            Cell {
-                case,
-                response,
-                model,
-                trials: rs.len(),
-                failed: rs.len() - ok.len(),
-                rel_l2: of(|r| r.rel_l2),
-                skill: of(|r| r.skill),
-                fluct_rel_l2: of(|r| r.fluct_rel_l2),
-                reach: [reach(|r| r.reach_0_1_s), reach(|r| r.reach_0_05_s)],
-                epochs: mean(|r| r.epochs as f64),
-                cpu_s: mean(|r| r.cpu_s),
-                params: ok.first().map_or(0, |r| r.params),
-                predict_1000_s: rs.iter().find_map(|r| r.predict_1000_s),
-                error: rs.iter().find_map(|r| r.error.clone()),
-            }
-        })
-        .collect()
 }
 
 /// The ceiling of a case's held-out sea state, on the simulator the case data came from.
@@ -622,6 +524,22 @@ fn case_ceiling(
     )?)
 }
 
+/// `results.csv`, `summary.csv` and `report.md`.
+pub(super) fn write_outputs(
+    args: &AccuracyArgs,
+    meta: &Meta,
+    data: &[CaseWithPredictability],
+    rows: &[Row],
+    curves: &BTreeMap<(u8, String), Vec<(String, Curve)>>,
+) -> anyhow::Result<()> {
+    write_csv(&args.out.join("results.csv"), rows)?;
+    let summary = summarise(rows);
+    write_summary_csv(&args.out.join("summary.csv"), &summary)?;
+    let report = report(args, meta, data, &summary, curves);
+    std::fs::write(args.out.join("report.md"), report)?;
+    Ok(())
+}
+
 fn write_csv(path: &Path, rows: &[Row]) -> anyhow::Result<()> {
     let mut s = String::from(
         "case,response,model,trial,seed,params,epochs,iterations,best_epoch,train_s,cpu_s,rel_l2,skill,fluct_rel_l2,mse,trivial_rel_l2,reach_0_1_s,reach_0_05_s,predict_1000_s,error\n",
@@ -631,26 +549,30 @@ fn write_csv(path: &Path, rows: &[Row]) -> anyhow::Result<()> {
         writeln!(
             s,
             "{},{},{},{},{},{},{},{},{},{:.2},{:.2},{:.6},{:.6},{:.6},{:.6e},{:.6},{},{},{},{}",
-            r.case,
-            r.response,
+            r.result.case,
+            r.result.response,
             r.model,
-            r.trial,
-            r.seed,
-            r.params,
-            r.epochs,
-            r.iterations,
-            r.best_epoch,
-            r.train_s,
+            r.result.trial,
+            r.result.seed,
+            r.result.params,
+            r.result.epochs,
+            r.result.iterations,
+            r.result.best_epoch,
+            r.result.train_s,
             r.cpu_s,
-            r.rel_l2,
-            r.skill,
-            r.fluct_rel_l2,
-            r.mse,
-            r.trivial_rel_l2,
+            r.result.rel_l2,
+            r.result.skill,
+            r.result.fluct_rel_l2,
+            r.result.mse,
+            r.result.trivial_rel_l2,
             opt(r.reach_0_1_s),
             opt(r.reach_0_05_s),
-            opt(r.predict_1000_s),
-            r.error.as_deref().unwrap_or("").replace([',', '\n'], ";")
+            opt(r.result.predict_1000_s),
+            r.result
+                .error
+                .as_deref()
+                .unwrap_or("")
+                .replace([',', '\n'], ";")
         )?;
     }
     std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
@@ -742,30 +664,11 @@ fn write_figures(
     Ok(())
 }
 
-struct Meta {
-    command: String,
-    seconds: f64,
-    load_before: String,
-    load_after: String,
-}
-
-/// The targets of the accuracy issue on case 2 (zero initial conditions): relative L2 of heave,
-/// pitch and surge, the fluctuation relative L2 of tension.
-fn target(response: &str) -> Option<(f64, &'static str)> {
-    match response {
-        "heave" | "pitch" => Some((0.05, "relative L2")),
-        "tension" => Some((0.15, "fluctuation relative L2")),
-        "surge" => Some((0.25, "relative L2")),
-        _ => None,
-    }
-}
-
-fn target_value(c: &Cell) -> Option<f64> {
-    if c.response == "tension" {
-        c.fluct_rel_l2.map(|m| m.0)
-    } else {
-        c.rel_l2.map(|m| m.0)
-    }
+pub(super) struct Meta {
+    pub command: String,
+    pub seconds: f64,
+    pub load_before: String,
+    pub load_after: String,
 }
 
 fn report(
@@ -960,133 +863,5 @@ fn report(
         }
     }
     s.push_str(&multi_reading(cells));
-    s
-}
-
-/// What one case and response's table says: the best neural kind against the floor, the ceiling and
-/// (case 2) the issue's target.
-fn reading(
-    case: u8,
-    response: &str,
-    pred: Option<&operators::Predictability>,
-    best_possible: Option<f64>,
-    cells: &[&Cell],
-) -> String {
-    let mut s = String::new();
-    let score = |c: &&&Cell| target_value(c).unwrap_or(f64::INFINITY);
-    let linear = cells.iter().find(|c| c.model == "linear");
-    let best = cells
-        .iter()
-        .filter(|c| c.model != "linear" && !c.model.starts_with("neuraloperator"))
-        .min_by(|a, b| score(a).total_cmp(&score(b)));
-    let what = if response == "tension" {
-        "fluctuation relative L2"
-    } else {
-        "relative L2"
-    };
-    if let (Some(b), Some(l)) = (best, linear) {
-        let (bv, lv) = (target_value(b), target_value(l));
-        if let (Some(bv), Some(lv)) = (bv, lv) {
-            let verdict = if bv < lv {
-                format!(
-                    "beats `linear` ({lv:.4}) by {:.0} %",
-                    100.0 * (1.0 - bv / lv)
-                )
-            } else {
-                format!("does not beat `linear` ({lv:.4})")
-            };
-            let room = pred.map(|p| 1.0 - p.explained_variance);
-            let why = match room {
-                Some(room) if bv >= lv && room < 0.02 => format!(
-                    " A linear filter already explains {:.1} % of the held-out variance: the {:.1} % left is \
-                     little room for a nonlinear model to show, and the budget is spent learning what the \
-                     filter gets in closed form.",
-                    100.0 * (1.0 - room),
-                    100.0 * room
-                ),
-                Some(room) if bv >= lv => format!(
-                    " The linear filter leaves {:.1} % of the held-out variance unexplained, room this budget \
-                     did not let any neural kind use.",
-                    100.0 * room
-                ),
-                _ => String::new(),
-            };
-            let _ = write!(
-                s,
-                "Best neural kind by {what}: **{}** at {bv:.4}, which {verdict}.{why}",
-                b.model
-            );
-            if let Some(c) = best_possible.filter(|c| c.is_finite() && lv > *c) {
-                let _ = if bv < lv {
-                    write!(
-                        s,
-                        " The best possible given the record is {c:.4}: the best neural kind has \
-                         closed {:.0} % of the gap from `linear` to it.",
-                        100.0 * ((lv - bv) / (lv - c)).min(1.0)
-                    )
-                } else {
-                    write!(
-                        s,
-                        " The best possible given the record is {c:.4}: the whole gap from `linear` \
-                         to it is still open."
-                    )
-                };
-            }
-        }
-    }
-    if case == 2 {
-        if let (Some((goal, name)), Some(b)) = (target(response), best) {
-            let v = target_value(b).unwrap_or(f64::NAN);
-            let _ = write!(
-                s,
-                " Target for case 2: {name} <= {goal}: {}.",
-                if v <= goal {
-                    format!("met ({v:.4})")
-                } else {
-                    format!("not met ({v:.4})")
-                }
-            );
-        }
-    }
-    s.push_str("\n\n");
-    s
-}
-
-/// Multi-response networks beside one network per response: accuracy per response, and cost (one
-/// budget for all responses against one budget each).
-fn multi_reading(cells: &[Cell]) -> String {
-    let multi: Vec<&Cell> = cells
-        .iter()
-        .filter(|c| c.model.ends_with(" (multi)"))
-        .collect();
-    if multi.is_empty() {
-        return String::new();
-    }
-    let mut s = String::from(
-        "## Multi-response networks\n\nOne network predicting every response (one output channel each, \
-         each response normalised on its own) trains under one budget; one network per response needs \
-         one budget per response, so the multi-response form costs 1/R of the training time for R \
-         responses, and one prediction pass instead of R.\n\n\
-         | case | response | kind | one network per response: rel. L2 / skill | multi-response: rel. L2 / skill |\n|---|---|---|---|---|\n",
-    );
-    for m in multi {
-        let kind = m.model.trim_end_matches(" (multi)");
-        let single = cells
-            .iter()
-            .find(|c| c.case == m.case && c.response == m.response && c.model == kind);
-        let f = |c: Option<&Cell>| match c.and_then(|c| Some((c.rel_l2?, c.skill?))) {
-            Some((r, k)) => format!("{:.4} / {:.4}", r.0, k.0),
-            None => "-".into(),
-        };
-        let _ = writeln!(
-            s,
-            "| {} | {} | {kind} | {} | {} |",
-            m.case,
-            m.response,
-            f(single),
-            f(Some(m))
-        );
-    }
-    s.push('\n');
     s
 }

@@ -9,17 +9,20 @@
 //! not the paper's budgets. The report says which budget each run reached.
 
 pub mod accuracy;
+#[cfg(test)]
+mod golden;
 mod peers;
 mod published;
 mod report;
 
-use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 use std::time::Instant;
 
 use anyhow::Context;
 
+pub use seakeep::bench::paper::TrialRow;
+use seakeep::bench::TrialResult;
 use seakeep::dataset::{self, Dataset, Response};
 use seakeep::jobs::trial::{train_trial, Trial, TrialPlan};
 use seakeep::operators::{self, preset, split::split_indices, Budget, KINDS};
@@ -102,43 +105,6 @@ pub struct CaseData {
     pub predictability: Result<operators::Predictability, String>,
 }
 
-/// One trained trial.
-#[derive(Debug, Clone, Default, serde::Serialize)]
-pub struct TrialRow {
-    pub case: u8,
-    pub response: String,
-    pub kind: String,
-    pub trial: usize,
-    pub seed: u64,
-    pub params: i64,
-    pub n_train: usize,
-    pub n_test: usize,
-    /// The preset's budget at full scale, e.g. "epochs 300" or "iterations 100000".
-    pub paper_budget: String,
-    pub epochs: usize,
-    pub iterations: usize,
-    /// True when --max-train-s stopped training before the scaled budget.
-    pub capped: bool,
-    pub best_epoch: usize,
-    pub train_s: f64,
-    pub records_per_s: f64,
-    /// Training time at the paper's full data and budget, extrapolated from this run's rate.
-    pub projected_full_s: f64,
-    pub mse: f64,
-    pub rel_l2: f64,
-    pub trivial_mse: f64,
-    pub trivial_rel_l2: f64,
-    /// 1 - mse / trivial_mse.
-    pub skill: f64,
-    /// Relative L2 of the fluctuation about each record's own mean (`operators::metrics`).
-    pub fluct_rel_l2: f64,
-    /// Wall time to predict 1,000 records (trial 0 only).
-    pub predict_1000_s: Option<f64>,
-    /// A change to the preset this run needed (e.g. fewer POD modes than the paper's on a scaled case).
-    pub note: Option<String>,
-    pub error: Option<String>,
-}
-
 fn list<T>(text: &str, parse: impl Fn(&str) -> anyhow::Result<T>) -> anyhow::Result<Vec<T>> {
     text.split(',')
         .map(str::trim)
@@ -151,24 +117,34 @@ fn parse_response(r: &str) -> anyhow::Result<Response> {
     Response::parse(r).with_context(|| format!("unknown response '{r}'"))
 }
 
-pub fn run(args: PaperArgs) -> anyhow::Result<()> {
-    let started = Instant::now();
-    let cases = list(&args.cases, |c| {
+/// Comma-separated case numbers, each one of 1..10.
+fn parse_cases(text: &str) -> anyhow::Result<Vec<u8>> {
+    list(text, |c| {
         let n: u8 = c.parse().with_context(|| format!("bad case '{c}'"))?;
         anyhow::ensure!((1..=10).contains(&n), "case {n} is not one of 1..10");
         Ok(n)
-    })?;
+    })
+}
+
+/// Comma-separated model kinds, each one of `KINDS`.
+fn parse_kinds(text: &str) -> anyhow::Result<Vec<String>> {
+    list(text, |k| {
+        anyhow::ensure!(
+            KINDS.contains(&k),
+            "unknown model kind '{k}'; expected {KINDS:?}"
+        );
+        Ok(k.to_string())
+    })
+}
+
+pub fn run(args: PaperArgs) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let cases = parse_cases(&args.cases)?;
     let responses = list(&args.responses, parse_response)?;
     let kinds: Vec<String> = if args.models == "all" {
         KINDS.iter().map(|k| k.to_string()).collect()
     } else {
-        list(&args.models, |k| {
-            anyhow::ensure!(
-                KINDS.contains(&k),
-                "unknown model kind '{k}'; expected {KINDS:?}"
-            );
-            Ok(k.to_string())
-        })?
+        parse_kinds(&args.models)?
     };
     let budget_scale = args.budget_scale.unwrap_or(args.scale);
     anyhow::ensure!(
@@ -176,14 +152,11 @@ pub fn run(args: PaperArgs) -> anyhow::Result<()> {
         "--budget-scale must be in (0, 1]"
     );
     anyhow::ensure!(args.trials >= 1, "--trials must be at least 1");
-    let cache = args.cache_dir.clone().unwrap_or_else(default_cache);
-    std::fs::create_dir_all(args.out.join("figures"))
-        .with_context(|| format!("creating {}", args.out.display()))?;
-    let load_before = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
-    tch::set_num_threads(args.threads as i32);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.threads)
-        .build()?;
+    let Setup {
+        cache,
+        load_before,
+        pool,
+    } = setup(&args.out, args.cache_dir.as_deref(), args.threads)?;
 
     let mut data = Vec::new();
     for &case in &cases {
@@ -239,17 +212,17 @@ pub fn run(args: PaperArgs) -> anyhow::Result<()> {
                     done + 1,
                     d.case,
                     d.response.name(),
-                    match &row.error {
+                    match &row.result.error {
                         Some(e) => format!("failed: {e}"),
                         None => format!(
                             "mse {:.3e} rel_l2 {:.3} skill {:.3} fluct_l2 {:.3} in {:.1} s ({} epochs, {} iterations{})",
-                            row.mse,
-                            row.rel_l2,
-                            row.skill,
-                            row.fluct_rel_l2,
-                            row.train_s,
-                            row.epochs,
-                            row.iterations,
+                            row.result.mse,
+                            row.result.rel_l2,
+                            row.result.skill,
+                            row.result.fluct_rel_l2,
+                            row.result.train_s,
+                            row.result.epochs,
+                            row.result.iterations,
                             if row.capped { ", capped" } else { "" }
                         ),
                     }
@@ -288,6 +261,30 @@ pub fn run(args: PaperArgs) -> anyhow::Result<()> {
         meta.seconds
     );
     Ok(())
+}
+
+/// What both benches set up before they simulate: the data cache, the load average before the run
+/// and the thread pool of `threads` (libtorch's threads too).
+struct Setup {
+    cache: PathBuf,
+    load_before: String,
+    pool: rayon::ThreadPool,
+}
+
+fn setup(out: &Path, cache_dir: Option<&Path>, threads: usize) -> anyhow::Result<Setup> {
+    let cache = cache_dir.map_or_else(default_cache, Path::to_path_buf);
+    std::fs::create_dir_all(out.join("figures"))
+        .with_context(|| format!("creating {}", out.display()))?;
+    let load_before = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
+    tch::set_num_threads(threads as i32);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .build()?;
+    Ok(Setup {
+        cache,
+        load_before,
+        pool,
+    })
 }
 
 fn default_cache() -> PathBuf {
@@ -425,11 +422,14 @@ fn train_one(
     predict_times: &mut std::collections::HashMap<String, Option<f64>>,
 ) -> (TrialRow, Option<(operators::TrainedModel, Curve)>) {
     let mut row = TrialRow {
-        case: d.case,
-        response: d.response.name().to_string(),
+        result: TrialResult {
+            case: d.case,
+            response: d.response.name().to_string(),
+            trial,
+            seed: args.seed + trial as u64,
+            ..Default::default()
+        },
         kind: kind.to_string(),
-        trial,
-        seed: args.seed + trial as u64,
         n_train: d.sizes[0],
         n_test: d.sizes[2],
         ..Default::default()
@@ -444,7 +444,7 @@ fn train_one(
     ) {
         Ok(p) => p,
         Err(e) => {
-            row.error = Some(e.to_string());
+            row.result.error = Some(e.to_string());
             return (row, None);
         }
     };
@@ -470,7 +470,7 @@ fn train_one(
         Budget::Iterations(i) => (i * o.batch_size.min(d.full_train)) as f64,
     };
     o.budget = scale_budget(o.budget, budget_scale);
-    o.seed = row.seed;
+    o.seed = row.result.seed;
     o.threads = Some(args.threads);
     o.max_seconds = args.max_train_s;
     o.max_cpu_seconds = args.max_train_cpu_s;
@@ -490,20 +490,20 @@ fn train_one(
     } = match train_trial(&plan, &mut |_| {}, cancel) {
         Ok(t) => t,
         Err(e) => {
-            row.error = Some(e.to_string());
-            row.train_s = t.elapsed().as_secs_f64();
+            row.result.error = Some(e.to_string());
+            row.result.train_s = t.elapsed().as_secs_f64();
             return (row, None);
         }
     };
-    row.params = report.parameters;
-    row.epochs = report.epochs;
-    row.iterations = report.iterations;
+    row.result.params = report.parameters;
+    row.result.epochs = report.epochs;
+    row.result.iterations = report.iterations;
     row.capped = match o.budget {
         Budget::Epochs(e) => report.epochs < e,
         Budget::Iterations(i) => report.iterations < i,
     } && o.patience.is_none();
-    row.best_epoch = report.best_epoch;
-    row.train_s = out.train_seconds;
+    row.result.best_epoch = report.best_epoch;
+    row.result.train_s = out.train_seconds;
     // Records passed through the network: whole epochs, plus the share of a cut-short last epoch.
     let n = d.sizes[0].max(1);
     let per_epoch = n.div_ceil(o.batch_size.min(n).max(1));
@@ -511,15 +511,15 @@ fn train_one(
     row.records_per_s = passes / out.train_seconds.max(1e-9);
     row.projected_full_s = full_passes / row.records_per_s;
     let m = &report.metrics;
-    row.mse = m.test_mse;
-    row.rel_l2 = m.test_rel_l2;
+    row.result.mse = m.test_mse;
+    row.result.rel_l2 = m.test_rel_l2;
     row.trivial_mse = m.trivial_test_mse;
-    row.trivial_rel_l2 = m.trivial_test_rel_l2;
-    row.skill = m.test_skill.unwrap_or(f64::NAN);
-    row.fluct_rel_l2 = m.test_fluct_rel_l2;
+    row.result.trivial_rel_l2 = m.trivial_test_rel_l2;
+    row.result.skill = m.test_skill.unwrap_or(f64::NAN);
+    row.result.fluct_rel_l2 = m.test_fluct_rel_l2;
     if trial == 0 {
         let key = serde_json::to_string(out.model.spec()).unwrap_or_default();
-        row.predict_1000_s = *predict_times
+        row.result.predict_1000_s = *predict_times
             .entry(key)
             .or_insert_with(|| predict_1000(&out.model, &d.ds, varying));
     }
@@ -553,21 +553,4 @@ pub fn test_records(ds: &Dataset) -> Vec<usize> {
     split_indices(ds, (0.8, 0.1), 0)
         .map(|i| i[2].iter().map(|&r| r as usize).collect())
         .unwrap_or_default()
-}
-
-/// Mean and sample standard deviation of the finite values (failed or diverged trials give none).
-pub fn mean_std(xs: &[f64]) -> Option<(f64, f64)> {
-    let finite: Vec<f64> = xs.iter().copied().filter(|x| x.is_finite()).collect();
-    seakeep::jobs::study::mean_sample_std(&finite)
-}
-
-/// Rows grouped by (case, response, kind), in first-seen order of kinds.
-pub fn grouped(rows: &[TrialRow]) -> BTreeMap<(u8, String, String), Vec<&TrialRow>> {
-    let mut out: BTreeMap<(u8, String, String), Vec<&TrialRow>> = BTreeMap::new();
-    for r in rows {
-        out.entry((r.case, r.response.clone(), r.kind.clone()))
-            .or_default()
-            .push(r);
-    }
-    out
 }
