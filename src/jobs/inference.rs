@@ -76,7 +76,7 @@ type Task = Box<dyn FnOnce() + Send>;
 /// and go and also run file I/O; here the same few threads run every forward pass, and a caller holds
 /// a slot's permit before it queues, so a task never waits for a thread.
 struct Executor {
-    queue: Mutex<std::sync::mpsc::Sender<Task>>,
+    queue: std::sync::mpsc::Sender<Task>,
 }
 
 impl Executor {
@@ -100,9 +100,7 @@ impl Executor {
                 })
                 .expect("spawning a prediction thread");
         }
-        Executor {
-            queue: Mutex::new(tx),
-        }
+        Executor { queue: tx }
     }
 
     async fn run<T: Send + 'static>(
@@ -114,8 +112,6 @@ impl Executor {
             let _ = tx.send(f());
         });
         self.queue
-            .lock()
-            .unwrap_or_else(|e| e.into_inner())
             .send(task)
             .map_err(|_| InferenceError::Internal("the prediction threads are gone".into()))?;
         rx.await

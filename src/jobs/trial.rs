@@ -79,8 +79,8 @@ pub struct TrialReport {
 }
 
 impl TrialReport {
-    /// The report of a finished training; `inference_ms_per_record` is measured here.
-    pub fn of(outcome: &TrainOutcome, dataset: &Dataset, with_ic: bool) -> TrialReport {
+    /// The report of a finished training, with its measured prediction time per record.
+    pub fn new(outcome: &TrainOutcome, inference_ms_per_record: Option<f64>) -> TrialReport {
         let multi = outcome.per_response.len() > 1;
         TrialReport {
             metrics: ResponseReport::new(&outcome.test, &outcome.trivial_test),
@@ -89,7 +89,7 @@ impl TrialReport {
             iterations: outcome.iterations,
             split_sizes: outcome.split_sizes,
             parameters: outcome.model.meta.parameters,
-            inference_ms_per_record: inference_ms_per_record(&outcome.model, dataset, with_ic),
+            inference_ms_per_record,
             from_model: None,
             responses: multi.then(|| outcome.per_response.iter().map(|m| m.response).collect()),
             per_response: multi.then(|| {
@@ -144,7 +144,12 @@ pub fn train_trial(
         plan.warm,
     )?;
     let train_seconds = started.elapsed().as_secs_f64();
-    let report = TrialReport::of(&outcome, plan.dataset, plan.spec.io().initial_conditions);
+    let inference_ms = inference_ms_per_record(
+        &outcome.model,
+        plan.dataset,
+        plan.spec.io().initial_conditions,
+    );
+    let report = TrialReport::new(&outcome, inference_ms);
     Ok(Trial {
         outcome,
         report,
