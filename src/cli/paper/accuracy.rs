@@ -26,6 +26,7 @@ use seakeep::figures::{self, Panel, Series};
 use seakeep::operators::{self, preset, Budget, EpochProgress, MULTI_RESPONSE_KINDS};
 use seakeep::sea;
 
+use super::accuracy_state::{write_rows, State};
 use super::{
     case_data, list, parse_cases, parse_kinds, parse_response, predict_1000, setup, CaseAt,
     CaseData, Setup,
@@ -33,6 +34,9 @@ use super::{
 pub use seakeep::bench::accuracy::Row;
 use seakeep::bench::accuracy::{multi_reading, reading, summarise, Cell, LEVELS};
 use seakeep::bench::TrialResult;
+
+/// The model column of neuraloperator's FNO.
+const PEER: &str = "neuraloperator fno";
 
 /// The kinds of the accuracy issue: the floor and one of each family.
 const DEFAULT_KINDS: &str = "linear,fno,pod-deeponet,deeponet-history,w-deeponet,sa-wno,gru";
@@ -89,6 +93,13 @@ pub struct AccuracyArgs {
     /// The command line to print in the report (make bench-accuracy passes its own).
     #[arg(long)]
     pub command_line: Option<String>,
+    /// Carry on the run saved in `--out` (results.csv, curves.csv, run.json): the trainings it has are
+    /// kept, the rest (and any that failed) are trained; refused if its settings differ from these.
+    #[arg(long)]
+    pub resume: bool,
+    /// Train nothing: write the report of the run saved in `--out` as it stands (implies `--resume`).
+    #[arg(long)]
+    pub report_only: bool,
 }
 
 /// Validation relative L2 of one response against the budget's clock (trial 0, for the figures).
@@ -124,9 +135,27 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
     } = setup(&args.out, args.cache_dir.as_deref(), args.threads)?;
 
     let cancel = AtomicBool::new(false);
-    let mut rows: Vec<Row> = Vec::new();
+    let mut state = State::start(&args)?;
+    let earlier = state.run.runs - usize::from(!args.report_only);
+    if earlier > 0 {
+        eprintln!(
+            "{} {}: {} rows kept from {earlier} earlier run(s)",
+            if args.report_only {
+                "reporting"
+            } else {
+                "resuming"
+            },
+            args.out.display(),
+            state.rows.len(),
+        );
+    }
     let mut data = Vec::new();
-    let mut curves: BTreeMap<(u8, String), Vec<(String, Curve)>> = BTreeMap::new();
+    // Saves everything so far, so that an interrupted run keeps what it measured.
+    // (`--report-only` changes nothing saved.)
+    let save = |state: &State| match args.report_only {
+        true => Ok(()),
+        false => state.save(&args.out, started.elapsed().as_secs_f64()),
+    };
     for &case in &cases {
         // Every case dataset holds all four responses; its record counts are heave's (the same for
         // all responses outside cases 1 and 6).
@@ -161,6 +190,9 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
             })
             .collect();
         let ceiling = (args.ceiling_records > 0).then(|| {
+            if let Some(c) = state.run.ceilings.get(&case) {
+                return c.clone();
+            }
             let t = Instant::now();
             let c = pool
                 .install(|| case_ceiling(case, responses[0], &args))
@@ -185,22 +217,28 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
                 ),
                 Err(e) => eprintln!("case {case}: no ceiling: {e}"),
             }
+            state.run.ceilings.insert(case, c.clone());
             c
         });
+        save(&state)?;
+        let names: Vec<&str> = responses.iter().map(|r| r.name()).collect();
         for &response in &responses {
             for kind in &kinds {
                 for trial in 0..args.trials {
+                    if args.report_only || state.done(case, kind, trial, &[response.name()]) {
+                        continue;
+                    }
                     let (row, curve) = train_cell(&args, &d, &[response], kind, trial, &cancel);
                     log_rows(&row);
                     if let (0, Some(c)) = (trial, curve.into_iter().next()) {
-                        curves
+                        state
+                            .curves
                             .entry((case, response.name().to_string()))
                             .or_default()
                             .push((kind.clone(), c));
                     }
-                    rows.extend(row);
-                    // rows so far, so an interrupted run keeps what it measured
-                    write_csv(&args.out.join("results.csv"), &rows)?;
+                    state.rows.extend(row);
+                    save(&state)?;
                 }
             }
         }
@@ -209,45 +247,70 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
                 .iter()
                 .filter(|k| MULTI_RESPONSE_KINDS.contains(&k.as_str()))
             {
+                let model = format!("{kind} (multi)");
                 for trial in 0..args.trials {
+                    if args.report_only || state.done(case, &model, trial, &names) {
+                        continue;
+                    }
                     let (row, curve) = train_cell(&args, &d, &responses, kind, trial, &cancel);
                     log_rows(&row);
                     if trial == 0 {
                         for (r, c) in responses.iter().zip(curve) {
-                            curves
+                            state
+                                .curves
                                 .entry((case, r.name().to_string()))
                                 .or_default()
-                                .push((format!("{kind} (multi)"), c));
+                                .push((model.clone(), c));
                         }
                     }
-                    rows.extend(row);
+                    state.rows.extend(row);
+                    save(&state)?;
                 }
             }
         }
         if args.peers {
             for &response in &responses {
                 for trial in 0..args.trials {
+                    if args.report_only || state.done(case, PEER, trial, &[response.name()]) {
+                        continue;
+                    }
                     let row = peer(&args, &d, response, trial);
                     log_rows(std::slice::from_ref(&row.0));
                     if let (0, Some(c)) = (trial, row.1) {
-                        curves
+                        state
+                            .curves
                             .entry((case, response.name().to_string()))
                             .or_default()
-                            .push(("neuraloperator fno".into(), c));
+                            .push((PEER.into(), c));
                     }
-                    rows.push(row.0);
+                    state.rows.push(row.0);
+                    save(&state)?;
                 }
             }
         }
         data.push((d, predictability, ceiling));
     }
+    let State {
+        run, rows, curves, ..
+    } = state;
     write_figures(&args, &curves)?;
     let meta = Meta {
         command: args
             .command_line
             .clone()
             .unwrap_or_else(|| std::env::args().collect::<Vec<_>>().join(" ")),
-        seconds: started.elapsed().as_secs_f64(),
+        seconds: run.seconds
+            + match args.report_only {
+                true => 0.0,
+                false => started.elapsed().as_secs_f64(),
+            },
+        resumed: (run.runs > 1).then(|| {
+            format!(
+                "over {} runs, each resuming the last (`--resume`); revisions {}",
+                run.runs,
+                run.revisions.join(", ")
+            )
+        }),
         load_before,
         load_after: std::fs::read_to_string("/proc/loadavg").unwrap_or_default(),
     };
@@ -435,7 +498,7 @@ fn peer(
             seed: args.seed + trial as u64,
             ..Default::default()
         },
-        model: "neuraloperator fno".into(),
+        model: PEER.into(),
         ..Default::default()
     };
     let script = Path::new(env!("CARGO_MANIFEST_DIR")).join("bench/peers/accuracy_peer.py");
@@ -532,50 +595,12 @@ pub(super) fn write_outputs(
     rows: &[Row],
     curves: &BTreeMap<(u8, String), Vec<(String, Curve)>>,
 ) -> anyhow::Result<()> {
-    write_csv(&args.out.join("results.csv"), rows)?;
+    write_rows(&args.out.join("results.csv"), rows)?;
     let summary = summarise(rows);
     write_summary_csv(&args.out.join("summary.csv"), &summary)?;
     let report = report(args, meta, data, &summary, curves);
     std::fs::write(args.out.join("report.md"), report)?;
     Ok(())
-}
-
-fn write_csv(path: &Path, rows: &[Row]) -> anyhow::Result<()> {
-    let mut s = String::from(
-        "case,response,model,trial,seed,params,epochs,iterations,best_epoch,train_s,cpu_s,rel_l2,skill,fluct_rel_l2,mse,trivial_rel_l2,reach_0_1_s,reach_0_05_s,predict_1000_s,error\n",
-    );
-    let opt = |v: Option<f64>| v.map(|x| format!("{x:.3}")).unwrap_or_default();
-    for r in rows {
-        writeln!(
-            s,
-            "{},{},{},{},{},{},{},{},{},{:.2},{:.2},{:.6},{:.6},{:.6},{:.6e},{:.6},{},{},{},{}",
-            r.result.case,
-            r.result.response,
-            r.model,
-            r.result.trial,
-            r.result.seed,
-            r.result.params,
-            r.result.epochs,
-            r.result.iterations,
-            r.result.best_epoch,
-            r.result.train_s,
-            r.cpu_s,
-            r.result.rel_l2,
-            r.result.skill,
-            r.result.fluct_rel_l2,
-            r.result.mse,
-            r.result.trivial_rel_l2,
-            opt(r.reach_0_1_s),
-            opt(r.reach_0_05_s),
-            opt(r.result.predict_1000_s),
-            r.result
-                .error
-                .as_deref()
-                .unwrap_or("")
-                .replace([',', '\n'], ";")
-        )?;
-    }
-    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))
 }
 
 fn write_summary_csv(path: &Path, cells: &[Cell]) -> anyhow::Result<()> {
@@ -667,6 +692,8 @@ fn write_figures(
 pub(super) struct Meta {
     pub command: String,
     pub seconds: f64,
+    /// How the rows came from several runs (`--resume`), if they did.
+    pub resumed: Option<String>,
     pub load_before: String,
     pub load_after: String,
 }
@@ -694,12 +721,16 @@ fn report(
     let _ = writeln!(s, "# Accuracy at a fixed training budget\n");
     let _ = writeln!(
         s,
-        "`{}` ({}, revision {}), {:.0} s in all. Budget per training: {budget}, counted in {clock}; \
+        "`{}` ({}, revision {}), {:.0} s in all{}. Budget per training: {budget}, counted in {clock}; \
          {} trial(s) per cell; {} libtorch threads. Load average before: {}; after: {}.\n",
         meta.command,
         seakeep::build_info::VERSION,
         seakeep::build_info::GIT_REVISION,
         meta.seconds,
+        meta.resumed
+            .as_ref()
+            .map(|r| format!(" ({r}; the load averages are the last run's)"))
+            .unwrap_or_default(),
         args.trials,
         args.threads,
         meta.load_before.trim(),

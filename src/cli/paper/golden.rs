@@ -261,6 +261,8 @@ pub fn accuracy_report() -> String {
         out: dir.path().to_path_buf(),
         cache_dir: None,
         command_line: Some("seakeep bench accuracy".into()),
+        resume: false,
+        report_only: false,
     };
     let responses = [
         Response::Heave,
@@ -295,6 +297,7 @@ pub fn accuracy_report() -> String {
     let meta = accuracy::Meta {
         command: "seakeep bench accuracy --budget-s 300".into(),
         seconds: 1234.5,
+        resumed: None,
         load_before: "1.00 2.00\n".into(),
         load_after: "3.00 4.00\n".into(),
     };

@@ -9,6 +9,7 @@
 //! not the paper's budgets. The report says which budget each run reached.
 
 pub mod accuracy;
+mod accuracy_state;
 #[cfg(test)]
 mod golden;
 mod peers;
