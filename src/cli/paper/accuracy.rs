@@ -705,6 +705,19 @@ fn report(
     cells: &[Cell],
     curves: &BTreeMap<(u8, String), Vec<(String, Curve)>>,
 ) -> String {
+    let mut s = header(args, meta);
+    for (d, pred, ceiling) in data {
+        floor_and_ceiling(&mut s, d, pred, ceiling);
+        for (r, p) in pred {
+            response_section(&mut s, args, d, *r, p, ceiling, cells, curves);
+        }
+    }
+    s.push_str(&multi_reading(cells));
+    s
+}
+
+/// The run's command, budget and clock, and how to read the tables.
+fn header(args: &AccuracyArgs, meta: &Meta) -> String {
     let mut s = String::new();
     let (clock, budget) = match args.clock {
         Clock::Cpu => (
@@ -754,145 +767,164 @@ fn report(
          time ({clock}) at which the validation relative L2 (tension: fluctuation relative L2) first fell to 0.1 / 0.05, over the trials \
          that got there (their count in brackets).\n"
     );
-    for (d, pred, ceiling) in data {
-        let _ = writeln!(
-            s,
-            "## Case {}: {} / {} / {} records, {} sea states{}\n",
-            d.case,
-            d.sizes[0],
-            d.sizes[1],
-            d.sizes[2],
-            d.sea_states,
-            if d.case >= 6 {
-                ", varying initial conditions"
+    s
+}
+
+/// A case's heading and its floor-and-ceiling table (per response: what a linear filter explains,
+/// the filter's and the trivial predictor's error, the ceiling).
+fn floor_and_ceiling(
+    s: &mut String,
+    d: &CaseData,
+    pred: &[(Response, Result<operators::Predictability, String>)],
+    ceiling: &Option<Result<sea::ceiling::Ceiling, String>>,
+) {
+    let _ = writeln!(
+        s,
+        "## Case {}: {} / {} / {} records, {} sea states{}\n",
+        d.case,
+        d.sizes[0],
+        d.sizes[1],
+        d.sizes[2],
+        d.sea_states,
+        if d.case >= 6 {
+            ", varying initial conditions"
+        } else {
+            ", zero initial conditions"
+        }
+    );
+    let _ = writeln!(
+        s,
+        "| response | variance a linear filter explains | linear filter rel. L2 | trivial rel. L2 | skill ceiling | best possible rel. L2 |\n|---|---|---|---|---|---|"
+    );
+    let ceiling_of = |r: &Response| match ceiling {
+        Some(Ok(c)) => c.responses.iter().find(|x| x.response == *r).map(|x| {
+            let best = if *r == Response::Tension {
+                format!("{:.4} (fluct.)", x.min_fluct_rel_l2)
             } else {
-                ", zero initial conditions"
-            }
-        );
-        let _ = writeln!(
-            s,
-            "| response | variance a linear filter explains | linear filter rel. L2 | trivial rel. L2 | skill ceiling | best possible rel. L2 |\n|---|---|---|---|---|---|"
-        );
-        let ceiling_of = |r: &Response| match ceiling {
-            Some(Ok(c)) => c.responses.iter().find(|x| x.response == *r).map(|x| {
-                let best = if *r == Response::Tension {
-                    format!("{:.4} (fluct.)", x.min_fluct_rel_l2)
-                } else {
-                    format!("{:.4}", x.min_rel_l2)
-                };
-                (format!("{:.4}", x.skill_ceiling), best)
-            }),
-            _ => None,
-        };
-        for (r, p) in pred {
-            let (ceil, best) = ceiling_of(r).unwrap_or_else(|| ("-".into(), "-".into()));
-            match p {
-                Ok(p) => {
-                    let _ = writeln!(
-                        s,
-                        "| {} | {:.4} | {:.4} | {:.4} | {ceil} | {best} |",
-                        r.name(),
-                        p.explained_variance,
-                        p.linear_rel_l2,
-                        p.trivial_rel_l2
-                    );
-                }
-                Err(e) => {
-                    let _ = writeln!(
-                        s,
-                        "| {} | not computed: {e} | | | {ceil} | {best} |",
-                        r.name()
-                    );
-                }
-            }
-        }
-        s.push('\n');
-        match ceiling {
-            Some(Ok(c)) => {
+                format!("{:.4}", x.min_rel_l2)
+            };
+            (format!("{:.4}", x.skill_ceiling), best)
+        }),
+        _ => None,
+    };
+    for (r, p) in pred {
+        let (ceil, best) = ceiling_of(r).unwrap_or_else(|| ("-".into(), "-".into()));
+        match p {
+            Ok(p) => {
                 let _ = writeln!(
                     s,
-                    "Ceiling from {} records of the held-out sea state (Hs {} m, Tz {} s), each simulated \
-                     twice; eta within the record changed by at most {:.1e} of its norm between the two.\n",
-                    c.records, c.hs_m, c.tz_s, c.eta_change
+                    "| {} | {:.4} | {:.4} | {:.4} | {ceil} | {best} |",
+                    r.name(),
+                    p.explained_variance,
+                    p.linear_rel_l2,
+                    p.trivial_rel_l2
                 );
             }
-            Some(Err(e)) => {
-                let _ = writeln!(s, "No ceiling: {e}.\n");
-            }
-            None => {}
-        }
-        for (r, p) in pred {
-            let here: Vec<&Cell> = cells
-                .iter()
-                .filter(|c| c.case == d.case && c.response == r.name())
-                .collect();
-            if here.is_empty() {
-                continue;
-            }
-            let _ = writeln!(s, "### Case {}, {}\n", d.case, r.name());
-            let _ = writeln!(
-                s,
-                "| model | params | test rel. L2 | skill | fluct. rel. L2 | reach 0.1 | reach 0.05 | epochs | CPU s | predict 1,000 |\n|---|---|---|---|---|---|---|---|---|---|"
-            );
-            let pm = |v: Option<(f64, f64)>| match v {
-                Some((m, sd)) if sd.is_finite() && args.trials > 1 => format!("{m:.4} ± {sd:.4}"),
-                Some((m, _)) => format!("{m:.4}"),
-                None => "-".into(),
-            };
-            let reach = |(t, n): (Option<f64>, usize), trials: usize| match t {
-                Some(t) => format!("{t:.0} s ({n}/{trials})"),
-                None => "never".into(),
-            };
-            for c in &here {
-                if let (Some(e), true) = (&c.error, c.failed == c.trials) {
-                    let _ = writeln!(s, "| {} | | failed: {e} | | | | | | | |", c.model);
-                    continue;
-                }
-                let ok = c.trials - c.failed;
+            Err(e) => {
                 let _ = writeln!(
                     s,
-                    "| {} | {} | {} | {} | {} | {} | {} | {:.0} | {:.0} | {} |",
-                    c.model,
-                    c.params,
-                    pm(c.rel_l2),
-                    pm(c.skill),
-                    pm(c.fluct_rel_l2),
-                    reach(c.reach[0], ok),
-                    reach(c.reach[1], ok),
-                    c.epochs,
-                    c.cpu_s,
-                    c.predict_1000_s
-                        .map(|t| format!("{t:.2} s"))
-                        .unwrap_or_else(|| "-".into())
-                );
-            }
-            s.push('\n');
-            let best_possible = match ceiling {
-                Some(Ok(c)) => c.responses.iter().find(|x| x.response == *r).map(|x| {
-                    if *r == Response::Tension {
-                        x.min_fluct_rel_l2
-                    } else {
-                        x.min_rel_l2
-                    }
-                }),
-                _ => None,
-            };
-            s.push_str(&reading(
-                d.case,
-                r.name(),
-                p.as_ref().ok(),
-                best_possible,
-                &here,
-            ));
-            if curves.contains_key(&(d.case, r.name().to_string())) {
-                let _ = writeln!(
-                    s,
-                    "![validation curves](figures/{})\n",
-                    figure_name(d.case, r.name())
+                    "| {} | not computed: {e} | | | {ceil} | {best} |",
+                    r.name()
                 );
             }
         }
     }
-    s.push_str(&multi_reading(cells));
-    s
+    s.push('\n');
+    match ceiling {
+        Some(Ok(c)) => {
+            let _ = writeln!(
+                s,
+                "Ceiling from {} records of the held-out sea state (Hs {} m, Tz {} s), each simulated \
+                 twice; eta within the record changed by at most {:.1e} of its norm between the two.\n",
+                c.records, c.hs_m, c.tz_s, c.eta_change
+            );
+        }
+        Some(Err(e)) => {
+            let _ = writeln!(s, "No ceiling: {e}.\n");
+        }
+        None => {}
+    }
+}
+
+/// One response of a case: every model's row, the reading against floor and ceiling, the figure.
+#[allow(clippy::too_many_arguments)]
+fn response_section(
+    s: &mut String,
+    args: &AccuracyArgs,
+    d: &CaseData,
+    r: Response,
+    p: &Result<operators::Predictability, String>,
+    ceiling: &Option<Result<sea::ceiling::Ceiling, String>>,
+    cells: &[Cell],
+    curves: &BTreeMap<(u8, String), Vec<(String, Curve)>>,
+) {
+    let here: Vec<&Cell> = cells
+        .iter()
+        .filter(|c| c.case == d.case && c.response == r.name())
+        .collect();
+    if here.is_empty() {
+        return;
+    }
+    let _ = writeln!(s, "### Case {}, {}\n", d.case, r.name());
+    let _ = writeln!(
+        s,
+        "| model | params | test rel. L2 | skill | fluct. rel. L2 | reach 0.1 | reach 0.05 | epochs | CPU s | predict 1,000 |\n|---|---|---|---|---|---|---|---|---|---|"
+    );
+    let pm = |v: Option<(f64, f64)>| match v {
+        Some((m, sd)) if sd.is_finite() && args.trials > 1 => format!("{m:.4} ± {sd:.4}"),
+        Some((m, _)) => format!("{m:.4}"),
+        None => "-".into(),
+    };
+    let reach = |(t, n): (Option<f64>, usize), trials: usize| match t {
+        Some(t) => format!("{t:.0} s ({n}/{trials})"),
+        None => "never".into(),
+    };
+    for c in &here {
+        if let (Some(e), true) = (&c.error, c.failed == c.trials) {
+            let _ = writeln!(s, "| {} | | failed: {e} | | | | | | | |", c.model);
+            continue;
+        }
+        let ok = c.trials - c.failed;
+        let _ = writeln!(
+            s,
+            "| {} | {} | {} | {} | {} | {} | {} | {:.0} | {:.0} | {} |",
+            c.model,
+            c.params,
+            pm(c.rel_l2),
+            pm(c.skill),
+            pm(c.fluct_rel_l2),
+            reach(c.reach[0], ok),
+            reach(c.reach[1], ok),
+            c.epochs,
+            c.cpu_s,
+            c.predict_1000_s
+                .map(|t| format!("{t:.2} s"))
+                .unwrap_or_else(|| "-".into())
+        );
+    }
+    s.push('\n');
+    let best_possible = match ceiling {
+        Some(Ok(c)) => c.responses.iter().find(|x| x.response == r).map(|x| {
+            if r == Response::Tension {
+                x.min_fluct_rel_l2
+            } else {
+                x.min_rel_l2
+            }
+        }),
+        _ => None,
+    };
+    s.push_str(&reading(
+        d.case,
+        r.name(),
+        p.as_ref().ok(),
+        best_possible,
+        &here,
+    ));
+    if curves.contains_key(&(d.case, r.name().to_string())) {
+        let _ = writeln!(
+            s,
+            "![validation curves](figures/{})\n",
+            figure_name(d.case, r.name())
+        );
+    }
 }
