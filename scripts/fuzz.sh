@@ -153,7 +153,8 @@ TOML
 start_server 0
 
 # Every check schemathesis has (SEAKEEP_FUZZ_CHECKS narrows them); SEAKEEP_FUZZ_DOC fuzzes against a
-# document on disk instead of the served one, to try a change to openapi/ without a rebuild.
+# document on disk instead of the served one (a saved /openapi.json, edited to try a change without a
+# rebuild: openapi/openapi.json alone is only the hand-written part).
 checks=${SEAKEEP_FUZZ_CHECKS:-all}
 doc=$base/openapi.json
 [[ -n "${SEAKEEP_FUZZ_DOC:-}" ]] && doc=$(realpath "$SEAKEEP_FUZZ_DOC")

@@ -1,14 +1,159 @@
 //! The OpenAPI document matches the server: every route the code registers is documented with its
 //! methods, every documented operation is routed, and live responses fit their documented schemas.
+//! The document is generated from code merged over the hand-written rest (`api::openapi`): each path
+//! and schema has one source, and a generated operation says everything the hand-written ones say.
 mod common;
 
 use std::collections::{BTreeMap, BTreeSet};
 
 use common::spawn_app;
+use seakeep::api::openapi;
 use serde_json::{json, Value};
 
 fn document() -> Value {
-    serde_json::from_str(seakeep::api::health::OPENAPI).expect("openapi.json parses")
+    serde_json::from_str(openapi::document()).expect("the served document parses")
+}
+
+#[test]
+fn each_path_and_schema_has_one_source() {
+    let hand = openapi::handwritten();
+    let generated = openapi::generated();
+    let paths = generated["paths"].as_object().unwrap();
+    assert!(paths.len() >= 11, "only {:?} generated", paths.keys());
+    for path in paths.keys() {
+        assert!(
+            hand["paths"].get(path).is_none(),
+            "{path} is generated and still in openapi/openapi.json: delete it there"
+        );
+    }
+    for name in generated["components"]["schemas"]
+        .as_object()
+        .unwrap()
+        .keys()
+    {
+        assert!(
+            hand["components"]["schemas"].get(name).is_none(),
+            "schema {name} is generated and still in openapi/openapi.json: delete it there"
+        );
+    }
+}
+
+fn refs<'a>(value: &'a Value, out: &mut Vec<&'a str>) {
+    match value {
+        Value::Object(map) => {
+            if let Some(Value::String(r)) = map.get("$ref") {
+                out.push(r);
+            }
+            map.values().for_each(|v| refs(v, out));
+        }
+        Value::Array(items) => items.iter().for_each(|v| refs(v, out)),
+        _ => {}
+    }
+}
+
+#[test]
+fn every_reference_resolves() {
+    let doc = document();
+    let mut found = Vec::new();
+    refs(&doc, &mut found);
+    assert!(found.len() > 100, "only {} references", found.len());
+    for r in found {
+        let name = r
+            .strip_prefix("#/components/schemas/")
+            .unwrap_or_else(|| panic!("{r} is not a component schema"));
+        assert!(
+            doc["components"]["schemas"].get(name).is_some(),
+            "{r} resolves to nothing"
+        );
+    }
+}
+
+/// What the hand-written operations always say, asked of every generated one: a summary and an
+/// operationId, a described success, errors in the `Error` shape, 404 where a path names a resource,
+/// 400 where a query can be malformed, and the bearer token with its 401 on every operation but a GET.
+#[test]
+fn generated_operations_are_complete() {
+    let generated = openapi::generated();
+    for (path, item) in generated["paths"].as_object().unwrap() {
+        for (method, op) in item.as_object().unwrap() {
+            let at = format!("{method} {path}");
+            assert!(
+                op["summary"].as_str().is_some_and(|s| !s.trim().is_empty()),
+                "{at}: no summary"
+            );
+            assert!(op["operationId"].is_string(), "{at}: no operationId");
+            let responses = op["responses"].as_object().unwrap();
+            assert!(
+                responses.keys().any(|s| s.starts_with('2')),
+                "{at}: no success response"
+            );
+            for (status, response) in responses {
+                assert!(
+                    response["description"]
+                        .as_str()
+                        .is_some_and(|d| !d.is_empty()),
+                    "{at} {status}: no description"
+                );
+                if status.starts_with('4') || status.starts_with('5') {
+                    assert_eq!(
+                        response["content"]["application/json"]["schema"]["$ref"],
+                        "#/components/schemas/Error",
+                        "{at} {status}: an error answers with the Error schema"
+                    );
+                } else {
+                    assert!(
+                        response["content"]
+                            .as_object()
+                            .is_some_and(|c| !c.is_empty()),
+                        "{at} {status}: no content"
+                    );
+                }
+            }
+            let params: Vec<&Value> = op["parameters"].as_array().into_iter().flatten().collect();
+            for name in path
+                .split('{')
+                .skip(1)
+                .map(|s| s.split('}').next().unwrap())
+            {
+                assert!(
+                    params
+                        .iter()
+                        .any(|p| p["name"] == name && p["in"] == "path" && p["required"] == true),
+                    "{at}: path parameter {name} undocumented"
+                );
+                assert!(
+                    responses.contains_key("404"),
+                    "{at}: no 404 for an unknown {name}"
+                );
+            }
+            if params.iter().any(|p| p["in"] == "query") || op.get("requestBody").is_some() {
+                assert!(
+                    responses.contains_key("400"),
+                    "{at}: no 400 for a malformed request"
+                );
+            }
+            if method != "get" {
+                assert_eq!(op["security"], json!([{"bearer": []}]), "{at}: not secured");
+                assert!(responses.contains_key("401"), "{at}: no 401");
+            }
+        }
+    }
+}
+
+#[test]
+fn page_bounds_are_the_codes() {
+    let doc = document();
+    let limit = doc["paths"]["/v1/models"]["get"]["parameters"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|p| p["name"] == "limit")
+        .unwrap()["schema"]
+        .clone();
+    use seakeep::api::pagination::{DEFAULT_LIMIT, MAX_LIMIT};
+    assert_eq!(limit["minimum"].as_f64(), Some(1.0), "{limit}");
+    assert_eq!(limit["maximum"].as_f64(), Some(MAX_LIMIT as f64), "{limit}");
+    assert_eq!(limit["default"].as_i64(), Some(DEFAULT_LIMIT), "{limit}");
 }
 
 /// (method, path) pairs registered with `.route(...)` in src/api/*.rs.

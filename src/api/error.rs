@@ -4,7 +4,8 @@
 
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
-use serde_json::json;
+use serde::Serialize;
+use utoipa::ToSchema;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ApiError {
@@ -54,32 +55,71 @@ impl ApiError {
     }
 
     /// The stable machine-readable code clients branch on.
-    pub fn code(&self) -> &'static str {
+    pub fn code(&self) -> ErrorCode {
         code_for_status(self.status())
     }
 }
 
+/// The stable machine-readable code clients branch on, one per status.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, ToSchema)]
+#[serde(rename_all = "snake_case")]
+pub enum ErrorCode {
+    BadRequest,
+    Unauthorized,
+    NotFound,
+    MethodNotAllowed,
+    Conflict,
+    PayloadTooLarge,
+    UnsupportedMediaType,
+    InvalidInput,
+    Overloaded,
+    NotReady,
+    Internal,
+    Error,
+    Timeout,
+}
+
 /// One code per status, shared with the fallback that rewrites non-JSON error bodies.
-pub fn code_for_status(status: StatusCode) -> &'static str {
+pub fn code_for_status(status: StatusCode) -> ErrorCode {
     match status.as_u16() {
-        400 => "bad_request",
-        401 => "unauthorized",
-        404 => "not_found",
-        405 => "method_not_allowed",
-        408 => "timeout",
-        409 => "conflict",
-        413 => "payload_too_large",
-        415 => "unsupported_media_type",
-        422 => "invalid_input",
-        429 => "overloaded",
-        503 => "not_ready",
-        500..=599 => "internal",
-        _ => "error",
+        400 => ErrorCode::BadRequest,
+        401 => ErrorCode::Unauthorized,
+        404 => ErrorCode::NotFound,
+        405 => ErrorCode::MethodNotAllowed,
+        408 => ErrorCode::Timeout,
+        409 => ErrorCode::Conflict,
+        413 => ErrorCode::PayloadTooLarge,
+        415 => ErrorCode::UnsupportedMediaType,
+        422 => ErrorCode::InvalidInput,
+        429 => ErrorCode::Overloaded,
+        503 => ErrorCode::NotReady,
+        500..=599 => ErrorCode::Internal,
+        _ => ErrorCode::Error,
     }
 }
 
+/// The body of every error under /v1.
+#[derive(Debug, Serialize, ToSchema)]
+#[schema(as = Error)]
+pub struct ErrorBody {
+    #[schema(inline)]
+    pub error: ErrorDetail,
+}
+
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ErrorDetail {
+    #[schema(inline)]
+    pub code: ErrorCode,
+    pub message: String,
+}
+
 pub fn error_body(status: StatusCode, message: &str) -> Response {
-    let body = json!({"error": {"code": code_for_status(status), "message": message}});
+    let body = ErrorBody {
+        error: ErrorDetail {
+            code: code_for_status(status),
+            message: message.to_string(),
+        },
+    };
     (status, axum::Json(body)).into_response()
 }
 

@@ -5,11 +5,12 @@ use axum::extract::State;
 use axum::routing::get;
 use axum::{Json, Router};
 use serde::Serialize;
-use serde_json::{json, Value};
+use utoipa::ToSchema;
 
-use super::error::ApiError;
+use super::error::{ApiError, ErrorBody};
 use super::state::AppState;
 use crate::build_info;
+use crate::store::Engine;
 
 pub fn router() -> Router<AppState> {
     Router::new()
@@ -20,36 +21,72 @@ pub fn router() -> Router<AppState> {
         .route("/docs", get(docs))
 }
 
-/// The OpenAPI document of this server, embedded at build time from `openapi/openapi.json`.
-pub const OPENAPI: &str = include_str!("../../openapi/openapi.json");
-
-async fn openapi() -> impl axum::response::IntoResponse {
+/// This document
+#[utoipa::path(get, path = "/openapi.json", operation_id = "openapi",
+    responses((status = 200, description = "OpenAPI 3.1", body = Object, content_type = "application/json")))]
+pub(super) async fn openapi() -> impl axum::response::IntoResponse {
     (
         [(axum::http::header::CONTENT_TYPE, "application/json")],
-        OPENAPI,
+        super::openapi::document(),
     )
 }
 
-async fn docs() -> axum::response::Html<&'static str> {
+/// A browsable page of this document
+#[utoipa::path(get, path = "/docs", operation_id = "docs",
+    responses((status = 200, description = "HTML", body = String, content_type = "text/html")))]
+pub(super) async fn docs() -> axum::response::Html<&'static str> {
     axum::response::Html(include_str!("docs.html"))
 }
 
-async fn healthz() -> Json<Value> {
-    Json(json!({"status": "ok"}))
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Status {
+    pub status: &'static str,
+    /// /readyz only: the engine holding the store (postgres when nodes share it)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(schema_with = engine_schema, required = false)]
+    pub store: Option<Engine>,
 }
 
-async fn readyz(State(state): State<AppState>) -> Result<Json<Value>, ApiError> {
+fn engine_schema() -> utoipa::openapi::Object {
+    let engines = [Engine::Sqlite, Engine::Postgres]
+        .map(|e| serde_json::to_value(e).expect("an engine serialises"));
+    super::openapi::string_enum(engines.iter().filter_map(|e| e.as_str()))
+        .description(Some(
+            "/readyz only: the engine holding the store (postgres when nodes share it)",
+        ))
+        .build()
+}
+
+/// The process answers
+#[utoipa::path(get, path = "/healthz", operation_id = "healthz",
+    responses((status = 200, description = "Alive", body = Status)))]
+pub(super) async fn healthz() -> Json<Status> {
+    Json(Status {
+        status: "ok",
+        store: None,
+    })
+}
+
+/// The store answers (SQLite, or the shared Postgres: 503 while it cannot be reached)
+#[utoipa::path(get, path = "/readyz", operation_id = "readyz",
+    responses(
+        (status = 200, description = "Ready", body = Status),
+        (status = 503, description = "Store not reachable", body = ErrorBody),
+    ))]
+pub(super) async fn readyz(State(state): State<AppState>) -> Result<Json<Status>, ApiError> {
     state
         .store
         .ping()
         .await
         .map_err(|e| ApiError::NotReady(format!("store is not reachable: {e}")))?;
-    Ok(Json(
-        json!({"status": "ready", "store": state.store.engine()}),
-    ))
+    Ok(Json(Status {
+        status: "ready",
+        store: Some(state.store.engine()),
+    }))
 }
 
-#[derive(Debug, Serialize)]
+#[derive(Debug, Serialize, ToSchema)]
+#[schema(as = Version)]
 pub struct VersionInfo {
     pub seakeep: &'static str,
     pub git_revision: &'static str,
@@ -60,7 +97,10 @@ pub struct VersionInfo {
     pub uptime_s: f64,
 }
 
-async fn version(State(state): State<AppState>) -> Json<VersionInfo> {
+/// Build and runtime facts
+#[utoipa::path(get, path = "/v1/version", operation_id = "version",
+    responses((status = 200, description = "Version", body = VersionInfo)))]
+pub(super) async fn version(State(state): State<AppState>) -> Json<VersionInfo> {
     Json(VersionInfo {
         seakeep: build_info::VERSION,
         git_revision: build_info::GIT_REVISION,

@@ -113,16 +113,16 @@ async fn get_job(
     Path(id): Path<String>,
 ) -> Result<Json<Value>, ApiError> {
     let job = find_job(&state, &id).await?;
-    let runs: Vec<Value> = state
+    let runs: Vec<super::runs::RunView> = state
         .store
         .runs_of_job(&id)
         .await?
         .into_iter()
-        .map(super::runs::run_view)
+        .map(super::runs::RunView::from)
         .collect();
     let mut view =
         serde_json::to_value(JobView::from(job)).map_err(|e| ApiError::Internal(e.into()))?;
-    view["runs"] = Value::from(runs);
+    view["runs"] = serde_json::to_value(runs).map_err(|e| ApiError::Internal(e.into()))?;
     Ok(Json(view))
 }
 

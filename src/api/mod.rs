@@ -10,6 +10,7 @@ pub mod extract;
 pub mod health;
 pub mod jobs;
 pub mod models;
+pub mod openapi;
 pub mod pagination;
 pub mod platform_stream;
 pub mod platforms;

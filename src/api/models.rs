@@ -7,10 +7,12 @@ use axum::http::header;
 use axum::response::IntoResponse;
 use axum::routing::get;
 use axum::{Json, Router};
-use serde::Deserialize;
-use serde_json::{json, Value};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use utoipa::{IntoParams, ToSchema};
 
-use super::error::ApiError;
+use super::error::{ApiError, ErrorBody};
+use super::openapi::ResourceId;
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
 use crate::store::models::ModelRow;
@@ -22,35 +24,85 @@ pub fn router() -> Router<AppState> {
         .route("/v1/models/{id}/checkpoint", get(download_checkpoint))
 }
 
-pub fn model_view(m: &ModelRow) -> Value {
-    json!({
-        "id": m.id,
-        "name": m.name,
-        "kind": m.kind,
-        "response": m.response,
-        "responses": m.responses(),
-        "run_id": m.run_id,
-        "dataset_id": m.dataset_id,
-        "varying_ic": m.varying_ic,
-        "nt": m.nt,
-        "dt": m.dt,
-        "metrics": m.metrics,
-        "created_at": m.created_at,
-    })
+/// A registered model.
+#[derive(Debug, Serialize, ToSchema)]
+#[schema(as = Model)]
+pub struct ModelView {
+    pub id: String,
+    pub name: String,
+    pub kind: String,
+    /// The response, or a multi-response model's first
+    #[schema(value_type = crate::dataset::Response)]
+    pub response: String,
+    /// Every response the model answers for, in the order of its outputs (one for a single-response model)
+    #[schema(value_type = Vec<crate::dataset::Response>, min_items = 1)]
+    pub responses: Vec<String>,
+    pub run_id: Option<String>,
+    pub dataset_id: Option<String>,
+    pub varying_ic: bool,
+    pub nt: i64,
+    pub dt: f64,
+    /// test_mse, test_rel_l2, trivial_test_mse, trivial_test_rel_l2, test_skill (1 − test_mse / trivial_test_mse), test_fluct_rel_l2 and trivial_test_fluct_rel_l2 (relative L2 of the fluctuation about each record's own time mean), best_epoch, epochs, split_sizes, parameters; for a fine-tuned model from_model: {model_id, normalizer}, the model it started from; for a multi-response model responses and per_response: {response: {test_mse, test_rel_l2, test_skill, test_fluct_rel_l2, trivial_test_mse, trivial_test_rel_l2, trivial_test_fluct_rel_l2}} (the top-level metrics are its first response's)
+    #[schema(value_type = Object)]
+    pub metrics: Value,
+    pub created_at: String,
 }
 
-#[derive(Debug, Deserialize)]
-struct ModelListQuery {
+impl From<&ModelRow> for ModelView {
+    fn from(m: &ModelRow) -> ModelView {
+        ModelView {
+            id: m.id.clone(),
+            name: m.name.clone(),
+            kind: m.kind.clone(),
+            response: m.response.clone(),
+            responses: m.responses(),
+            run_id: m.run_id.clone(),
+            dataset_id: m.dataset_id.clone(),
+            varying_ic: m.varying_ic,
+            nt: m.nt,
+            dt: m.dt,
+            metrics: m.metrics.0.clone(),
+            created_at: m.created_at.clone(),
+        }
+    }
+}
+
+/// A page of models.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ModelPage {
+    pub items: Vec<ModelView>,
+    #[schema(required = true)]
+    pub next_cursor: Option<String>,
+}
+
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub(super) struct ModelListQuery {
+    /// Models that answer for this response, multi-response models among them
+    #[param(value_type = Option<crate::dataset::Response>)]
     response: Option<String>,
+    #[param(schema_with = kind_schema)]
     kind: Option<String>,
     #[serde(flatten)]
+    #[param(ignore)]
     page: PageQuery,
 }
 
-async fn list_models(
+fn kind_schema() -> utoipa::openapi::Object {
+    super::openapi::model_kind().build()
+}
+
+/// List models, newest first
+#[utoipa::path(get, path = "/v1/models", operation_id = "listModels",
+    params(PageQuery, ModelListQuery),
+    responses(
+        (status = 200, description = "A page of models", body = inline(ModelPage)),
+        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+    ))]
+pub(super) async fn list_models(
     State(state): State<AppState>,
     Query(q): Query<ModelListQuery>,
-) -> Result<Json<Page<Value>>, ApiError> {
+) -> Result<Json<Page<ModelView>>, ApiError> {
     // A filter the document lists values for refuses any other (an empty page would hide the typo).
     if let Some(r) = q.response.as_deref() {
         super::datasets::parse_response(r)?;
@@ -73,10 +125,8 @@ async fn list_models(
             q.page.before.as_deref(),
         )
         .await?;
-    let items = rows.iter().map(model_view).collect();
-    Ok(Json(Page::new(items, limit, |m: &Value| {
-        m["id"].as_str().unwrap_or_default().to_string()
-    })))
+    let items = rows.iter().map(ModelView::from).collect();
+    Ok(Json(Page::new(items, limit, |m: &ModelView| m.id.clone())))
 }
 
 pub(super) async fn find_model(state: &AppState, id: &str) -> Result<ModelRow, ApiError> {
@@ -87,17 +137,40 @@ pub(super) async fn find_model(state: &AppState, id: &str) -> Result<ModelRow, A
         .ok_or_else(|| ApiError::NotFound(format!("no model with id '{id}'")))
 }
 
-async fn get_model(
+/// A model
+#[utoipa::path(get, path = "/v1/models/{id}", operation_id = "getModel",
+    params(ResourceId),
+    responses(
+        (status = 200, description = "Model", body = ModelView),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+    ))]
+pub(super) async fn get_model(
     State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Json<Value>, ApiError> {
-    Ok(Json(model_view(&find_model(&state, &id).await?)))
+    Path(ResourceId { id }): Path<ResourceId>,
+) -> Result<Json<ModelView>, ApiError> {
+    Ok(Json(ModelView::from(&find_model(&state, &id).await?)))
 }
 
-async fn delete_model(
+/// What a delete answers.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct Deleted {
+    pub deleted: String,
+}
+
+/// Delete a model and its checkpoint
+#[utoipa::path(delete, path = "/v1/models/{id}", operation_id = "deleteModel",
+    params(ResourceId),
+    security(("bearer" = [])),
+    responses(
+        (status = 200, description = "Deleted", body = inline(Deleted)),
+        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+        (status = 409, description = "The model is a member of a platform (the message names it); delete the platform first", body = ErrorBody),
+    ))]
+pub(super) async fn delete_model(
     State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Json<Value>, ApiError> {
+    Path(ResourceId { id }): Path<ResourceId>,
+) -> Result<Json<Deleted>, ApiError> {
     let platforms = state.store.platforms_of_model(&id).await?;
     if !platforms.is_empty() {
         return Err(ApiError::Conflict(format!(
@@ -114,13 +187,21 @@ async fn delete_model(
     if let Err(e) = state.store.artifacts().remove(&model.checkpoint_path).await {
         tracing::warn!(model = %id, "cannot remove checkpoint {}: {e}", model.checkpoint_path);
     }
-    Ok(Json(json!({"deleted": id})))
+    Ok(Json(Deleted { deleted: id }))
 }
 
+/// The checkpoint directory as a zip (weights.safetensors, model.json)
+///
 /// The checkpoint directory (weights, spec, normaliser) zipped; unzip it and `seakeep predict --model DIR`.
-async fn download_checkpoint(
+#[utoipa::path(get, path = "/v1/models/{id}/checkpoint", operation_id = "downloadCheckpoint",
+    params(ResourceId),
+    responses(
+        (status = 200, description = "zip", body = inline(super::openapi::Binary), content_type = "application/zip"),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+    ))]
+pub(super) async fn download_checkpoint(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    Path(ResourceId { id }): Path<ResourceId>,
 ) -> Result<impl IntoResponse, ApiError> {
     let model = find_model(&state, &id).await?;
     let dir = state

@@ -2,18 +2,23 @@
 //! ids are UUID v7, so "before" is "older than". The response carries `next_cursor` until the end.
 
 use serde::{Deserialize, Serialize};
+use utoipa::IntoParams;
 
 use super::error::ApiError;
 
 pub const DEFAULT_LIMIT: i64 = 50;
 pub const MAX_LIMIT: i64 = 500;
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
 pub struct PageQuery {
-    /// Parsed from text: a list query that flattens `PageQuery` into its own struct hands serde every
-    /// value as a string, and a plain `Option<i64>` would refuse `?limit=10` there.
+    // Parsed from text: a list query that flattens `PageQuery` into its own struct hands serde every
+    // value as a string, and a plain `Option<i64>` would refuse `?limit=10` there.
+    // The bounds are DEFAULT_LIMIT and MAX_LIMIT (tests/openapi.rs checks they agree).
     #[serde(default, deserialize_with = "integer_text")]
+    #[param(minimum = 1, maximum = 500, default = 50)]
     pub limit: Option<i64>,
+    /// Cursor: the next_cursor of the previous page
     pub before: Option<String>,
 }
 

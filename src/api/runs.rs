@@ -4,13 +4,15 @@
 use axum::extract::{Path, Query, State};
 use axum::routing::get;
 use axum::{Json, Router};
-use serde::Deserialize;
-use serde_json::{json, Value};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
+use utoipa::{IntoParams, ToSchema};
 
-use super::error::ApiError;
+use super::error::{ApiError, ErrorBody};
+use super::openapi::ResourceId;
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
-use crate::store::runs::{RunFilter, RunRow};
+use crate::store::runs::{MetricPoint, RunFilter, RunRow};
 
 pub fn router() -> Router<AppState> {
     Router::new()
@@ -19,40 +21,100 @@ pub fn router() -> Router<AppState> {
         .route("/v1/runs/{id}/metrics", get(run_metrics))
 }
 
-pub fn run_view(r: RunRow) -> Value {
-    json!({
-        "id": r.id,
-        "job_id": r.job_id,
-        "trial": r.trial,
-        "kind": r.kind,
-        "response": r.response,
-        "dataset_id": r.dataset_id,
-        "state": r.state,
-        "params": r.params,
-        "code_version": r.code_version,
-        "test_metrics": r.test_metrics,
-        "train_seconds": r.train_seconds,
-        "started_at": r.started_at,
-        "finished_at": r.finished_at,
-    })
+/// One training trial.
+#[derive(Debug, Serialize, ToSchema)]
+#[schema(as = Run)]
+pub struct RunView {
+    pub id: String,
+    pub job_id: String,
+    pub trial: i64,
+    pub kind: String,
+    pub response: String,
+    pub dataset_id: String,
+    #[schema(schema_with = run_state)]
+    pub state: String,
+    #[schema(value_type = Object)]
+    pub params: Value,
+    pub code_version: String,
+    /// as Model.metrics: test_mse, test_rel_l2, trivial_test_mse, trivial_test_rel_l2, test_skill, test_fluct_rel_l2, trivial_test_fluct_rel_l2, best_epoch, epochs, iterations, split_sizes, parameters, inference_ms_per_record
+    #[schema(value_type = Option<Object>)]
+    pub test_metrics: Option<Value>,
+    pub train_seconds: Option<f64>,
+    pub started_at: String,
+    pub finished_at: Option<String>,
+    /// The models registered from the run (`GET /v1/runs` and `GET /v1/runs/{id}`; not in a job's runs)
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Vec<String>)]
+    pub model_ids: Option<Vec<String>>,
 }
 
-#[derive(Debug, Deserialize)]
-struct RunsQuery {
+/// The states the store gives a run (`store::runs`): running until it finishes.
+fn run_state() -> utoipa::openapi::Object {
+    super::openapi::string_enum(["running", "succeeded", "failed", "cancelled"]).build()
+}
+
+impl From<RunRow> for RunView {
+    fn from(r: RunRow) -> RunView {
+        RunView {
+            id: r.id,
+            job_id: r.job_id,
+            trial: r.trial,
+            kind: r.kind,
+            response: r.response,
+            dataset_id: r.dataset_id,
+            state: r.state,
+            params: r.params.0,
+            code_version: r.code_version,
+            test_metrics: r.test_metrics.map(|m| m.0),
+            train_seconds: r.train_seconds,
+            started_at: r.started_at,
+            finished_at: r.finished_at,
+            model_ids: None,
+        }
+    }
+}
+
+/// A page of runs.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct RunPage {
+    pub items: Vec<RunView>,
+    #[schema(required = true)]
+    pub next_cursor: Option<String>,
+}
+
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub(super) struct RunsQuery {
+    /// Page size (1..500, default 50)
+    #[param(minimum = 1, maximum = 500)]
     limit: Option<i64>,
+    /// Cursor: runs older than this id
     before: Option<String>,
+    /// Only runs of this job
     job_id: Option<String>,
+    /// Only this model kind
     kind: Option<String>,
+    /// Only this response
     response: Option<String>,
+    /// Only runs on this dataset
     dataset_id: Option<String>,
+    /// Only runs in this state (running, succeeded, failed, cancelled)
     state: Option<String>,
 }
 
-/// `GET /v1/runs`: newest first, filtered by any of job_id, kind, response, dataset_id, state.
-async fn list_runs(
+/// Runs, newest first, optionally filtered
+///
+/// Filtered by any of job_id, kind, response, dataset_id, state.
+#[utoipa::path(get, path = "/v1/runs", operation_id = "listRuns",
+    params(RunsQuery),
+    responses(
+        (status = 200, description = "A page of runs", body = RunPage),
+        (status = 400, description = "Bad limit", body = ErrorBody),
+    ))]
+pub(super) async fn list_runs(
     State(state): State<AppState>,
     Query(q): Query<RunsQuery>,
-) -> Result<Json<Page<Value>>, ApiError> {
+) -> Result<Json<Page<RunView>>, ApiError> {
     let limit = PageQuery {
         limit: q.limit,
         before: None,
@@ -76,14 +138,13 @@ async fn list_runs(
         .into_iter()
         .map(|run| {
             let ids = models.remove(&run.id).unwrap_or_default();
-            let mut view = run_view(run);
-            view["model_ids"] = json!(ids);
-            view
+            RunView {
+                model_ids: Some(ids),
+                ..RunView::from(run)
+            }
         })
         .collect();
-    Ok(Json(Page::new(items, limit, |r: &Value| {
-        r["id"].as_str().unwrap_or_default().to_string()
-    })))
+    Ok(Json(Page::new(items, limit, |r: &RunView| r.id.clone())))
 }
 
 /// The models registered from a run (one, or none while it trains or when it failed).
@@ -105,31 +166,82 @@ async fn find_run(state: &AppState, id: &str) -> Result<RunRow, ApiError> {
         .ok_or_else(|| ApiError::NotFound(format!("no run with id '{id}'")))
 }
 
-async fn get_run(
+/// A run (one training trial)
+#[utoipa::path(get, path = "/v1/runs/{id}", operation_id = "getRun",
+    params(ResourceId),
+    responses(
+        (status = 200, description = "Run", body = RunView),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+    ))]
+pub(super) async fn get_run(
     State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Json<Value>, ApiError> {
+    Path(ResourceId { id }): Path<ResourceId>,
+) -> Result<Json<RunView>, ApiError> {
     let run = find_run(&state, &id).await?;
     let models = model_ids(&state, &id).await?;
-    let mut view = run_view(run);
-    view["model_ids"] = json!(models);
-    Ok(Json(view))
+    Ok(Json(RunView {
+        model_ids: Some(models),
+        ..RunView::from(run)
+    }))
 }
 
-#[derive(Debug, Deserialize)]
-struct MetricsQuery {
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub(super) struct MetricsQuery {
+    /// train_loss, val_loss, lr, epoch_seconds
     name: Option<String>,
     since_step: Option<i64>,
+    #[param(minimum = 1, maximum = 100000)]
     limit: Option<i64>,
+}
+
+/// A run's metric history.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct MetricHistory {
+    pub run_id: String,
+    #[schema(inline)]
+    pub metrics: Vec<MetricPointView>,
+    /// The largest step of `metrics`; null when there are none
+    #[schema(required = true)]
+    pub last_step: Option<i64>,
+}
+
+/// One logged value.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct MetricPointView {
+    pub name: String,
+    pub step: i64,
+    pub value: f64,
+    /// Unix milliseconds when the value was logged
+    pub wall_ms: i64,
+}
+
+impl From<MetricPoint> for MetricPointView {
+    fn from(p: MetricPoint) -> MetricPointView {
+        MetricPointView {
+            name: p.name,
+            step: p.step,
+            value: p.value,
+            wall_ms: p.wall_ms,
+        }
+    }
 }
 
 const MAX_POINTS: i64 = 100_000;
 
-async fn run_metrics(
+/// Metric history
+#[utoipa::path(get, path = "/v1/runs/{id}/metrics", operation_id = "runMetrics",
+    params(ResourceId, MetricsQuery),
+    responses(
+        (status = 200, description = "History", body = MetricHistory),
+        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+    ))]
+pub(super) async fn run_metrics(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    Path(ResourceId { id }): Path<ResourceId>,
     Query(q): Query<MetricsQuery>,
-) -> Result<Json<Value>, ApiError> {
+) -> Result<Json<MetricHistory>, ApiError> {
     find_run(&state, &id).await?;
     let limit = match q.limit {
         None => MAX_POINTS,
@@ -145,7 +257,9 @@ async fn run_metrics(
         .metric_history(&id, q.name.as_deref(), q.since_step, limit)
         .await?;
     let last_step = points.iter().map(|p| p.step).max();
-    Ok(Json(
-        json!({"run_id": id, "metrics": points, "last_step": last_step}),
-    ))
+    Ok(Json(MetricHistory {
+        run_id: id,
+        metrics: points.into_iter().map(MetricPointView::from).collect(),
+        last_step,
+    }))
 }

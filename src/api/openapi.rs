@@ -1,0 +1,155 @@
+//! The OpenAPI document served at `/openapi.json`: the part utoipa generates from the migrated handlers
+//! and their typed bodies (`Generated`), merged over what is left of the hand-written
+//! `openapi/openapi.json` (info, security schemes, and the operations and schemas not migrated yet).
+//! A path or schema has one source: the test in tests/openapi.rs fails if one is in both.
+
+use std::borrow::Cow;
+use std::sync::LazyLock;
+
+use serde_json::Value;
+use utoipa::openapi::schema::{ObjectBuilder, Schema, Type};
+use utoipa::openapi::RefOr;
+use utoipa::OpenApi;
+
+use super::{error, health, models, runs};
+
+/// The operations and schemas generated from code. To migrate a resource: give its handlers
+/// `#[utoipa::path]` and typed bodies, list them here, and delete them from openapi/openapi.json.
+#[derive(OpenApi)]
+#[openapi(
+    paths(
+        health::healthz,
+        health::readyz,
+        health::version,
+        health::openapi,
+        health::docs,
+        models::list_models,
+        models::get_model,
+        models::delete_model,
+        models::download_checkpoint,
+        runs::list_runs,
+        runs::get_run,
+        runs::run_metrics,
+    ),
+    // Schemas the hand-written operations refer to, beside those the paths above pull in.
+    components(schemas(error::ErrorBody, crate::dataset::Response)),
+    modifiers(&Untagged)
+)]
+pub struct Generated;
+
+/// utoipa tags each operation with its module's name; the hand-written operations have no tags, and
+/// /docs would list the two kinds apart. Until every operation is generated, none is tagged.
+struct Untagged;
+
+impl utoipa::Modify for Untagged {
+    fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
+        for item in openapi.paths.paths.values_mut() {
+            for op in [
+                &mut item.get,
+                &mut item.put,
+                &mut item.post,
+                &mut item.delete,
+                &mut item.options,
+                &mut item.head,
+                &mut item.patch,
+                &mut item.trace,
+            ]
+            .into_iter()
+            .flatten()
+            {
+                op.tags = None;
+            }
+        }
+        openapi.tags = None;
+    }
+}
+
+/// The hand-written remainder, embedded at build time.
+pub const HANDWRITTEN: &str = include_str!("../../openapi/openapi.json");
+
+/// The generated part alone, as JSON.
+pub fn generated() -> Value {
+    serde_json::to_value(Generated::openapi()).expect("the generated document serialises")
+}
+
+/// The hand-written part alone, as JSON.
+pub fn handwritten() -> Value {
+    serde_json::from_str(HANDWRITTEN).expect("openapi/openapi.json parses")
+}
+
+/// The served document: the hand-written one with the generated paths and schemas put in.
+pub fn document() -> &'static str {
+    static DOCUMENT: LazyLock<String> = LazyLock::new(|| {
+        let merged = merge(handwritten(), generated());
+        serde_json::to_string_pretty(&merged).expect("the merged document serialises")
+    });
+    &DOCUMENT
+}
+
+/// `generated`'s paths and component schemas over `base`'s; everything else (openapi version, info,
+/// servers, security schemes) is `base`'s.
+pub fn merge(mut base: Value, generated: Value) -> Value {
+    if let Some(paths) = generated["paths"].as_object() {
+        for (path, item) in paths {
+            base["paths"][path] = item.clone();
+        }
+    }
+    if let Some(schemas) = generated["components"]["schemas"].as_object() {
+        for (name, schema) in schemas {
+            base["components"]["schemas"][name] = schema.clone();
+        }
+    }
+    base
+}
+
+/// `{"type": "string", "enum": values}`.
+pub(super) fn string_enum<S: Into<String>>(values: impl IntoIterator<Item = S>) -> ObjectBuilder {
+    ObjectBuilder::new()
+        .schema_type(Type::String)
+        .enum_values(Some(values.into_iter().map(Into::into)))
+}
+
+/// The responses a model answers for, spelled as the API spells them (`Response::name`).
+impl utoipa::PartialSchema for crate::dataset::Response {
+    fn schema() -> RefOr<Schema> {
+        string_enum(crate::dataset::Response::ALL.map(|r| r.name()))
+            .build()
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for crate::dataset::Response {
+    fn name() -> Cow<'static, str> {
+        Cow::Borrowed("Response")
+    }
+}
+
+/// A model kind (`operators::KINDS`), inline where a parameter takes one.
+pub(super) fn model_kind() -> ObjectBuilder {
+    string_enum(crate::operators::KINDS)
+}
+
+/// A body of raw bytes (`{"type": "string", "format": "binary"}`), for downloads.
+pub(super) struct Binary;
+
+impl utoipa::PartialSchema for Binary {
+    fn schema() -> RefOr<Schema> {
+        ObjectBuilder::new()
+            .schema_type(Type::String)
+            .format(Some(utoipa::openapi::SchemaFormat::KnownFormat(
+                utoipa::openapi::KnownFormat::Binary,
+            )))
+            .build()
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for Binary {}
+
+/// The `{id}` path parameter of a resource.
+#[derive(Debug, serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Path)]
+pub struct ResourceId {
+    /// Resource id
+    pub id: String,
+}
