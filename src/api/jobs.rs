@@ -11,9 +11,11 @@ use axum::{Json, Router};
 use futures_util::stream::{self, Stream};
 use serde::{Deserialize, Serialize};
 use serde_json::Value;
+use utoipa::{IntoParams, ToSchema};
 
-use super::error::ApiError;
+use super::error::{ApiError, ErrorBody};
 use super::extract::ApiJson;
+use super::openapi::ResourceId;
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
 use crate::jobs::train::{load_parent, DatasetShape, Parent, TrainRequest};
@@ -27,11 +29,16 @@ pub fn router() -> Router<AppState> {
         .route("/v1/jobs/{id}/events", get(job_events))
 }
 
-#[derive(Debug, Serialize)]
+/// A job: a generation, a training or an assessment, queued, running or finished.
+#[derive(Debug, Serialize, ToSchema)]
+#[schema(as = Job)]
 pub struct JobView {
     pub id: String,
+    #[schema(inline)]
     pub kind: JobKind,
+    #[schema(inline)]
     pub state: JobState,
+    #[schema(minimum = 0, maximum = 1)]
     pub progress: f64,
     pub message: Option<String>,
     pub error: Option<String>,
@@ -39,12 +46,18 @@ pub struct JobView {
     pub max_attempts: i64,
     pub cancel_requested: bool,
     pub dataset_id: Option<String>,
+    #[schema(value_type = Object)]
     pub request: Value,
+    #[schema(value_type = Option<Object>)]
     pub result: Option<Value>,
     pub created_at: String,
     pub started_at: Option<String>,
     pub finished_at: Option<String>,
     pub updated_at: String,
+    /// Only on GET /v1/jobs/{id}
+    #[serde(skip_serializing_if = "Option::is_none")]
+    #[schema(value_type = Vec<super::runs::RunView>)]
+    pub runs: Option<Vec<super::runs::RunView>>,
 }
 
 fn parse_json(text: &str) -> Value {
@@ -70,18 +83,37 @@ impl From<JobRow> for JobView {
             started_at: j.started_at,
             finished_at: j.finished_at,
             updated_at: j.updated_at,
+            runs: None,
         }
     }
 }
 
-#[derive(Debug, Deserialize)]
-struct JobListQuery {
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub(super) struct JobListQuery {
+    #[param(inline, value_type = Option<JobState>)]
     state: Option<String>,
     #[serde(flatten)]
+    #[param(ignore)]
     page: PageQuery,
 }
 
-async fn list_jobs(
+/// A page of jobs.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct JobPage {
+    pub items: Vec<JobView>,
+    #[schema(required = true)]
+    pub next_cursor: Option<String>,
+}
+
+/// List jobs, newest first
+#[utoipa::path(get, path = "/v1/jobs", operation_id = "listJobs",
+    params(PageQuery, JobListQuery),
+    responses(
+        (status = 200, description = "A page of jobs", body = inline(JobPage)),
+        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+    ))]
+pub(super) async fn list_jobs(
     State(state): State<AppState>,
     Query(q): Query<JobListQuery>,
 ) -> Result<Json<Page<JobView>>, ApiError> {
@@ -108,27 +140,44 @@ pub(super) async fn find_job(state: &AppState, id: &str) -> Result<JobRow, ApiEr
         .ok_or_else(|| ApiError::NotFound(format!("no job with id '{id}'")))
 }
 
-async fn get_job(
+/// A job with its runs
+#[utoipa::path(get, path = "/v1/jobs/{id}", operation_id = "getJob",
+    params(ResourceId),
+    responses(
+        (status = 200, description = "Job", body = JobView),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+    ))]
+pub(super) async fn get_job(
     State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Json<Value>, ApiError> {
+    Path(ResourceId { id }): Path<ResourceId>,
+) -> Result<Json<JobView>, ApiError> {
     let job = find_job(&state, &id).await?;
-    let runs: Vec<super::runs::RunView> = state
+    let runs = state
         .store
         .runs_of_job(&id)
         .await?
         .into_iter()
         .map(super::runs::RunView::from)
         .collect();
-    let mut view =
-        serde_json::to_value(JobView::from(job)).map_err(|e| ApiError::Internal(e.into()))?;
-    view["runs"] = serde_json::to_value(runs).map_err(|e| ApiError::Internal(e.into()))?;
-    Ok(Json(view))
+    Ok(Json(JobView {
+        runs: Some(runs),
+        ..JobView::from(job)
+    }))
 }
 
-async fn cancel_job(
+/// Cancel a queued job, or stop a running one at its next batch
+#[utoipa::path(post, path = "/v1/jobs/{id}/cancel", operation_id = "cancelJob",
+    params(ResourceId),
+    security(("bearer" = [])),
+    responses(
+        (status = 200, description = "Cancelled or stopping", body = JobView),
+        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+        (status = 409, description = "State conflict", body = ErrorBody),
+    ))]
+pub(super) async fn cancel_job(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    Path(ResourceId { id }): Path<ResourceId>,
 ) -> Result<Json<JobView>, ApiError> {
     match state.store.cancel_job(&id).await? {
         CancelOutcome::Cancelled(job) => Ok(Json(job.into())),
@@ -147,11 +196,37 @@ async fn cancel_job(
 
 const EVENT_POLL: Duration = Duration::from_millis(250);
 
+/// One server-sent event (Open API before 3.2: the schema describes each event)
+#[derive(ToSchema)]
+#[allow(dead_code)] // the frames are axum's `Event`s; this type documents them
+pub(super) struct JobEventFrame {
+    #[schema(schema_with = job_event_kinds)]
+    event: String,
+    /// JSON text: the event's fields
+    data: String,
+    /// Sequence number; send it back as Last-Event-ID to resume
+    id: String,
+}
+
+/// The `kind`s of the events the store records for a job (`store::jobs`).
+fn job_event_kinds() -> utoipa::openapi::Object {
+    super::openapi::string_enum(["state", "progress", "cancel_requested"]).build()
+}
+
+/// Server-sent events: state changes and per-epoch progress, replayed then followed until the job ends
+///
 /// Replays the job's events from the start (or after `Last-Event-ID`) and follows new ones until the
 /// job reaches a terminal state.
-async fn job_events(
+#[utoipa::path(get, path = "/v1/jobs/{id}/events", operation_id = "jobEvents",
+    params(ResourceId, ("Last-Event-ID" = Option<String>, Header, nullable = false)),
+    responses(
+        (status = 200, description = "text/event-stream; events state, progress, cancel_requested",
+            body = inline(JobEventFrame), content_type = "text/event-stream"),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+    ))]
+pub(super) async fn job_events(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    Path(ResourceId { id }): Path<ResourceId>,
     headers: HeaderMap,
 ) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
     find_job(&state, &id).await?;
@@ -323,10 +398,27 @@ async fn parent_model(state: &AppState, id: &str) -> Result<Parent, ApiError> {
         .map_err(|e| ApiError::Internal(anyhow::anyhow!(e)))
 }
 
-/// `POST /v1/jobs`: a training job. The request is checked against its dataset now (the dataset is ready
-/// and holds the response, or each of `responses`; the kind, preset or spec fits its records), so a bad
-/// job never reaches a worker.
-async fn create_job(
+/// Submit a training job
+///
+/// The request is checked against its dataset now (the dataset is ready and holds the response, or
+/// each of `responses`; the kind, preset or spec fits its records), so a bad job never reaches a worker.
+#[utoipa::path(post, path = "/v1/jobs", operation_id = "createJob",
+    params(("Idempotency-Key" = Option<String>, Header, max_length = 200, nullable = false)),
+    request_body(content = inline(super::openapi::TrainRequestRef), content_type = "application/json"),
+    security(("bearer" = [])),
+    responses(
+        (status = 200, description = "The job first submitted with this Idempotency-Key", body = JobView),
+        (status = 202, description = "Queued", body = JobView),
+        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
+        (status = 409, description = "State conflict", body = ErrorBody),
+        (status = 413, description = "Body larger than the configured limit", body = ErrorBody),
+        (status = 415, description = "Wrong content type or unrecognised file format", body = ErrorBody),
+        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
+        (status = 429, description = "The job queue is full (--max-queued-jobs); retry after the Retry-After seconds. Nothing was enqueued.",
+            body = ErrorBody, headers(("Retry-After" = u64))),
+    ))]
+pub(super) async fn create_job(
     State(state): State<AppState>,
     headers: HeaderMap,
     ApiJson(body): ApiJson<Value>,

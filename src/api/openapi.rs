@@ -11,7 +11,7 @@ use utoipa::openapi::schema::{ObjectBuilder, Schema, Type};
 use utoipa::openapi::RefOr;
 use utoipa::OpenApi;
 
-use super::{error, health, models, runs};
+use super::{error, health, jobs, models, runs};
 
 /// The operations and schemas generated from code. To migrate a resource: give its handlers
 /// `#[utoipa::path]` and typed bodies, list them here, and delete them from openapi/openapi.json.
@@ -30,6 +30,11 @@ use super::{error, health, models, runs};
         runs::list_runs,
         runs::get_run,
         runs::run_metrics,
+        jobs::list_jobs,
+        jobs::create_job,
+        jobs::get_job,
+        jobs::cancel_job,
+        jobs::job_events,
     ),
     // Schemas the hand-written operations refer to, beside those the paths above pull in.
     components(schemas(error::ErrorBody, crate::dataset::Response)),
@@ -123,6 +128,47 @@ impl utoipa::ToSchema for crate::dataset::Response {
         Cow::Borrowed("Response")
     }
 }
+
+/// A `text_enum!` of the store's (a job's kind and state) is its list of texts.
+macro_rules! text_enum_schema {
+    ($($ty:path => $name:literal),+ $(,)?) => {$(
+        impl utoipa::PartialSchema for $ty {
+            fn schema() -> RefOr<Schema> {
+                string_enum(<$ty>::ALL.iter().map(|v| v.as_str())).build().into()
+            }
+        }
+
+        impl utoipa::ToSchema for $ty {
+            fn name() -> Cow<'static, str> {
+                Cow::Borrowed($name)
+            }
+        }
+    )+};
+}
+
+text_enum_schema!(
+    crate::store::jobs::JobKind => "JobKind",
+    crate::store::jobs::JobState => "JobState",
+);
+
+/// A reference to a schema still hand-written in openapi/openapi.json, for a generated operation that
+/// uses it. Use it `inline(...)`: the reference is the schema, and nothing is added to the components.
+macro_rules! hand_written_schema {
+    ($($ty:ident => $name:literal),+ $(,)?) => {$(
+        #[doc = concat!("`#/components/schemas/", $name, "`, hand-written.")]
+        pub(super) struct $ty;
+
+        impl utoipa::PartialSchema for $ty {
+            fn schema() -> RefOr<Schema> {
+                RefOr::Ref(utoipa::openapi::Ref::from_schema_name($name))
+            }
+        }
+
+        impl utoipa::ToSchema for $ty {}
+    )+};
+}
+
+hand_written_schema!(TrainRequestRef => "TrainRequest");
 
 /// A model kind (`operators::KINDS`), inline where a parameter takes one.
 pub(super) fn model_kind() -> ObjectBuilder {
