@@ -1,5 +1,7 @@
 //! Datasets over HTTP: list, get, download (the stored NPZ) and delete.
 
+use std::collections::BTreeMap;
+
 use axum::body::Body;
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap, StatusCode};
@@ -7,13 +9,18 @@ use axum::response::IntoResponse;
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use futures_util::StreamExt;
-use serde::Deserialize;
-use serde_json::{json, Value};
+use serde::{Deserialize, Serialize};
+use serde_json::Value;
 use tokio::io::AsyncWriteExt;
+use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, SchemaType, Type};
+use utoipa::openapi::Ref;
+use utoipa::{IntoParams, ToSchema};
 
-use super::error::ApiError;
+use super::error::{ApiError, ErrorBody};
 use super::extract::ApiJson;
-use super::jobs::submit;
+use super::jobs::{submit, JobView};
+use super::models::Deleted;
+use super::openapi::{Binary, GenerateRequestSchema, NameSchema, ResourceId};
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
 use crate::dataset::{Format, Response};
@@ -33,32 +40,112 @@ pub fn router() -> Router<AppState> {
         .route("/v1/datasets/{id}/records/{index}", get(get_record))
 }
 
-pub fn dataset_view(d: &DatasetRow) -> Value {
-    json!({
-        "id": d.id,
-        "name": d.name,
-        "source": d.source,
-        "status": d.status,
-        "format": d.format,
-        "bytes": d.bytes,
-        "sha256": d.sha256,
-        "summary": d.summary,
-        "recipe": d.recipe,
-        "job_id": d.job_id,
-        "error": d.error,
-        "created_at": d.created_at,
-    })
+/// A stored dataset (or one a generation job is making).
+#[derive(Debug, Serialize, ToSchema)]
+#[schema(as = Dataset)]
+pub struct DatasetView {
+    pub id: String,
+    pub name: String,
+    #[schema(schema_with = dataset_source)]
+    pub source: String,
+    #[schema(schema_with = dataset_status)]
+    pub status: DatasetStatus,
+    pub format: Option<String>,
+    pub bytes: Option<i64>,
+    pub sha256: Option<String>,
+    #[schema(schema_with = dataset_summary)]
+    pub summary: Option<Value>,
+    #[schema(value_type = Option<Object>)]
+    pub recipe: Option<Value>,
+    pub job_id: Option<String>,
+    pub error: Option<String>,
+    pub created_at: String,
 }
 
-async fn list_datasets(
+/// The `source` the store writes: `upload` for an upload, `generated` for a generation job's.
+fn dataset_source() -> utoipa::openapi::Object {
+    super::openapi::string_enum(["upload", "generated"]).build()
+}
+
+fn dataset_status() -> utoipa::openapi::Object {
+    super::openapi::string_enum(DatasetStatus::ALL.iter().map(|s| s.as_str())).build()
+}
+
+/// A dataset's summary (`dataset::summary`), free-form but for `predictability`: per response
+/// present, a Predictability or the `{error}` that kept it from being computed.
+fn dataset_summary() -> utoipa::openapi::Object {
+    let predictability = Response::ALL.iter().fold(
+        ObjectBuilder::new()
+            .schema_type(Type::Object)
+            .description(Some("one entry per response present")),
+        |o, r| {
+            let failed = ObjectBuilder::new()
+                .schema_type(Type::Object)
+                .required("error")
+                .property("error", ObjectBuilder::new().schema_type(Type::String));
+            o.property(
+                r.name(),
+                OneOfBuilder::new()
+                    .item(super::openapi::handwritten_ref("Predictability"))
+                    .item(failed),
+            )
+        },
+    );
+    ObjectBuilder::new()
+        .schema_type(SchemaType::from_iter([Type::Object, Type::Null]))
+        .description(Some(
+            "n, nt, dt, duration_s, responses, nonzero_ic, sea_states, split_counts, sha256, file_bytes, \
+             source_format, predictability (per response: a Predictability, or {error}); for generated \
+             datasets also simulator (name, revision, version, platform, options: the SimOptions used) \
+             and simulation_seconds",
+        ))
+        .property("predictability", predictability)
+        .build()
+}
+
+impl From<&DatasetRow> for DatasetView {
+    fn from(d: &DatasetRow) -> DatasetView {
+        DatasetView {
+            id: d.id.clone(),
+            name: d.name.clone(),
+            source: d.source.clone(),
+            status: d.status,
+            format: d.format.clone(),
+            bytes: d.bytes,
+            sha256: d.sha256.clone(),
+            summary: d.summary.as_ref().map(|s| s.0.clone()),
+            recipe: d.recipe.as_ref().map(|r| r.0.clone()),
+            job_id: d.job_id.clone(),
+            error: d.error.clone(),
+            created_at: d.created_at.clone(),
+        }
+    }
+}
+
+/// A page of datasets.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct DatasetPage {
+    pub items: Vec<DatasetView>,
+    #[schema(required = true)]
+    pub next_cursor: Option<String>,
+}
+
+/// List datasets, newest first
+#[utoipa::path(get, path = "/v1/datasets", operation_id = "listDatasets",
+    params(PageQuery),
+    responses(
+        (status = 200, description = "A page of datasets", body = inline(DatasetPage)),
+        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+    ))]
+pub(super) async fn list_datasets(
     State(state): State<AppState>,
     Query(q): Query<PageQuery>,
-) -> Result<Json<Page<Value>>, ApiError> {
+) -> Result<Json<Page<DatasetView>>, ApiError> {
     let limit = q.limit()?;
     let rows = state.store.datasets(limit, q.before.as_deref()).await?;
-    let items = rows.iter().map(dataset_view).collect();
-    Ok(Json(Page::new(items, limit, |d: &Value| {
-        d["id"].as_str().unwrap_or_default().to_string()
+    let items = rows.iter().map(DatasetView::from).collect();
+    Ok(Json(Page::new(items, limit, |d: &DatasetView| {
+        d.id.clone()
     })))
 }
 
@@ -70,21 +157,52 @@ pub(super) async fn find_dataset(state: &AppState, id: &str) -> Result<DatasetRo
         .ok_or_else(|| ApiError::NotFound(format!("no dataset with id '{id}'")))
 }
 
-async fn get_dataset(
+/// A dataset
+#[utoipa::path(get, path = "/v1/datasets/{id}", operation_id = "getDataset",
+    params(ResourceId),
+    responses(
+        (status = 200, description = "Dataset", body = DatasetView),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+    ))]
+pub(super) async fn get_dataset(
     State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Json<Value>, ApiError> {
-    Ok(Json(dataset_view(&find_dataset(&state, &id).await?)))
+    Path(ResourceId { id }): Path<ResourceId>,
+) -> Result<Json<DatasetView>, ApiError> {
+    Ok(Json(DatasetView::from(&find_dataset(&state, &id).await?)))
 }
 
-#[derive(Debug, Deserialize)]
-struct RecordsQuery {
-    /// train, validation or test.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub(super) struct RecordsQuery {
+    /// Only this split
+    #[param(value_type = Option<SplitName>, inline)]
     split: Option<String>,
-    /// Seed of the drawn split when the dataset carries none (a run's `params.seed`); default 0.
+    /// Seed of the drawn split when the dataset has none (a run's params.seed); default 0
     seed: Option<u64>,
+    /// Skip this many
     offset: Option<usize>,
+    /// Page size (1..1000, default 100)
+    #[param(minimum = 1, maximum = 1000)]
     limit: Option<usize>,
+}
+
+fn split_name() -> utoipa::openapi::Object {
+    super::openapi::string_enum(SPLIT_NAMES).build()
+}
+
+/// `split_name` as a type, for a parameter (`schema_with` there would drop its description).
+pub(super) struct SplitName;
+
+impl utoipa::PartialSchema for SplitName {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::Schema> {
+        split_name().into()
+    }
+}
+
+impl ToSchema for SplitName {}
+
+fn split_source() -> utoipa::openapi::Object {
+    super::openapi::string_enum(["dataset", "seeded"]).build()
 }
 
 const MAX_RECORDS_PAGE: usize = 1000;
@@ -129,13 +247,56 @@ pub(super) async fn load_ready(
 
 pub(super) const SPLIT_NAMES: [&str; 3] = ["train", "validation", "test"];
 
-/// `GET /v1/datasets/{id}/records`: index, sea state, seed and split of each record, optionally of one
-/// split only, `offset`/`limit` paged (limit 1..=1000, default 100).
-async fn list_records(
+/// A page of a dataset's record index.
+#[derive(Debug, Serialize, ToSchema)]
+#[schema(as = RecordIndex)]
+pub struct RecordIndexView {
+    pub dataset_id: String,
+    /// Records matching the split filter
+    pub total: usize,
+    pub offset: usize,
+    /// The dataset's own split array, or the seeded 80/10/10 split training draws with `seed`
+    #[schema(schema_with = split_source_described)]
+    pub split_source: &'static str,
+    #[schema(inline)]
+    pub items: Vec<RecordEntry>,
+}
+
+fn split_source_described() -> utoipa::openapi::Object {
+    super::openapi::string_enum(["dataset", "seeded"])
+        .description(Some(
+            "The dataset's own split array, or the seeded 80/10/10 split training draws with `seed`",
+        ))
+        .build()
+}
+
+/// One record of the index: its sea state, seed and split.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct RecordEntry {
+    pub index: usize,
+    pub hs: f64,
+    pub tz: f64,
+    pub seed: i64,
+    #[schema(schema_with = split_name)]
+    pub split: &'static str,
+}
+
+/// Index of a dataset's records: sea state, seed and split
+///
+/// Optionally of one split only, `offset`/`limit` paged (limit 1..=1000, default 100).
+#[utoipa::path(get, path = "/v1/datasets/{id}/records", operation_id = "listRecords",
+    params(ResourceId, RecordsQuery),
+    responses(
+        (status = 200, description = "Records", body = RecordIndexView),
+        (status = 400, description = "Bad split or limit", body = ErrorBody),
+        (status = 404, description = "Unknown dataset", body = ErrorBody),
+        (status = 409, description = "Dataset not ready", body = ErrorBody),
+    ))]
+pub(super) async fn list_records(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    Path(ResourceId { id }): Path<ResourceId>,
     Query(q): Query<RecordsQuery>,
-) -> Result<Json<Value>, ApiError> {
+) -> Result<Json<RecordIndexView>, ApiError> {
     let want = match q.split.as_deref() {
         None => None,
         Some(s) => Some(SPLIT_NAMES.iter().position(|n| *n == s).ok_or_else(|| {
@@ -155,31 +316,84 @@ async fn list_records(
         .filter(|&i| want.is_none_or(|w| codes[i] == w))
         .collect();
     let offset = q.offset.unwrap_or(0);
-    let items: Vec<Value> = matching
+    let items = matching
         .iter()
         .skip(offset)
         .take(limit)
-        .map(|&i| {
-            json!({"index": i, "hs": ds.hs[i], "tz": ds.tz[i], "seed": ds.seed[i],
-                   "split": SPLIT_NAMES[codes[i] as usize]})
+        .map(|&i| RecordEntry {
+            index: i,
+            hs: ds.hs[i],
+            tz: ds.tz[i],
+            seed: ds.seed[i],
+            split: SPLIT_NAMES[codes[i] as usize],
         })
         .collect();
-    Ok(Json(json!({
-        "dataset_id": id,
-        "total": matching.len(),
-        "offset": offset,
-        "split_source": source,
-        "items": items,
-    })))
+    Ok(Json(RecordIndexView {
+        dataset_id: id,
+        total: matching.len(),
+        offset,
+        split_source: source,
+        items,
+    }))
 }
 
-/// `GET /v1/datasets/{id}/records/{index}`: one record's arrays (eta, every response, initial
-/// conditions) with its time grid, sea state and split.
-async fn get_record(
+/// The path of one record.
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Path)]
+pub(super) struct RecordPath {
+    /// Resource id
+    id: String,
+    /// Record index
+    // Text, parsed by the handler: its message names the index, and one past usize is still a 404.
+    #[param(value_type = u64, minimum = 0)]
+    index: String,
+}
+
+/// One record's arrays, its time grid, sea state and split.
+#[derive(Debug, Serialize, ToSchema)]
+#[schema(as = Record)]
+pub struct RecordView {
+    pub dataset_id: String,
+    pub index: usize,
+    /// m
+    pub hs: f64,
+    /// s
+    pub tz: f64,
+    pub seed: i64,
+    #[schema(schema_with = split_name)]
+    pub split: &'static str,
+    #[schema(schema_with = split_source)]
+    pub split_source: &'static str,
+    /// s
+    pub t: Vec<f64>,
+    /// Wave elevation, m
+    pub eta: Vec<f32>,
+    /// surge, heave, pitch (m, m, deg) and their rates at t = 0
+    #[schema(min_items = 6, max_items = 6)]
+    pub ic: Vec<f32>,
+    /// Each response present: heave/surge m, pitch deg, tension kN
+    pub responses: BTreeMap<&'static str, Vec<f32>>,
+}
+
+/// One record's arrays: eta, responses, initial conditions
+///
+/// With its time grid, sea state and split.
+#[utoipa::path(get, path = "/v1/datasets/{id}/records/{index}", operation_id = "getRecord",
+    params(RecordPath,
+        // The handler shares RecordsQuery with listRecords but reads only its seed.
+        ("seed" = Option<u64>, Query, description = "Seed of the drawn split when the dataset has none (a run's params.seed); default 0"),
+    ),
+    responses(
+        (status = 200, description = "Record", body = RecordView),
+        (status = 400, description = "Bad index", body = ErrorBody),
+        (status = 404, description = "Unknown dataset or index", body = ErrorBody),
+        (status = 409, description = "Dataset not ready", body = ErrorBody),
+    ))]
+pub(super) async fn get_record(
     State(state): State<AppState>,
-    Path((id, index)): Path<(String, String)>,
+    Path(RecordPath { id, index }): Path<RecordPath>,
     Query(q): Query<RecordsQuery>,
-) -> Result<Json<Value>, ApiError> {
+) -> Result<Json<RecordView>, ApiError> {
     // An index too large for usize is still a well-formed one: of a record that does not exist.
     let i = match index.parse::<usize>() {
         Ok(i) => i,
@@ -197,29 +411,37 @@ async fn get_record(
             ds.len()
         )));
     }
-    let responses: serde_json::Map<String, Value> = ds
+    let responses = ds
         .responses
         .iter()
-        .map(|(r, v)| (r.name().to_string(), json!(ds.row(v, i))))
+        .map(|(r, v)| (r.name(), ds.row(v, i).to_vec()))
         .collect();
-    Ok(Json(json!({
-        "dataset_id": id,
-        "index": i,
-        "hs": ds.hs[i],
-        "tz": ds.tz[i],
-        "seed": ds.seed[i],
-        "split": SPLIT_NAMES[codes[i] as usize],
-        "split_source": source,
-        "t": ds.t,
-        "eta": ds.row(&ds.eta, i),
-        "ic": &ds.ic[i * 6..i * 6 + 6],
-        "responses": responses,
-    })))
+    Ok(Json(RecordView {
+        dataset_id: id,
+        index: i,
+        hs: ds.hs[i],
+        tz: ds.tz[i],
+        seed: ds.seed[i],
+        split: SPLIT_NAMES[codes[i] as usize],
+        split_source: source,
+        eta: ds.row(&ds.eta, i).to_vec(),
+        ic: ds.ic[i * 6..i * 6 + 6].to_vec(),
+        t: ds.t,
+        responses,
+    }))
 }
 
-async fn download_dataset(
+/// The stored NPZ
+#[utoipa::path(get, path = "/v1/datasets/{id}/download", operation_id = "downloadDataset",
+    params(ResourceId),
+    responses(
+        (status = 200, description = "NPZ bytes", body = inline(Binary), content_type = "application/octet-stream"),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+        (status = 409, description = "State conflict", body = ErrorBody),
+    ))]
+pub(super) async fn download_dataset(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    Path(ResourceId { id }): Path<ResourceId>,
 ) -> Result<impl IntoResponse, ApiError> {
     let d = find_dataset(&state, &id).await?;
     let Some(path) = d
@@ -249,10 +471,20 @@ async fn download_dataset(
     ))
 }
 
-async fn delete_dataset(
+/// Delete a dataset and its file
+#[utoipa::path(delete, path = "/v1/datasets/{id}", operation_id = "deleteDataset",
+    params(ResourceId),
+    security(("bearer" = [])),
+    responses(
+        (status = 200, description = "Deleted", body = inline(Deleted)),
+        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+        (status = 409, description = "State conflict", body = ErrorBody),
+    ))]
+pub(super) async fn delete_dataset(
     State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Json<Value>, ApiError> {
+    Path(ResourceId { id }): Path<ResourceId>,
+) -> Result<Json<Deleted>, ApiError> {
     find_dataset(&state, &id).await?;
     let active = state.store.active_jobs_using_dataset(&id).await?;
     if active > 0 {
@@ -268,16 +500,30 @@ async fn delete_dataset(
             tracing::warn!(dataset = %id, "cannot remove {path}: {e}");
         }
     }
-    Ok(Json(json!({"deleted": id})))
+    Ok(Json(Deleted { deleted: id }))
 }
 
-#[derive(Debug, Deserialize)]
-struct UploadQuery {
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
+pub(super) struct UploadQuery {
+    /// Default upload-<first 8 characters of the id>
+    #[param(value_type = Option<NameSchema>, inline)]
     name: Option<String>,
-    /// npz, csv, json or mat; detected from the bytes when absent.
+    // npz, csv, json or mat; detected from the bytes when absent.
+    #[param(schema_with = upload_format)]
     format: Option<String>,
-    /// For the paper's .mat layout, which response its `u_*` arrays hold.
+    /// For the paper's .mat layout
+    // which response its `u_*` arrays hold.
+    #[param(value_type = Option<Response>)]
     response: Option<String>,
+}
+
+/// The formats `Format::from_extension` takes by their own names (it also takes `txt` for csv).
+fn upload_format() -> utoipa::openapi::Object {
+    super::openapi::string_enum(
+        [Format::Npz, Format::Csv, Format::Json, Format::Mat].map(Format::name),
+    )
+    .build()
 }
 
 pub const MAX_NAME_CHARS: usize = 200;
@@ -314,14 +560,28 @@ pub fn check_name(name: &str) -> Result<String, ApiError> {
     Ok(name.to_string())
 }
 
-/// `POST /v1/datasets`: the file is the raw request body (`curl --data-binary @file.npz`), streamed to
-/// a temporary file, decoded, validated, stored as NPZ and recorded. Nothing is left behind on error.
-async fn upload_dataset(
+/// Upload a dataset file as the raw body
+///
+/// curl --data-binary @file.npz (any content type but a multipart form, 415; curl's default application/x-www-form-urlencoded included: the format is read from the bytes). NPZ, CSV, JSON or MATLAB .mat (v5; the paper's f_/u_/x_ layout needs ?response=). Streamed to disk, validated, stored as NPZ. Nothing is kept on error.
+// The file is streamed to a temporary file, decoded, validated, stored as NPZ and recorded.
+#[utoipa::path(post, path = "/v1/datasets", operation_id = "uploadDataset",
+    params(UploadQuery),
+    request_body(content = inline(Binary), content_type = "application/octet-stream"),
+    security(("bearer" = [])),
+    responses(
+        (status = 201, description = "Stored", body = DatasetView),
+        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
+        (status = 413, description = "Body larger than the configured limit", body = ErrorBody),
+        (status = 415, description = "Wrong content type or unrecognised file format", body = ErrorBody),
+        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
+    ))]
+pub(super) async fn upload_dataset(
     State(state): State<AppState>,
     Query(q): Query<UploadQuery>,
     headers: HeaderMap,
     body: Body,
-) -> Result<(StatusCode, Json<Value>), ApiError> {
+) -> Result<(StatusCode, Json<DatasetView>), ApiError> {
     if let Some(ct) = headers
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
@@ -363,7 +623,7 @@ async fn upload_dataset(
     .await;
     let _ = tokio::fs::remove_file(&tmp).await;
     let row = result?;
-    Ok((StatusCode::CREATED, Json(dataset_view(&row))))
+    Ok((StatusCode::CREATED, Json(DatasetView::from(&row))))
 }
 
 async fn stream_to_file(body: Body, path: &std::path::Path, max: u64) -> Result<u64, ApiError> {
@@ -393,14 +653,47 @@ async fn stream_to_file(body: Body, path: &std::path::Path, max: u64) -> Result<
     Ok(total)
 }
 
-/// `POST /v1/datasets/generate`: the simulator's request (`sea_states` or `case`, `initial`, `seed`,
-/// `spectrum`, `split`) plus an optional `name`. Validated now; simulated by a worker. 202 with the job
-/// and the id of the dataset it will produce.
-async fn generate_dataset(
+/// What a generation request answers: the job and the dataset it will produce.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct GenerateAccepted {
+    #[schema(schema_with = job_schema)]
+    pub job: JobView,
+    // The job's: a generation job always names its dataset, an idempotent replay included.
+    #[schema(value_type = String)]
+    pub dataset_id: Option<String>,
+    pub records: usize,
+}
+
+fn job_schema() -> Ref {
+    super::openapi::handwritten_ref("Job")
+}
+
+/// Simulate sea states (or a paper case) as a job
+// The simulator's request (`sea_states` or `case`, `initial`, `seed`, `spectrum`, `split`, `options`)
+// plus an optional `name`, validated now and simulated by a worker. The body stays a Value parsed
+// here: `name` is taken out before `sea::SimulateRequest` (a core type) reads the rest, and the
+// GenerateRequest schema that describes both is still hand-written.
+#[utoipa::path(post, path = "/v1/datasets/generate", operation_id = "generateDataset",
+    params(("Idempotency-Key" = Option<String>, Header, max_length = 200, nullable = false)),
+    request_body(content = inline(GenerateRequestSchema)),
+    security(("bearer" = [])),
+    responses(
+        (status = 200, description = "The job first submitted with this Idempotency-Key", body = inline(GenerateAccepted)),
+        (status = 202, description = "Queued", body = inline(GenerateAccepted)),
+        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
+        (status = 409, description = "State conflict", body = ErrorBody),
+        (status = 413, description = "Body larger than the configured limit", body = ErrorBody),
+        (status = 415, description = "Wrong content type or unrecognised file format", body = ErrorBody),
+        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
+        (status = 429, description = "The job queue is full (--max-queued-jobs); retry after the Retry-After seconds. Nothing was enqueued.", body = ErrorBody,
+            headers(("Retry-After" = i64))),
+    ))]
+pub(super) async fn generate_dataset(
     State(state): State<AppState>,
     headers: HeaderMap,
     ApiJson(mut body): ApiJson<Value>,
-) -> Result<(StatusCode, Json<Value>), ApiError> {
+) -> Result<(StatusCode, Json<GenerateAccepted>), ApiError> {
     let client_body = body.clone();
     let Some(object) = body.as_object_mut() else {
         return Err(ApiError::Unprocessable(
@@ -453,6 +746,10 @@ async fn generate_dataset(
     let dataset_id = job.dataset_id.clone();
     Ok((
         status,
-        Json(json!({"job": job, "dataset_id": dataset_id, "records": records})),
+        Json(GenerateAccepted {
+            job,
+            dataset_id,
+            records,
+        }),
     ))
 }

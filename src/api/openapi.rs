@@ -8,10 +8,10 @@ use std::sync::LazyLock;
 
 use serde_json::Value;
 use utoipa::openapi::schema::{ObjectBuilder, Schema, Type};
-use utoipa::openapi::RefOr;
+use utoipa::openapi::{Ref, RefOr};
 use utoipa::OpenApi;
 
-use super::{error, health, models, runs};
+use super::{datasets, error, health, models, runs};
 
 /// The operations and schemas generated from code. To migrate a resource: give its handlers
 /// `#[utoipa::path]` and typed bodies, list them here, and delete them from openapi/openapi.json.
@@ -30,6 +30,15 @@ use super::{error, health, models, runs};
         runs::list_runs,
         runs::get_run,
         runs::run_metrics,
+        // datasets
+        datasets::list_datasets,
+        datasets::upload_dataset,
+        datasets::generate_dataset,
+        datasets::get_dataset,
+        datasets::delete_dataset,
+        datasets::download_dataset,
+        datasets::list_records,
+        datasets::get_record,
     ),
     // Schemas the hand-written operations refer to, beside those the paths above pull in.
     components(schemas(error::ErrorBody, crate::dataset::Response)),
@@ -145,6 +154,39 @@ impl utoipa::PartialSchema for Binary {
 }
 
 impl utoipa::ToSchema for Binary {}
+
+/// A schema still hand-written in openapi/openapi.json, referred to by name from a generated one until
+/// its own resource is migrated (tests/openapi.rs checks that every reference resolves).
+pub(super) fn handwritten_ref(name: &str) -> Ref {
+    Ref::from_schema_name(name)
+}
+
+/// A unit type whose schema is a reference to a hand-written one, for a parameter or body.
+macro_rules! handwritten_schema {
+    ($(#[$meta:meta])* $ty:ident => $name:literal) => {
+        $(#[$meta])*
+        pub(super) struct $ty;
+
+        impl utoipa::PartialSchema for $ty {
+            fn schema() -> RefOr<Schema> {
+                handwritten_ref($name).into()
+            }
+        }
+
+        impl utoipa::ToSchema for $ty {}
+    };
+}
+
+handwritten_schema!(
+    /// A user-given label (`datasets::check_name`), shared with the train, study and platform requests.
+    NameSchema => "Name"
+);
+
+handwritten_schema!(
+    /// The body of `POST /v1/datasets/generate`: it describes `sea::SimulateRequest` (a core type, free
+    /// of utoipa) and its options, plus `name`.
+    GenerateRequestSchema => "GenerateRequest"
+);
 
 /// The `{id}` path parameter of a resource.
 #[derive(Debug, serde::Deserialize, utoipa::IntoParams)]
