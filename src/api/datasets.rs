@@ -178,6 +178,7 @@ pub(super) struct RecordsQuery {
     #[param(value_type = Option<SplitName>, inline)]
     split: Option<String>,
     /// Seed of the drawn split when the dataset has none (a run's params.seed); default 0
+    #[param(value_type = Option<SplitSeed>, inline)]
     seed: Option<u64>,
     /// Skip this many
     offset: Option<usize>,
@@ -200,6 +201,22 @@ impl utoipa::PartialSchema for SplitName {
 }
 
 impl ToSchema for SplitName {}
+
+/// A split's seed, any u64: a non-negative integer without utoipa's `int64` format, which would
+/// put 2^63 and above out of range although the handler takes them.
+pub(super) struct SplitSeed;
+
+impl utoipa::PartialSchema for SplitSeed {
+    fn schema() -> utoipa::openapi::RefOr<utoipa::openapi::Schema> {
+        ObjectBuilder::new()
+            .schema_type(Type::Integer)
+            .minimum(Some(0))
+            .build()
+            .into()
+    }
+}
+
+impl ToSchema for SplitSeed {}
 
 fn split_source() -> utoipa::openapi::Object {
     super::openapi::string_enum(["dataset", "seeded"]).build()
@@ -381,7 +398,7 @@ pub struct RecordView {
 #[utoipa::path(get, path = "/v1/datasets/{id}/records/{index}", operation_id = "getRecord",
     params(RecordPath,
         // The handler shares RecordsQuery with listRecords but reads only its seed.
-        ("seed" = Option<u64>, Query, description = "Seed of the drawn split when the dataset has none (a run's params.seed); default 0"),
+        ("seed" = inline(Option<SplitSeed>), Query, description = "Seed of the drawn split when the dataset has none (a run's params.seed); default 0"),
     ),
     responses(
         (status = 200, description = "Record", body = RecordView),
