@@ -11,7 +11,7 @@ use utoipa::openapi::schema::{ObjectBuilder, Schema, Type};
 use utoipa::openapi::{Ref, RefOr};
 use utoipa::OpenApi;
 
-use super::{datasets, error, health, models, runs};
+use super::{datasets, error, health, models, predict, runs};
 
 /// The operations and schemas generated from code. To migrate a resource: give its handlers
 /// `#[utoipa::path]` and typed bodies, list them here, and delete them from openapi/openapi.json.
@@ -39,6 +39,8 @@ use super::{datasets, error, health, models, runs};
         datasets::download_dataset,
         datasets::list_records,
         datasets::get_record,
+        // predict
+        predict::predict,
     ),
     // Schemas the hand-written operations refer to, beside those the paths above pull in.
     components(schemas(error::ErrorBody, crate::dataset::Response)),

@@ -4,15 +4,20 @@
 //! A multi-response model answers every response it has (`responses`, as a platform does; one OIP
 //! output each).
 
+use std::collections::BTreeMap;
+
 use axum::extract::{Path, State};
 use axum::response::{IntoResponse, Response as HttpResponse};
 use axum::routing::{get, post};
 use axum::{Json, Router};
-use serde::Deserialize;
+use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
+use utoipa::openapi::schema::{ObjectBuilder, Type};
+use utoipa::{PartialSchema, ToSchema};
 
-use super::error::ApiError;
+use super::error::{ApiError, ErrorBody};
 use super::extract::ApiJson;
+use super::openapi::ResourceId;
 use super::state::AppState;
 use crate::build_info;
 use crate::dataset::Response;
@@ -32,9 +37,9 @@ pub fn router() -> Router<AppState> {
 }
 
 /// A single record `[nt]` or a batch `[[nt], ...]`.
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, Serialize, ToSchema)]
 #[serde(untagged)]
-enum Records {
+pub enum Records {
     One(Vec<f32>),
     Many(Vec<Vec<f32>>),
 }
@@ -64,17 +69,77 @@ impl Records {
     }
 }
 
-#[derive(Debug, Deserialize)]
+/// What `POST /v1/models/{id}/predict` takes.
+#[derive(Debug, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
-struct PredictRequest {
-    /// Wave elevation, m: one record of the model's length or a batch of them.
+pub(super) struct PredictRequest {
+    /// Wave elevation, m: one record of the model's nt points, or a batch
     eta: Records,
-    /// Initial conditions (surge m, heave m, pitch deg, rates) for varying-IC models.
+    /// Varying-IC models: 6 values per record (surge m, heave m, pitch deg, then their rates)
     #[serde(default)]
     ic: Option<Records>,
-    /// For `deeponet-history`: the first n_h true response values of each record, if known.
+    /// deeponet-history: the first n_h true response values per record
     #[serde(default)]
     prefix: Option<Records>,
+}
+
+/// A single-response model answers response, unit and prediction; a multi-response model answers responses: {name: {unit, prediction}} for each of its responses
+#[derive(Debug, Serialize, ToSchema)]
+#[serde(untagged)]
+pub enum Prediction {
+    Single(SinglePrediction),
+    Multi(MultiPrediction),
+}
+
+/// A single-response model's prediction
+#[derive(Debug, Serialize, ToSchema)]
+pub struct SinglePrediction {
+    pub model_id: String,
+    pub response: String,
+    pub unit: &'static str,
+    pub records: usize,
+    pub t: Vec<f64>,
+    pub prediction: Records,
+    pub compute_ms: f64,
+}
+
+/// A multi-response model's prediction: every response it answers for, as a platform's prediction lists them
+#[derive(Debug, Serialize, ToSchema)]
+pub struct MultiPrediction {
+    pub model_id: String,
+    pub records: usize,
+    pub t: Vec<f64>,
+    #[schema(schema_with = responses_schema)]
+    pub responses: BTreeMap<String, ResponsePrediction>,
+    pub compute_ms: f64,
+}
+
+/// One response of a multi-response prediction.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct ResponsePrediction {
+    pub unit: &'static str,
+    pub prediction: Records,
+}
+
+/// At least two responses (else it is a single-response model), each named as the API names them.
+fn responses_schema() -> utoipa::openapi::Object {
+    ObjectBuilder::new()
+        .schema_type(Type::Object)
+        .min_properties(Some(2))
+        .property_names(Some(
+            super::openapi::string_enum(Response::ALL.map(|r| r.name())).build(),
+        ))
+        .additional_properties(Some(ResponsePrediction::schema()))
+        .build()
+}
+
+/// `[n * nt]` values as one record (`single`) or a batch of `n`.
+fn records(values: &[f32], nt: usize, single: bool) -> Records {
+    if single {
+        Records::One(values[..nt.min(values.len())].to_vec())
+    } else {
+        Records::Many(values.chunks(nt).map(<[f32]>::to_vec).collect())
+    }
 }
 
 fn inference_error(e: InferenceError) -> ApiError {
@@ -88,11 +153,31 @@ fn inference_error(e: InferenceError) -> ApiError {
     }
 }
 
-async fn predict(
+/// Predict the response for one wave record or a batch
+///
+/// A multi-response model answers every response it predicts (responses: {name: {unit, prediction}}); a single-response model its response, unit and prediction.
+// The body is read as a Value and then as PredictRequest, so that a mistyped one gets this
+// handler's message (what eta must be) rather than the extractor's.
+#[utoipa::path(post, path = "/v1/models/{id}/predict", operation_id = "predict",
+    params(ResourceId),
+    request_body = PredictRequest,
+    security(("bearer" = [])),
+    responses(
+        (status = 200, description = "Prediction", body = Prediction),
+        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+        (status = 413, description = "Body larger than the configured limit", body = ErrorBody),
+        (status = 415, description = "Wrong content type or unrecognised file format", body = ErrorBody),
+        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
+        (status = 429, description = "Overloaded; retry after the Retry-After seconds", body = ErrorBody,
+            headers(("Retry-After" = i64))),
+    ))]
+pub(super) async fn predict(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    Path(ResourceId { id }): Path<ResourceId>,
     ApiJson(body): ApiJson<Value>,
-) -> Result<Json<Value>, ApiError> {
+) -> Result<Json<Prediction>, ApiError> {
     let request: PredictRequest = serde_json::from_value(body)
         .map_err(|e| ApiError::Unprocessable(format!("invalid prediction request: {e} (eta must be an array of numbers, or of arrays of numbers)")))?;
     let model = super::models::find_model(&state, &id).await?;
@@ -113,50 +198,50 @@ async fn predict(
         .map_err(inference_error)?;
     let t: Vec<f64> = (0..nt).map(|i| i as f64 * model.dt).collect();
     if model.outputs() > 1 {
-        return Ok(Json(json!({
-            "model_id": model.id,
-            "records": n,
-            "t": t,
-            "responses": responses_json(&model, &prediction.values, n, single)?,
-            "compute_ms": prediction.seconds * 1e3,
+        return Ok(Json(Prediction::Multi(MultiPrediction {
+            records: n,
+            t,
+            responses: response_predictions(&model, &prediction.values, n, single)?,
+            compute_ms: prediction.seconds * 1e3,
+            model_id: model.id,
         })));
     }
     let unit = Response::parse(&model.response)
         .map(|r| r.unit())
         .unwrap_or("");
-    let rows: Vec<&[f32]> = prediction.values.chunks(nt).collect();
-    let predicted = if single { json!(rows[0]) } else { json!(rows) };
-    Ok(Json(json!({
-        "model_id": model.id,
-        "response": model.response,
-        "unit": unit,
-        "records": n,
-        "t": t,
-        "prediction": predicted,
-        "compute_ms": prediction.seconds * 1e3,
+    Ok(Json(Prediction::Single(SinglePrediction {
+        unit,
+        records: n,
+        t,
+        prediction: records(&prediction.values, nt, single),
+        compute_ms: prediction.seconds * 1e3,
+        model_id: model.id,
+        response: model.response,
     })))
 }
 
 /// Each output of a multi-response model's prediction (`[n, outputs * nt]`), by response name: its
 /// unit and values (one record or a batch), in the shape of a platform's prediction.
-fn responses_json(
+fn response_predictions(
     model: &ModelRow,
     values: &[f32],
     n: usize,
     single: bool,
-) -> Result<Value, ApiError> {
+) -> Result<BTreeMap<String, ResponsePrediction>, ApiError> {
     let nt = model.nt as usize;
-    let mut out = serde_json::Map::new();
-    for (o, name) in model.responses().iter().enumerate() {
+    let mut out = BTreeMap::new();
+    for (o, name) in model.responses().into_iter().enumerate() {
         let block = output_block(values, n, model.outputs(), nt, o).map_err(inference_error)?;
-        let rows: Vec<&[f32]> = block.chunks(nt).collect();
-        let unit = Response::parse(name).map(|r| r.unit()).unwrap_or("");
+        let unit = Response::parse(&name).map(|r| r.unit()).unwrap_or("");
         out.insert(
-            name.clone(),
-            json!({"unit": unit, "prediction": if single { json!(rows[0]) } else { json!(rows) }}),
+            name,
+            ResponsePrediction {
+                unit,
+                prediction: records(&block, nt, single),
+            },
         );
     }
-    Ok(Value::Object(out))
+    Ok(out)
 }
 
 /// Errors in the Open Inference Protocol's shape: `{"error": "message"}` with the same status codes.
