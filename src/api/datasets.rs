@@ -13,7 +13,6 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use tokio::io::AsyncWriteExt;
 use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, SchemaType, Type};
-use utoipa::openapi::Ref;
 use utoipa::{IntoParams, ToSchema};
 
 use super::error::{ApiError, ErrorBody};
@@ -673,16 +672,11 @@ async fn stream_to_file(body: Body, path: &std::path::Path, max: u64) -> Result<
 /// What a generation request answers: the job and the dataset it will produce.
 #[derive(Debug, Serialize, ToSchema)]
 pub struct GenerateAccepted {
-    #[schema(schema_with = job_schema)]
     pub job: JobView,
     // The job's: a generation job always names its dataset, an idempotent replay included.
     #[schema(value_type = String)]
     pub dataset_id: Option<String>,
     pub records: usize,
-}
-
-fn job_schema() -> Ref {
-    super::openapi::handwritten_ref("Job")
 }
 
 /// Simulate sea states (or a paper case) as a job
