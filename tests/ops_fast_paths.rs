@@ -201,12 +201,20 @@ fn bf16_predictions_of_a_trained_paper_fno_keep_its_accuracy() {
         "the model did not train: relative L2 {f32_l2}"
     );
     assert!(rel(&y16, &y32) > 1e-5, "bf16 predictions equal f32's");
-    // Measured here: 0.0813 -> 0.0825 (1.45 % of itself, predictions 0.64 % apart). That misses the
+    // Measured: 0.0813 -> 0.0825 (1.45 % of itself, predictions 0.64 % apart), and on another machine
+    // 0.0828 -> 0.0802 (3.2 %, predictions 0.95 % apart): the 15-epoch training is not bit-reproducible
+    // across machines (oneDNN picks its kernels by CPU) or runs (other tests in this binary set libtorch's
+    // thread count), and bf16's rounding moves a metric this small by a few % either way. That misses the
     // 1 % bar of issue #15 on this narrow-band synthetic oscillator (the same network trained in PyTorch on
-    // `seakeep simulate` heave records moved by 0.1 %), which is why bf16 is opt-in; the bound here
-    // catches a bf16 path that goes wrong (a wrong cast or a lost bias moves it by far more).
+    // `seakeep simulate` heave records moved by 0.1 %), which is why bf16 is opt-in. The bounds here catch
+    // a bf16 path that goes wrong: a wrong cast or a lost bias moves the predictions by far more than 2 %.
     assert!(
-        change < 0.02,
+        rel(&y16, &y32) < 0.02,
+        "bf16 predictions differ from f32's by {:.4} relative L2",
+        rel(&y16, &y32)
+    );
+    assert!(
+        change < 0.06,
         "bf16 changes relative L2 by {:.3} %",
         100.0 * change
     );
