@@ -95,10 +95,15 @@ fn generated_operations_are_complete() {
                     "{at} {status}: no description"
                 );
                 if status.starts_with('4') || status.starts_with('5') {
+                    // /v2 is the Open Inference Protocol, whose errors have its own shape.
+                    let shape = if path.starts_with("/v2") {
+                        "#/components/schemas/OipError"
+                    } else {
+                        "#/components/schemas/Error"
+                    };
                     assert_eq!(
-                        response["content"]["application/json"]["schema"]["$ref"],
-                        "#/components/schemas/Error",
-                        "{at} {status}: an error answers with the Error schema"
+                        response["content"]["application/json"]["schema"]["$ref"], shape,
+                        "{at} {status}: an error answers with the {shape} schema"
                     );
                 } else {
                     assert!(
@@ -463,4 +468,172 @@ async fn multi_response_answers_fit_their_schemas() {
         "oip model",
     )
     .unwrap();
+}
+
+/// The field names serde reads for the struct `T`: what its derived `Deserialize` hands
+/// `deserialize_struct`, caught by a deserializer that reads nothing else.
+fn serde_fields<T: serde::de::DeserializeOwned>() -> BTreeSet<&'static str> {
+    use serde::de::{Error, Visitor};
+    struct Catch<'a>(&'a mut Option<&'static [&'static str]>);
+    impl<'de> serde::Deserializer<'de> for Catch<'_> {
+        type Error = serde::de::value::Error;
+        fn deserialize_any<V: Visitor<'de>>(self, _: V) -> Result<V::Value, Self::Error> {
+            Err(Error::custom("not a struct"))
+        }
+        fn deserialize_struct<V: Visitor<'de>>(
+            self,
+            _: &'static str,
+            fields: &'static [&'static str],
+            _: V,
+        ) -> Result<V::Value, Self::Error> {
+            *self.0 = Some(fields);
+            Err(Error::custom("caught"))
+        }
+        serde::forward_to_deserialize_any! {
+            bool i8 i16 i32 i64 i128 u8 u16 u32 u64 u128 f32 f64 char str string bytes byte_buf
+            option unit unit_struct newtype_struct seq tuple tuple_struct map enum identifier
+            ignored_any
+        }
+    }
+    let mut fields = None;
+    let _ = T::deserialize(Catch(&mut fields));
+    fields
+        .unwrap_or_else(|| panic!("{} is not a plain struct", std::any::type_name::<T>()))
+        .iter()
+        .copied()
+        .collect()
+}
+
+/// `serde_fields` of the type of `_value` (for a type the crate does not name publicly).
+fn serde_fields_of<T: serde::de::DeserializeOwned>(_value: &T) -> BTreeSet<&'static str> {
+    serde_fields::<T>()
+}
+
+fn property_names(schema: &Value) -> BTreeSet<&str> {
+    schema["properties"]
+        .as_object()
+        .unwrap_or_else(|| panic!("no properties in {schema}"))
+        .keys()
+        .map(String::as_str)
+        .collect()
+}
+
+/// The schemas of the core's types stay hand-written (the sea and operators layers are free of
+/// utoipa), so this holds each to its type: the properties the document lists are the fields serde
+/// reads, and each default the document states is the type's `Default`.
+#[test]
+fn hand_written_schemas_are_their_types() {
+    use seakeep::sea::{CaseRequest, SimOptions, SimulateRequest, SplitFractions};
+    let doc = document();
+    let schemas = &doc["components"]["schemas"];
+    let request = SimulateRequest::default();
+    let mut generate = serde_fields::<SimulateRequest>();
+    generate.insert("name");
+    let options = SimOptions::default();
+    let cases: [(&str, &Value, BTreeSet<&str>); 9] = [
+        ("GenerateRequest", &schemas["GenerateRequest"], generate),
+        (
+            "GenerateRequest.case",
+            &schemas["GenerateRequest"]["properties"]["case"],
+            serde_fields::<CaseRequest>(),
+        ),
+        (
+            "GenerateRequest.split",
+            &schemas["GenerateRequest"]["properties"]["split"],
+            serde_fields::<SplitFractions>(),
+        ),
+        (
+            "SimOptions",
+            &schemas["SimOptions"],
+            serde_fields::<SimOptions>(),
+        ),
+        (
+            "SimOptions.hull_drag",
+            &schemas["SimOptions"]["properties"]["hull_drag"],
+            serde_fields_of(&options.hull_drag),
+        ),
+        (
+            "SimOptions.line",
+            &schemas["SimOptions"]["properties"]["line"],
+            serde_fields_of(&options.line),
+        ),
+        (
+            "SeaStateCount",
+            &schemas["SeaStateCount"],
+            serde_fields::<seakeep::sea::SeaStateCount>(),
+        ),
+        (
+            "Spectrum",
+            &schemas["Spectrum"],
+            serde_fields_of(&request.spectrum),
+        ),
+        (
+            "Predictability",
+            &schemas["Predictability"],
+            serde_fields::<seakeep::operators::Predictability>(),
+        ),
+    ];
+    for (name, schema, fields) in &cases {
+        assert_eq!(
+            &property_names(schema),
+            fields,
+            "{name}: properties vs serde fields"
+        );
+    }
+    let predictability_required: BTreeSet<&str> = schemas["Predictability"]["required"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(
+        predictability_required,
+        serde_fields::<seakeep::operators::Predictability>(),
+        "Predictability: every field is always written"
+    );
+    // Defaults: each stated default is the Default's value (floats compared as numbers).
+    let defaults = [
+        (
+            "SimOptions",
+            &schemas["SimOptions"],
+            serde_json::to_value(&options).unwrap(),
+        ),
+        (
+            "SimOptions.hull_drag",
+            &schemas["SimOptions"]["properties"]["hull_drag"],
+            serde_json::to_value(options.hull_drag).unwrap(),
+        ),
+        (
+            "SimOptions.line",
+            &schemas["SimOptions"]["properties"]["line"],
+            serde_json::to_value(&options.line).unwrap(),
+        ),
+        (
+            "Spectrum",
+            &schemas["Spectrum"],
+            serde_json::to_value(request.spectrum).unwrap(),
+        ),
+    ];
+    let mut stated = 0;
+    for (name, schema, value) in defaults {
+        for (field, property) in schema["properties"].as_object().unwrap() {
+            let Some(default) = property.get("default") else {
+                continue;
+            };
+            // A field serialisation leaves out at its default (pretension_kn) has nothing to compare.
+            let Some(actual) = value.get(field) else {
+                continue;
+            };
+            stated += 1;
+            let same = match (default.as_f64(), actual.as_f64()) {
+                (Some(a), Some(b)) => a == b,
+                _ => default == actual,
+            };
+            assert!(
+                same,
+                "{name}.{field}: the document says {default}, the code {actual}"
+            );
+        }
+    }
+    assert!(stated >= 15, "only {stated} defaults checked");
 }

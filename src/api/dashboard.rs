@@ -24,11 +24,35 @@ pub fn router() -> Router<AppState> {
         .route("/dashboard/{*path}", get(asset))
 }
 
-async fn index() -> Result<Response, ApiError> {
+/// The dashboard (HTML page embedded in the binary)
+#[utoipa::path(get, path = "/", operation_id = "dashboard",
+    responses((status = 200, description = "HTML page", content_type = "text/html", body = String)))]
+pub(super) async fn index() -> Result<Response, ApiError> {
     serve("index.html").await
 }
 
-async fn asset(UrlPath(path): UrlPath<String>) -> Result<Response, ApiError> {
+/// The `{path}` of a dashboard file.
+#[derive(serde::Deserialize, utoipa::IntoParams)]
+#[into_params(parameter_in = Path)]
+pub(super) struct AssetPath {
+    /// File under the dashboard's directory
+    path: String,
+}
+
+/// A dashboard asset (script, style sheet, vendored chart library)
+#[utoipa::path(get, path = "/dashboard/{path}", operation_id = "dashboardAsset",
+    params(AssetPath),
+    responses(
+        (status = 200, description = "The file", content(
+            (String = "text/javascript"),
+            (String = "text/css"),
+            (String = "application/octet-stream"),
+        )),
+        (status = 404, description = "No such file", body = super::error::ErrorBody),
+    ))]
+pub(super) async fn asset(
+    UrlPath(AssetPath { path }): UrlPath<AssetPath>,
+) -> Result<Response, ApiError> {
     serve(&path).await
 }
 

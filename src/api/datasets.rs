@@ -121,19 +121,11 @@ impl From<&DatasetRow> for DatasetView {
     }
 }
 
-/// A page of datasets.
-#[derive(Debug, Serialize, ToSchema)]
-pub struct DatasetPage {
-    pub items: Vec<DatasetView>,
-    #[schema(required = true)]
-    pub next_cursor: Option<String>,
-}
-
 /// List datasets, newest first
 #[utoipa::path(get, path = "/v1/datasets", operation_id = "listDatasets",
     params(PageQuery),
     responses(
-        (status = 200, description = "A page of datasets", body = inline(DatasetPage)),
+        (status = 200, description = "A page of datasets", body = inline(Page<DatasetView>)),
         (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
     ))]
 pub(super) async fn list_datasets(

@@ -98,19 +98,11 @@ pub(super) struct JobListQuery {
     page: PageQuery,
 }
 
-/// A page of jobs.
-#[derive(Debug, Serialize, ToSchema)]
-pub struct JobPage {
-    pub items: Vec<JobView>,
-    #[schema(required = true)]
-    pub next_cursor: Option<String>,
-}
-
 /// List jobs, newest first
 #[utoipa::path(get, path = "/v1/jobs", operation_id = "listJobs",
     params(PageQuery, JobListQuery),
     responses(
-        (status = 200, description = "A page of jobs", body = inline(JobPage)),
+        (status = 200, description = "A page of jobs", body = inline(Page<JobView>)),
         (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
     ))]
 pub(super) async fn list_jobs(
@@ -404,7 +396,7 @@ async fn parent_model(state: &AppState, id: &str) -> Result<Parent, ApiError> {
 /// each of `responses`; the kind, preset or spec fits its records), so a bad job never reaches a worker.
 #[utoipa::path(post, path = "/v1/jobs", operation_id = "createJob",
     params(("Idempotency-Key" = Option<String>, Header, max_length = 200, nullable = false)),
-    request_body(content = inline(super::openapi::TrainRequestRef), content_type = "application/json"),
+    request_body(content = TrainRequest, content_type = "application/json"),
     security(("bearer" = [])),
     responses(
         (status = 200, description = "The job first submitted with this Idempotency-Key", body = JobView),

@@ -10,6 +10,7 @@ pub mod extract;
 pub mod health;
 pub mod jobs;
 pub mod models;
+pub mod oip;
 pub mod openapi;
 pub mod pagination;
 pub mod platform_stream;
@@ -44,6 +45,7 @@ pub fn router(state: AppState) -> Router {
         .merge(runs::router())
         .merge(models::router())
         .merge(predict::router())
+        .merge(oip::router())
         .merge(platforms::router())
         .merge(platform_stream::router())
         .merge(studies::router())

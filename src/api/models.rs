@@ -67,14 +67,6 @@ impl From<&ModelRow> for ModelView {
     }
 }
 
-/// A page of models.
-#[derive(Debug, Serialize, ToSchema)]
-pub struct ModelPage {
-    pub items: Vec<ModelView>,
-    #[schema(required = true)]
-    pub next_cursor: Option<String>,
-}
-
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub(super) struct ModelListQuery {
@@ -96,7 +88,7 @@ fn kind_schema() -> utoipa::openapi::Object {
 #[utoipa::path(get, path = "/v1/models", operation_id = "listModels",
     params(PageQuery, ModelListQuery),
     responses(
-        (status = 200, description = "A page of models", body = inline(ModelPage)),
+        (status = 200, description = "A page of models", body = inline(Page<ModelView>)),
         (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
     ))]
 pub(super) async fn list_models(

@@ -11,7 +11,10 @@ use utoipa::openapi::schema::{ObjectBuilder, Schema, Type};
 use utoipa::openapi::{Ref, RefOr};
 use utoipa::OpenApi;
 
-use super::{datasets, error, health, jobs, models, predict, runs};
+use super::datasets::MAX_NAME_CHARS;
+use super::{
+    dashboard, datasets, error, health, jobs, models, oip, predict, runs, studies, telemetry,
+};
 
 /// The operations and schemas generated from code. To migrate a resource: give its handlers
 /// `#[utoipa::path]` and typed bodies, list them here, and delete them from openapi/openapi.json.
@@ -47,9 +50,26 @@ use super::{datasets, error, health, jobs, models, predict, runs};
         datasets::get_record,
         // predict
         predict::predict,
+        // studies
+        studies::list_studies,
+        studies::create_study,
+        studies::get_study,
+        studies::cancel_study,
+        studies::study_events,
+        // the Open Inference Protocol
+        oip::oip_server,
+        oip::oip_live,
+        oip::oip_ready,
+        oip::oip_model,
+        oip::oip_model_ready,
+        oip::oip_infer,
+        // the dashboard and the metrics
+        dashboard::index,
+        dashboard::asset,
+        telemetry::render,
     ),
     // Schemas the hand-written operations refer to, beside those the paths above pull in.
-    components(schemas(error::ErrorBody, crate::dataset::Response)),
+    components(schemas(error::ErrorBody, crate::dataset::Response, NameSchema)),
     modifiers(&Untagged)
 )]
 pub struct Generated;
@@ -86,7 +106,27 @@ pub const HANDWRITTEN: &str = include_str!("../../openapi/openapi.json");
 
 /// The generated part alone, as JSON.
 pub fn generated() -> Value {
-    serde_json::to_value(Generated::openapi()).expect("the generated document serialises")
+    let mut doc =
+        serde_json::to_value(Generated::openapi()).expect("the generated document serialises");
+    let schemas = &mut doc["components"]["schemas"];
+    exactly_one_of(&mut schemas["TrainRequest"], "response", "responses");
+    // An inference request's inputs include `eta` (the handler answers 400 without it).
+    schemas["OipInferRequest"]["properties"]["inputs"]["contains"] = serde_json::json!({
+        "type": "object", "required": ["name"], "properties": {"name": {"const": "eta"}}
+    });
+    doc
+}
+
+/// What a derive cannot state of a request: exactly one of two fields is given (serde takes both as
+/// options; the handler refuses both or neither with 422).
+fn exactly_one_of(schema: &mut Value, a: &str, b: &str) {
+    assert!(
+        schema["properties"][a].is_object() && schema["properties"][b].is_object(),
+        "exactly_one_of({a}, {b}): no such properties in {schema}"
+    );
+    let only = |given: &str, absent: &str| serde_json::json!({"required": [given], "properties": {absent: {"type": "null"}}});
+    schema["oneOf"] = serde_json::json!([only(a, b), only(b, a)]);
+    schema["description"] = format!("Exactly one of {a} and {b}.").into();
 }
 
 /// The hand-written part alone, as JSON.
@@ -163,25 +203,6 @@ text_enum_schema!(
     crate::store::jobs::JobState => "JobState",
 );
 
-/// A reference to a schema still hand-written in openapi/openapi.json, for a generated operation that
-/// uses it. Use it `inline(...)`: the reference is the schema, and nothing is added to the components.
-macro_rules! hand_written_schema {
-    ($($ty:ident => $name:literal),+ $(,)?) => {$(
-        #[doc = concat!("`#/components/schemas/", $name, "`, hand-written.")]
-        pub(super) struct $ty;
-
-        impl utoipa::PartialSchema for $ty {
-            fn schema() -> RefOr<Schema> {
-                RefOr::Ref(utoipa::openapi::Ref::from_schema_name($name))
-            }
-        }
-
-        impl utoipa::ToSchema for $ty {}
-    )+};
-}
-
-hand_written_schema!(TrainRequestRef => "TrainRequest");
-
 /// A model kind (`operators::KINDS`), inline where a parameter takes one.
 pub(super) fn model_kind() -> ObjectBuilder {
     string_enum(crate::operators::KINDS)
@@ -226,10 +247,79 @@ macro_rules! handwritten_schema {
     };
 }
 
-handwritten_schema!(
-    /// A user-given label (`datasets::check_name`), shared with the train, study and platform requests.
-    NameSchema => "Name"
-);
+/// A user-given label, as `datasets::check_name` takes it: the `Name` schema, its pattern built from
+/// the same rules (Rust's `char::is_whitespace` trimmed, no `char::is_control`, no '/' or '\\', not
+/// '.' or '..', 1 to `MAX_NAME_CHARS` characters).
+pub(super) struct NameSchema;
+
+impl utoipa::PartialSchema for NameSchema {
+    fn schema() -> RefOr<Schema> {
+        ObjectBuilder::new()
+            .schema_type(Type::String)
+            .pattern(Some(name_pattern()))
+            .description(Some(format!(
+                "A label: after trimming surrounding whitespace, 1 to {MAX_NAME_CHARS} characters, none \
+                 of them a control character, '/' or '\\\\', and not '.' or '..'. Refused with 400 \
+                 otherwise."
+            )))
+            .build()
+            .into()
+    }
+}
+
+impl utoipa::ToSchema for NameSchema {
+    fn name() -> Cow<'static, str> {
+        Cow::Borrowed("Name")
+    }
+}
+
+/// The characters for which `keep` holds, as the inside of a regular-expression class (`\uXXXX`
+/// escapes and ranges). Only the Basic Multilingual Plane is scanned: no whitespace or control
+/// character lies beyond it.
+fn char_class(keep: impl Fn(char) -> bool) -> String {
+    let mut out = String::new();
+    let mut run: Option<(u32, u32)> = None;
+    let flush = |run: (u32, u32), out: &mut String| {
+        out.push_str(&format!("\\u{:04x}", run.0));
+        if run.1 > run.0 {
+            out.push_str(&format!("-\\u{:04x}", run.1));
+        }
+    };
+    for c in (0..=0xffffu32)
+        .filter_map(char::from_u32)
+        .filter(|&c| keep(c))
+    {
+        let c = c as u32;
+        run = match run {
+            Some((a, b)) if b + 1 == c => Some((a, c)),
+            Some(r) => {
+                flush(r, &mut out);
+                Some((c, c))
+            }
+            None => Some((c, c)),
+        };
+    }
+    if let Some(r) = run {
+        flush(r, &mut out);
+    }
+    out
+}
+
+/// `check_name`'s rules as a pattern: whitespace around, then not "." or "..", then a first and a
+/// last character that are neither whitespace, control, '/' nor '\\', at most `MAX_NAME_CHARS`
+/// characters between them included, none of them control, '/' or '\\'.
+fn name_pattern() -> String {
+    let ws = char_class(char::is_whitespace);
+    let inner = format!("/\\\\{}", char_class(char::is_control));
+    let edge = format!(
+        "{inner}{}",
+        char_class(|c| c.is_whitespace() && !c.is_control())
+    );
+    format!(
+        "^[{ws}]*(?!\\.\\.?[{ws}]*$)[^{edge}]([^{inner}]{{0,{}}}[^{edge}])?[{ws}]*$",
+        MAX_NAME_CHARS - 2
+    )
+}
 
 handwritten_schema!(
     /// The body of `POST /v1/datasets/generate`: it describes `sea::SimulateRequest` (a core type, free

@@ -2,7 +2,7 @@
 //! ids are UUID v7, so "before" is "older than". The response carries `next_cursor` until the end.
 
 use serde::{Deserialize, Serialize};
-use utoipa::IntoParams;
+use utoipa::{IntoParams, ToSchema};
 
 use super::error::ApiError;
 
@@ -52,9 +52,14 @@ impl PageQuery {
     }
 }
 
-#[derive(Debug, Serialize)]
+/// A page of a list, newest first.
+// Its schema is the handler's `inline(Page<FooView>)`: the type a list handler returns is the type
+// the document describes.
+#[derive(Debug, Serialize, ToSchema)]
 pub struct Page<T> {
     pub items: Vec<T>,
+    /// The id to pass as `before` for the next page; null on the last page
+    #[schema(required = true)]
     pub next_cursor: Option<String>,
 }
 

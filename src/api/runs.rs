@@ -74,14 +74,6 @@ impl From<RunRow> for RunView {
     }
 }
 
-/// A page of runs.
-#[derive(Debug, Serialize, ToSchema)]
-pub struct RunPage {
-    pub items: Vec<RunView>,
-    #[schema(required = true)]
-    pub next_cursor: Option<String>,
-}
-
 #[derive(Debug, Deserialize, IntoParams)]
 #[into_params(parameter_in = Query)]
 pub(super) struct RunsQuery {
@@ -108,7 +100,7 @@ pub(super) struct RunsQuery {
 #[utoipa::path(get, path = "/v1/runs", operation_id = "listRuns",
     params(RunsQuery),
     responses(
-        (status = 200, description = "A page of runs", body = RunPage),
+        (status = 200, description = "A page of runs", body = inline(Page<RunView>)),
         (status = 400, description = "Bad limit", body = ErrorBody),
     ))]
 pub(super) async fn list_runs(

@@ -1,6 +1,7 @@
 //! Studies over HTTP: `POST /v1/studies` (one training job per kind, response and trial, all enqueued
 //! or none), `GET /v1/studies[/{id}]` (progress and the comparison table), cancel, and an event stream.
 
+use std::collections::BTreeMap;
 use std::convert::Infallible;
 use std::time::Duration;
 
@@ -10,11 +11,14 @@ use axum::response::sse::{Event, KeepAlive, Sse};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use futures_util::stream::{self, Stream};
-use serde_json::{json, Value};
+use serde::Serialize;
+use serde_json::Value;
+use utoipa::ToSchema;
 
-use super::error::ApiError;
+use super::error::{ApiError, ErrorBody};
 use super::extract::ApiJson;
 use super::jobs::MAX_ATTEMPTS;
+use super::openapi::ResourceId;
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
 use crate::jobs::study::{comparison, StudyRequest, TrialResult};
@@ -30,10 +34,27 @@ pub fn router() -> Router<AppState> {
         .route("/v1/studies/{id}/events", get(study_events))
 }
 
-async fn create_study(
+/// Train several operator kinds (and trials) on one dataset and compare them
+///
+/// Enqueues one training job per (kind, response, trial), all or none.
+#[utoipa::path(post, path = "/v1/studies", operation_id = "createStudy",
+    request_body(content = StudyRequest, content_type = "application/json"),
+    security(("bearer" = [])),
+    responses(
+        (status = 202, description = "Queued", body = StudyView),
+        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
+        (status = 409, description = "State conflict", body = ErrorBody),
+        (status = 413, description = "Body larger than the configured limit", body = ErrorBody),
+        (status = 415, description = "Wrong content type or unrecognised file format", body = ErrorBody),
+        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
+        (status = 429, description = "The job queue is full (--max-queued-jobs); retry after the Retry-After seconds. Nothing was enqueued.",
+            body = ErrorBody, headers(("Retry-After" = u64, description = "Seconds to wait"))),
+    ))]
+pub(super) async fn create_study(
     State(state): State<AppState>,
     ApiJson(body): ApiJson<Value>,
-) -> Result<(StatusCode, Json<Value>), ApiError> {
+) -> Result<(StatusCode, Json<StudyView>), ApiError> {
     let request: StudyRequest = serde_json::from_value(body)
         .map_err(|e| ApiError::Unprocessable(format!("invalid study request: {e}")))?;
     let (dataset, shape) =
@@ -69,16 +90,61 @@ async fn create_study(
     ))
 }
 
+/// A study: its jobs by state, each trial's result, and the comparison table.
+#[derive(Debug, Serialize, ToSchema)]
+#[schema(as = Study)]
+pub struct StudyView {
+    pub id: String,
+    pub name: String,
+    pub dataset_id: String,
+    /// The study request as stored (defaults filled in)
+    #[schema(value_type = Object)]
+    pub request: Value,
+    pub created_at: String,
+    /// How many training jobs the study enqueued
+    pub jobs: usize,
+    /// The number of the study's jobs in each state
+    pub jobs_by_state: BTreeMap<JobState, usize>,
+    /// True once every job has ended
+    pub finished: bool,
+    #[schema(schema_with = comparison_schema)]
+    pub comparison: Value,
+    pub trials: Vec<TrialResult>,
+}
+
+/// `jobs::study::comparison`'s table, described.
+fn comparison_schema() -> utoipa::openapi::Object {
+    use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Type};
+    let row = ObjectBuilder::new()
+        .schema_type(Type::Object)
+        .required("kind")
+        .required("response")
+        .required("trials")
+        .required("succeeded")
+        .required("test_mse")
+        .required("test_rel_l2")
+        .required("model_ids");
+    ObjectBuilder::new()
+        .schema_type(Type::Object)
+        .property("rows", ArrayBuilder::new().items(row))
+        .property("best", ObjectBuilder::new().schema_type(Type::Object))
+        .required("rows")
+        .required("best")
+        .description(Some(
+            "rows: per kind and response, test_mse / test_rel_l2 / test_skill / test_fluct_rel_l2 / \
+             train_seconds / inference_ms_per_record as {mean, std, n}, model_ids; best: per response \
+             the kind with the lowest mean test MSE (relative L2 for tension)",
+        ))
+        .build()
+}
+
 /// The study with its jobs by state, each trial's result, and the comparison table.
-pub async fn study_view(state: &AppState, study: &StudyRow) -> Result<Value, ApiError> {
+pub async fn study_view(state: &AppState, study: &StudyRow) -> Result<StudyView, ApiError> {
     let jobs = state.store.jobs_of_study(&study.id).await?;
-    let mut by_state = serde_json::Map::new();
-    for &s in JobState::ALL {
-        by_state.insert(
-            s.as_str().into(),
-            json!(jobs.iter().filter(|j| j.state == s).count()),
-        );
-    }
+    let jobs_by_state = JobState::ALL
+        .iter()
+        .map(|&s| (s, jobs.iter().filter(|j| j.state == s).count()))
+        .collect();
     let mut trials = Vec::with_capacity(jobs.len());
     for job in &jobs {
         let request: TrainRequest =
@@ -119,19 +185,18 @@ pub async fn study_view(state: &AppState, study: &StudyRow) -> Result<Value, Api
             inference_ms_per_record: metrics["inference_ms_per_record"].as_f64(),
         });
     }
-    let finished = jobs.iter().all(|j| j.state.is_terminal());
-    Ok(json!({
-        "id": study.id,
-        "name": study.name,
-        "dataset_id": study.dataset_id,
-        "request": study.request,
-        "created_at": study.created_at,
-        "jobs": jobs.len(),
-        "jobs_by_state": by_state,
-        "finished": finished,
-        "comparison": comparison(&trials),
-        "trials": trials,
-    }))
+    Ok(StudyView {
+        id: study.id.clone(),
+        name: study.name.clone(),
+        dataset_id: study.dataset_id.clone(),
+        request: study.request.0.clone(),
+        created_at: study.created_at.clone(),
+        jobs: jobs.len(),
+        jobs_by_state,
+        finished: jobs.iter().all(|j| j.state.is_terminal()),
+        comparison: comparison(&trials),
+        trials,
+    })
 }
 
 async fn find_study(state: &AppState, id: &str) -> Result<StudyRow, ApiError> {
@@ -142,44 +207,94 @@ async fn find_study(state: &AppState, id: &str) -> Result<StudyRow, ApiError> {
         .ok_or_else(|| ApiError::NotFound(format!("no study with id '{id}'")))
 }
 
-async fn get_study(
+/// Progress and the comparison table
+#[utoipa::path(get, path = "/v1/studies/{id}", operation_id = "getStudy",
+    params(ResourceId),
+    responses(
+        (status = 200, description = "Study", body = StudyView),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+    ))]
+pub(super) async fn get_study(
     State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Json<Value>, ApiError> {
+    Path(ResourceId { id }): Path<ResourceId>,
+) -> Result<Json<StudyView>, ApiError> {
     let study = find_study(&state, &id).await?;
     Ok(Json(study_view(&state, &study).await?))
 }
 
-async fn list_studies(
+/// A study in a list: its jobs counted, not listed.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct StudySummary {
+    pub id: String,
+    pub name: String,
+    pub dataset_id: String,
+    pub created_at: String,
+    /// How many training jobs the study enqueued
+    pub jobs: usize,
+    /// True once every job has ended
+    pub finished: bool,
+}
+
+/// List studies, newest first
+#[utoipa::path(get, path = "/v1/studies", operation_id = "listStudies",
+    params(PageQuery),
+    responses(
+        (status = 200, description = "A page of studies", body = inline(Page<StudySummary>)),
+        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+    ))]
+pub(super) async fn list_studies(
     State(state): State<AppState>,
     Query(q): Query<PageQuery>,
-) -> Result<Json<Page<Value>>, ApiError> {
+) -> Result<Json<Page<StudySummary>>, ApiError> {
     let limit = q.limit()?;
     let rows = state.store.studies(limit, q.before.as_deref()).await?;
     let mut items = Vec::with_capacity(rows.len());
-    for s in &rows {
+    for s in rows {
         let jobs = state.store.jobs_of_study(&s.id).await?;
-        items.push(json!({
-            "id": s.id, "name": s.name, "dataset_id": s.dataset_id, "created_at": s.created_at,
-            "jobs": jobs.len(),
-            "finished": jobs.iter().all(|j| j.state.is_terminal()),
-        }));
+        items.push(StudySummary {
+            jobs: jobs.len(),
+            finished: jobs.iter().all(|j| j.state.is_terminal()),
+            id: s.id,
+            name: s.name,
+            dataset_id: s.dataset_id,
+            created_at: s.created_at,
+        });
     }
-    Ok(Json(Page::new(items, limit, |v: &Value| {
-        v["id"].as_str().unwrap_or_default().to_string()
+    Ok(Json(Page::new(items, limit, |s: &StudySummary| {
+        s.id.clone()
     })))
 }
 
-async fn cancel_study(
+/// A study after a cancel: the study, and what the cancel did.
+#[derive(Debug, Serialize, ToSchema)]
+pub struct CancelledStudy {
+    #[serde(flatten)]
+    pub study: StudyView,
+    /// Jobs cancelled before they started
+    pub cancelled_now: usize,
+    /// Running jobs asked to stop (they end as cancelled at their next check)
+    pub stopping: usize,
+}
+
+/// Cancel every job of the study that has not finished
+#[utoipa::path(post, path = "/v1/studies/{id}/cancel", operation_id = "cancelStudy",
+    params(ResourceId),
+    security(("bearer" = [])),
+    responses(
+        (status = 200, description = "Study", body = CancelledStudy),
+        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+    ))]
+pub(super) async fn cancel_study(
     State(state): State<AppState>,
-    Path(id): Path<String>,
-) -> Result<Json<Value>, ApiError> {
+    Path(ResourceId { id }): Path<ResourceId>,
+) -> Result<Json<CancelledStudy>, ApiError> {
     let study = find_study(&state, &id).await?;
-    let mut cancelled = 0;
+    let mut cancelled_now = 0;
     let mut stopping = 0;
     for job in state.store.jobs_of_study(&id).await? {
         match state.store.cancel_job(&job.id).await? {
-            CancelOutcome::Cancelled(_) => cancelled += 1,
+            CancelOutcome::Cancelled(_) => cancelled_now += 1,
             CancelOutcome::Requested(_) => {
                 state.workers.stop_running(&job.id);
                 stopping += 1
@@ -187,16 +302,45 @@ async fn cancel_study(
             CancelOutcome::AlreadyFinished(_) | CancelOutcome::NotFound => {}
         }
     }
-    let mut view = study_view(&state, &study).await?;
-    view["cancelled_now"] = json!(cancelled);
-    view["stopping"] = json!(stopping);
-    Ok(Json(view))
+    Ok(Json(CancelledStudy {
+        study: study_view(&state, &study).await?,
+        cancelled_now,
+        stopping,
+    }))
 }
 
-/// The study's progress (jobs by state and the comparison) each time it changes, until every job ends.
-async fn study_events(
+/// What `GET /v1/studies/{id}/events` sends: the study's progress.
+#[derive(Debug, Serialize)]
+struct Progress<'a> {
+    jobs_by_state: &'a BTreeMap<JobState, usize>,
+    finished: bool,
+    comparison: &'a Value,
+}
+
+/// One server-sent event (Open API before 3.2: the schema describes each event)
+#[derive(ToSchema)]
+#[allow(dead_code)] // the frames are axum's `Event`s; this type documents them
+pub(super) struct StudyEventFrame {
+    #[schema(schema_with = study_event_kinds)]
+    event: String,
+    /// JSON text: the event's fields
+    data: String,
+}
+
+fn study_event_kinds() -> utoipa::openapi::Object {
+    super::openapi::string_enum(["progress", "finished"]).build()
+}
+
+/// Server-sent events: progress and the table each time they change, until every job ends (event finished)
+#[utoipa::path(get, path = "/v1/studies/{id}/events", operation_id = "studyEvents",
+    params(ResourceId),
+    responses(
+        (status = 200, description = "text/event-stream", content_type = "text/event-stream", body = inline(StudyEventFrame)),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+    ))]
+pub(super) async fn study_events(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    Path(ResourceId { id }): Path<ResourceId>,
 ) -> Result<Sse<impl Stream<Item = Result<Event, Infallible>>>, ApiError> {
     find_study(&state, &id).await?;
     let events = stream::unfold(
@@ -208,15 +352,21 @@ async fn study_events(
             loop {
                 let study = state.store.study(&id).await.ok().flatten()?;
                 let view = study_view(&state, &study).await.ok()?;
-                let summary = json!({"jobs_by_state": view["jobs_by_state"], "finished": view["finished"],
-                                  "comparison": view["comparison"]});
-                let text = summary.to_string();
+                let summary = Progress {
+                    jobs_by_state: &view.jobs_by_state,
+                    finished: view.finished,
+                    comparison: &view.comparison,
+                };
+                let text = serde_json::to_string(&summary).ok()?;
                 if text != last {
-                    let finished = view["finished"].as_bool().unwrap_or(false);
                     let event = Event::default()
-                        .event(if finished { "finished" } else { "progress" })
+                        .event(if view.finished {
+                            "finished"
+                        } else {
+                            "progress"
+                        })
                         .data(text.clone());
-                    return Some((Ok(event), (state, id, text, finished)));
+                    return Some((Ok(event), (state, id, text, view.finished)));
                 }
                 tokio::time::sleep(Duration::from_millis(500)).await;
             }

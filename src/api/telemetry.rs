@@ -42,7 +42,10 @@ pub fn router() -> Router<AppState> {
     Router::new().route("/metrics", get(render))
 }
 
-async fn render(State(state): State<AppState>) -> Result<Response, ApiError> {
+/// Prometheus metrics
+#[utoipa::path(get, path = "/metrics", operation_id = "metrics",
+    responses((status = 200, description = "Text exposition format", content_type = "text/plain", body = String)))]
+pub(super) async fn render(State(state): State<AppState>) -> Result<Response, ApiError> {
     let counts = state.store.job_counts().await?;
     for &s in JobState::ALL {
         let n = counts

@@ -12,6 +12,7 @@ pub mod node;
 pub mod platform;
 pub mod platform_stream;
 pub mod retention;
+pub mod schema;
 pub mod study;
 pub mod train;
 pub mod trial;

@@ -7,7 +7,9 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
+use utoipa::ToSchema;
 
+use super::schema;
 use super::train::{DatasetShape, TrainRequest, MAX_TRIALS};
 use crate::dataset::Response;
 use crate::operators::{ModelSpec, KINDS};
@@ -40,38 +42,51 @@ fn one() -> usize {
 }
 
 /// The body of `POST /v1/studies` (and what `seakeep study` builds from its flags).
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct StudyRequest {
     pub dataset_id: String,
-    /// One response or several.
+    /// One response or several
+    #[schema(schema_with = schema::study_responses)]
     pub responses: OneOrMany<Response>,
-    /// Operator kinds, or "all" for the nine of the paper plus `linear`.
+    /// Operator kinds, or "all" for the nine of the paper plus `linear`
+    #[schema(schema_with = schema::study_kinds)]
     pub kinds: OneOrMany<String>,
-    /// Preset for every kind without its own entry in `presets`.
+    /// Preset for every kind without its own entry in `presets`
     #[serde(default = "paper")]
+    #[schema(default = "paper")]
     pub preset: String,
+    /// A preset per kind
     #[serde(default)]
     pub presets: BTreeMap<String, String>,
-    /// Full specs per kind, overriding presets.
+    /// Full specs per kind (each a ModelSpec with a kind tag), overriding presets
     #[serde(default)]
+    #[schema(value_type = BTreeMap<String, Object>)]
     pub specs: BTreeMap<String, ModelSpec>,
     #[serde(default = "one")]
+    #[schema(schema_with = schema::trials)]
     pub trials: usize,
-    /// Trial k of every kind trains with seed `seed + k`.
+    /// Trial k of every kind trains with seed `seed + k`
     #[serde(default)]
+    #[schema(schema_with = schema::seed)]
     pub seed: u64,
     #[serde(default)]
+    #[schema(schema_with = schema::count)]
     pub epochs: Option<usize>,
     #[serde(default)]
+    #[schema(schema_with = schema::count)]
     pub iterations: Option<usize>,
     #[serde(default)]
+    #[schema(schema_with = schema::count)]
     pub batch_size: Option<usize>,
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub learning_rate: Option<f64>,
     #[serde(default)]
+    #[schema(schema_with = schema::patience)]
     pub patience: Option<usize>,
     #[serde(default)]
+    #[schema(schema_with = schema::name)]
     pub name: Option<String>,
 }
 
@@ -164,12 +179,15 @@ impl StudyRequest {
 }
 
 /// One finished (or not) trial of a study, as read from its job and run.
-#[derive(Debug, Clone, Serialize)]
+#[derive(Debug, Clone, Serialize, ToSchema)]
+#[schema(as = StudyTrial)]
 pub struct TrialResult {
     pub kind: String,
     pub response: String,
+    #[schema(schema_with = schema::seed)]
     pub seed: u64,
     pub job_id: String,
+    #[schema(inline)]
     pub state: JobState,
     pub run_id: Option<String>,
     pub model_id: Option<String>,

@@ -12,8 +12,10 @@ use std::path::PathBuf;
 
 use serde::{Deserialize, Serialize};
 use serde_json::{json, Value};
+use utoipa::ToSchema;
 
 use super::ingest;
+use super::schema;
 use super::worker::{JobContext, JobOutcome};
 use crate::dataset::{Dataset, Response};
 use crate::operators::{
@@ -33,60 +35,87 @@ fn one() -> usize {
     1
 }
 
-/// The body of `POST /v1/jobs`.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+/// The body of `POST /v1/jobs`. Exactly one of `response` and `responses` (`api::openapi` adds that
+/// to the schema: no derive states it).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize, ToSchema)]
 #[serde(deny_unknown_fields)]
 pub struct TrainRequest {
     pub dataset_id: String,
-    /// The response one network is trained for; or give `responses`.
+    /// The response one network is trained for; or give responses
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub response: Option<Response>,
-    /// Two or more responses for one multi-response network (a kind of
-    /// `operators::MULTI_RESPONSE_KINDS`), in the order of its outputs; instead of `response`.
+    /// Instead of response: two or more responses for ONE multi-response network (model fno, wno,
+    /// sa-wno or gru, or a spec whose outputs equals their count), in the order of its outputs; a
+    /// preset is the first response's. The job registers one model per trial that answers for every
+    /// response listed, with each response's test metrics (metrics.per_response). 422 before anything
+    /// is enqueued for a kind without the multi-response form (the message names the kinds that have
+    /// it), response and responses both given, a response named twice, a response the dataset lacks,
+    /// or a count that disagrees with spec.outputs. With from_model, the model's own responses in its
+    /// output order.
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(schema_with = schema::responses)]
     pub responses: Option<Vec<Response>>,
     /// Model kind, used with `preset` (one of the ten kinds). Not needed when `spec` is given.
     #[serde(default)]
+    #[schema(schema_with = schema::model)]
     pub model: Option<String>,
-    /// "paper" (the paper's tables for case 1 or 6), "paper-caseN", or "small".
+    /// paper, paper-caseN (N = 1..10) or small
     #[serde(default = "default_preset")]
+    #[schema(default = "paper")]
     pub preset: String,
     /// A full model spec (JSON with a `kind` tag); overrides `model` and `preset`.
     #[serde(default)]
+    #[schema(schema_with = schema::spec)]
     pub spec: Option<ModelSpec>,
-    /// Full training options; otherwise the preset's, adjusted by the fields below.
+    /// Full TrainOptions (budget, batch_size, schedule, weight_decay, grad_clip, patience, seed,
+    /// split_fractions, max_seconds: a wall-clock cap after which training finishes as if its budget
+    /// were spent); otherwise the preset's, adjusted by the fields below
     #[serde(default)]
+    #[schema(value_type = Option<Object>)]
     pub training: Option<TrainOptions>,
     #[serde(default)]
+    #[schema(schema_with = schema::count)]
     pub epochs: Option<usize>,
     #[serde(default)]
+    #[schema(schema_with = schema::count)]
     pub iterations: Option<usize>,
     #[serde(default)]
+    #[schema(schema_with = schema::count)]
     pub batch_size: Option<usize>,
     #[serde(default)]
+    #[schema(exclusive_minimum = 0)]
     pub learning_rate: Option<f64>,
     #[serde(default)]
+    #[schema(schema_with = schema::patience)]
     pub patience: Option<usize>,
-    /// Trial k trains with seed `seed + k`.
+    /// Trial k trains with seed `seed + k`
     #[serde(default)]
+    #[schema(schema_with = schema::seed)]
     pub seed: u64,
     #[serde(default = "one")]
+    #[schema(schema_with = schema::trials)]
     pub trials: usize,
-    /// Name of the registered models (default: kind-response-dataset prefix).
+    /// Name of the registered models (default: kind-response-dataset prefix)
     #[serde(default)]
+    #[schema(schema_with = schema::name)]
     pub name: Option<String>,
-    /// Fine-tuning: a registered model to start from. Its spec is trained (a `model` or `spec` given
-    /// beside it must agree); its response, record length and initial-condition form must be the
-    /// request's and the dataset's.
+    /// Fine-tuning: the id of a registered model to start from (its weights, data-derived buffers
+    /// included). Its spec is trained: `model` and `spec`, if given, must agree with it, and its
+    /// response, record length and initial-condition form must be the request's and the dataset's
+    /// (422 naming the mismatch; 422 for an id that names no model). The new model's
+    /// metrics.from_model and its run's params.from_model name it. The preset of its kind gives the
+    /// training options, adjusted by the fields here
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub from_model: Option<String>,
-    /// With `from_model`: keep its normaliser (the default) or refit one on this dataset.
+    /// With from_model only: keep the starting model's normaliser (the network sees the new records
+    /// in the units it learnt) or refit one on this dataset's training split
     #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(inline, default = "keep")]
     pub normalizer: Option<NormalizerMode>,
 }
 
 /// What a fine-tuned model's normaliser is.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize, ToSchema)]
 #[serde(rename_all = "kebab-case")]
 pub enum NormalizerMode {
     /// The starting model's: the network sees the new records in the units it learnt.
