@@ -83,8 +83,9 @@ fn generated_operations_are_complete() {
             );
             assert!(op["operationId"].is_string(), "{at}: no operationId");
             let responses = op["responses"].as_object().unwrap();
+            // A WebSocket's success is its 101 Switching Protocols.
             assert!(
-                responses.keys().any(|s| s.starts_with('2')),
+                responses.keys().any(|s| s.starts_with('2') || s == "101"),
                 "{at}: no success response"
             );
             for (status, response) in responses {
@@ -100,6 +101,9 @@ fn generated_operations_are_complete() {
                         "#/components/schemas/Error",
                         "{at} {status}: an error answers with the Error schema"
                     );
+                } else if status.starts_with('1') {
+                    // An informational answer (a WebSocket's 101 Switching Protocols) has no content.
+                    assert!(response.get("content").is_none(), "{at} {status}: content");
                 } else {
                     assert!(
                         response["content"]

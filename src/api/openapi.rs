@@ -11,7 +11,7 @@ use utoipa::openapi::schema::{ObjectBuilder, Schema, Type};
 use utoipa::openapi::{Ref, RefOr};
 use utoipa::OpenApi;
 
-use super::{datasets, error, health, jobs, models, predict, runs};
+use super::{datasets, error, health, jobs, models, platform_stream, platforms, predict, runs};
 
 /// The operations and schemas generated from code. To migrate a resource: give its handlers
 /// `#[utoipa::path]` and typed bodies, list them here, and delete them from openapi/openapi.json.
@@ -47,6 +47,15 @@ use super::{datasets, error, health, jobs, models, predict, runs};
         datasets::get_record,
         // predict
         predict::predict,
+        // platforms
+        platforms::create_platform,
+        platforms::list_platforms,
+        platforms::show,
+        platforms::remove,
+        platforms::predict,
+        platforms::assess,
+        platforms::calibration,
+        platform_stream::stream,
     ),
     // Schemas the hand-written operations refer to, beside those the paths above pull in.
     components(schemas(error::ErrorBody, crate::dataset::Response)),

@@ -18,8 +18,12 @@ use axum::Router;
 use futures_util::{SinkExt, StreamExt};
 use serde::Deserialize;
 use serde_json::{json, Map, Value};
+use utoipa::openapi::schema::{ObjectBuilder, Schema, Type};
+use utoipa::openapi::RefOr;
+use utoipa::{IntoParams, PartialSchema, ToSchema};
 
-use super::error::ApiError;
+use super::error::{ApiError, ErrorBody};
+use super::openapi::ResourceId;
 use super::platforms::find_platform;
 use super::state::AppState;
 use crate::jobs::inference::InferenceError;
@@ -37,15 +41,45 @@ pub fn router() -> Router<AppState> {
     Router::new().route("/v1/platforms/{id}/stream", get(stream))
 }
 
-#[derive(Debug, Deserialize)]
+#[derive(Debug, Deserialize, IntoParams)]
+#[into_params(parameter_in = Query)]
 #[serde(deny_unknown_fields)]
-struct StreamQuery {
+pub(super) struct StreamQuery {
+    /// Samples per chunk, 1 to nt/2 (default: one second of samples)
+    // Text, parsed by the handler: its message says what a chunk must be.
     #[serde(default)]
+    #[param(value_type = Option<ChunkSamples>, inline)]
     chunk: Option<String>,
-    /// The API token, for clients that cannot set headers on a WebSocket (browsers).
+    /// The API token, for clients that cannot set headers on a WebSocket (browsers); instead of Authorization: Bearer
     #[serde(default)]
+    #[param(value_type = Option<String>, nullable = false)]
     access_token: Option<String>,
 }
+
+/// A chunk's sample count: a positive integer (the upper bound, nt/2, is the platform's).
+pub(super) struct ChunkSamples;
+
+impl PartialSchema for ChunkSamples {
+    fn schema() -> RefOr<Schema> {
+        ObjectBuilder::new()
+            .schema_type(Type::Integer)
+            .minimum(Some(1))
+            .into()
+    }
+}
+
+impl ToSchema for ChunkSamples {}
+
+/// The WebSocket version of the handshake (RFC 6455: 13).
+pub(super) struct WebSocketVersion;
+
+impl PartialSchema for WebSocketVersion {
+    fn schema() -> RefOr<Schema> {
+        super::openapi::string_enum(["13"]).into()
+    }
+}
+
+impl ToSchema for WebSocketVersion {}
 
 /// A stream asks for predictions, so with `--api-token` set it needs the token, like the predict
 /// routes: in `Authorization: Bearer` or, from a browser, in `?access_token=`. (The upgrade is a GET,
@@ -60,9 +94,40 @@ fn check_token(state: &AppState, headers: &HeaderMap, query: Option<&str>) -> Re
     }
 }
 
-async fn stream(
+/// Live stream (WebSocket): eta chunks in, predicted responses out
+#[utoipa::path(get, path = "/v1/platforms/{id}/stream", operation_id = "streamPlatform",
+    description = "Upgrade to a WebSocket. The server first sends {\"type\": \"ready\", \"chunk\", \"dt\", \"nt\", \
+        \"varying_ic\", \"responses\"}. The client then sends JSON text frames {\"eta\": [chunk samples, m], \
+        \"measured\"?: {\"surge\": [...], \"heave\": [...], \"pitch\": [...], \"tension\": [...]}, \"seq\"?: n} at \
+        the platform's dt. Every frame gets exactly one answer, in order: {\"type\": \"prediction\", \"seq\", \
+        \"t\": [s], \"responses\": {name: {\"unit\", \"values\", \"std\"?}}, \"compute_ms\", \"window_filled\", \
+        \"initial_state\"}, or {\"type\": \"error\", \"seq\", \"error\": {\"code\", \"message\"}} for a frame \
+        with NaN, a wrong sample count or an unknown field (the stream stays open). The window holds the last nt \
+        samples, zero (calm, at rest) before the stream starts. For varying-IC models the window's initial \
+        state is the stream's history at its first sample: measured motions where sent, else the stream's own \
+        earlier predictions (rates by central differences); a motion the platform has no model for must be \
+        measured in every chunk. A client that stops reading is disconnected once 32 answers are queued. A \
+        request that is not a WebSocket upgrade (Connection: upgrade, Upgrade: websocket, \
+        Sec-WebSocket-Version: 13, Sec-WebSocket-Key) is refused with 400, after the token is checked.",
+    params(ResourceId, StreamQuery,
+        ("Connection" = String, Header, pattern = "[Uu][Pp][Gg][Rr][Aa][Dd][Ee]", description = "Must contain upgrade"),
+        ("Upgrade" = String, Header, pattern = "^[Ww][Ee][Bb][Ss][Oo][Cc][Kk][Ee][Tt]$", description = "websocket"),
+        ("Sec-WebSocket-Version" = inline(WebSocketVersion), Header),
+        ("Sec-WebSocket-Key" = String, Header, description = "The client's handshake nonce (RFC 6455: 16 random bytes, base64)"),
+    ),
+    // The 32 answers are STREAM_QUEUE_FRAMES. The token is checked here, not by the shared auth
+    // layer (which lets a GET through).
+    security(("bearer" = [])),
+    responses(
+        (status = 101, description = "Switching to the WebSocket protocol"),
+        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
+        (status = 404, description = "Unknown id", body = ErrorBody),
+        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
+    ))]
+pub(super) async fn stream(
     State(state): State<AppState>,
-    Path(id): Path<String>,
+    Path(ResourceId { id }): Path<ResourceId>,
     Query(q): Query<StreamQuery>,
     headers: HeaderMap,
     ws: Result<WebSocketUpgrade, WebSocketUpgradeRejection>,
