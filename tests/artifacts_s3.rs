@@ -94,6 +94,24 @@ fn finished(j: &Value) -> bool {
     ["succeeded", "failed", "cancelled"].contains(&j["state"].as_str().unwrap_or_default())
 }
 
+/// The same prediction up to float rounding. The server and this process run the same weights with
+/// different thread counts, and libtorch's kernels (oneDNN's chosen for the CPU) then sum in another
+/// order: the last bits differ (seen: 1e-7 relative on one CI machine). A checkpoint other than the
+/// bucket's would differ by far more than the bound.
+fn assert_same_prediction(actual: &[f32], expected: &[f32], what: &str) {
+    assert_eq!(actual.len(), expected.len(), "{what}: lengths");
+    let scale = expected.iter().fold(0f32, |m, v| m.max(v.abs())).max(1e-6);
+    let worst = actual
+        .iter()
+        .zip(expected)
+        .map(|(a, e)| (a - e).abs() / scale)
+        .fold(0f32, f32::max);
+    assert!(
+        worst < 1e-5,
+        "{what}: differs by {worst:e} of the largest value\n{actual:?}\n{expected:?}"
+    );
+}
+
 async fn predict(base: &str, model: &str, eta: &[f32]) -> Vec<f32> {
     let v = post(
         format!("{base}/v1/models/{model}/predict"),
@@ -210,13 +228,14 @@ async fn datasets_and_checkpoints_live_in_the_bucket() {
     }
     let library = seakeep::operators::load_checkpoint(direct.path()).unwrap();
     let expected = seakeep::operators::predict(&library, &eta, 1, None).unwrap();
-    assert_eq!(served, expected);
+    assert_same_prediction(&served, &expected, "served vs library");
 
     // A restart with the cache gone reads the checkpoint from the bucket again.
     drop(server);
     std::fs::remove_dir_all(data.path().join("artifacts-cache")).unwrap();
     let server = start_serve(&moto, data.path(), &["--artifacts", &artifacts]).await;
-    assert_eq!(predict(&server.base, &model, &eta).await, expected);
+    let again = predict(&server.base, &model, &eta).await;
+    assert_same_prediction(&again, &expected, "after the restart");
     assert!(data
         .path()
         .join(format!(

@@ -13,7 +13,8 @@ use utoipa::OpenApi;
 
 use super::datasets::MAX_NAME_CHARS;
 use super::{
-    dashboard, datasets, error, health, jobs, models, oip, predict, runs, studies, telemetry,
+    dashboard, datasets, error, health, jobs, models, oip, platform_stream, platforms, predict,
+    runs, studies, telemetry,
 };
 
 /// The operations and schemas generated from code. To migrate a resource: give its handlers
@@ -67,6 +68,15 @@ use super::{
         dashboard::index,
         dashboard::asset,
         telemetry::render,
+        // platforms
+        platforms::create_platform,
+        platforms::list_platforms,
+        platforms::show,
+        platforms::remove,
+        platforms::predict,
+        platforms::assess,
+        platforms::calibration,
+        platform_stream::stream,
     ),
     // Schemas the hand-written operations refer to, beside those the paths above pull in.
     components(schemas(error::ErrorBody, crate::dataset::Response, NameSchema)),
