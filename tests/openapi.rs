@@ -1,7 +1,8 @@
 //! The OpenAPI document matches the server: every route the code registers is documented with its
 //! methods, every documented operation is routed, and live responses fit their documented schemas.
-//! The document is generated from code merged over the hand-written rest (`api::openapi`): each path
-//! and schema has one source, and a generated operation says everything the hand-written ones say.
+//! The document is generated from code merged over the hand-written rest (`api::openapi`: info,
+//! security schemes and five core types' schemas): each path and schema has one source, every
+//! operation says what a client needs, and the hand-written schemas are held to their types.
 mod common;
 
 use std::collections::{BTreeMap, BTreeSet};

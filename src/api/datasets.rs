@@ -13,7 +13,7 @@ use tokio::io::AsyncWriteExt;
 use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, SchemaType, Type};
 use utoipa::{IntoParams, ToSchema};
 
-use super::error::{ApiError, ErrorBody};
+use super::error::{answers, ApiError, ErrorBody};
 use super::extract::ApiJson;
 use super::jobs::{submit, JobView};
 use super::models::Deleted;
@@ -130,7 +130,7 @@ impl From<&DatasetRow> for DatasetView {
     params(PageQuery),
     responses(
         (status = 200, description = "A page of datasets", body = inline(Page<DatasetView>)),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+        answers::BadRequest,
     ))]
 pub(super) async fn list_datasets(
     State(state): State<AppState>,
@@ -157,7 +157,7 @@ pub(super) async fn find_dataset(state: &AppState, id: &str) -> Result<DatasetRo
     params(ResourceId),
     responses(
         (status = 200, description = "Dataset", body = DatasetView),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::NotFound,
     ))]
 pub(super) async fn get_dataset(
     State(state): State<AppState>,
@@ -171,7 +171,7 @@ pub(super) async fn get_dataset(
     params(ResourceId),
     responses(
         (status = 200, description = "NPZ bytes", body = inline(Binary), content_type = "application/octet-stream"),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::NotFound,
         (status = 409, description = "State conflict", body = ErrorBody),
     ))]
 pub(super) async fn download_dataset(
@@ -212,8 +212,8 @@ pub(super) async fn download_dataset(
     security(("bearer" = [])),
     responses(
         (status = 200, description = "Deleted", body = inline(Deleted)),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::Unauthorized,
+        answers::NotFound,
         (status = 409, description = "State conflict", body = ErrorBody),
     ))]
 pub(super) async fn delete_dataset(
@@ -305,11 +305,11 @@ pub fn check_name(name: &str) -> Result<String, ApiError> {
     security(("bearer" = [])),
     responses(
         (status = 201, description = "Stored", body = DatasetView),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
-        (status = 413, description = "Body larger than the configured limit", body = ErrorBody),
-        (status = 415, description = "Wrong content type or unrecognised file format", body = ErrorBody),
-        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
+        answers::BadRequest,
+        answers::Unauthorized,
+        answers::PayloadTooLarge,
+        answers::UnsupportedMediaType,
+        answers::Unprocessable,
     ))]
 pub(super) async fn upload_dataset(
     State(state): State<AppState>,
@@ -404,18 +404,18 @@ pub struct GenerateAccepted {
 // here: `name` is taken out before `sea::SimulateRequest` (a core type) reads the rest, and the
 // GenerateRequest schema that describes both is still hand-written.
 #[utoipa::path(post, path = "/v1/datasets/generate", operation_id = "generateDataset",
-    params(("Idempotency-Key" = Option<String>, Header, max_length = 200, nullable = false)),
+    params(super::jobs::IdempotencyKey),
     request_body(content = inline(GenerateRequestSchema)),
     security(("bearer" = [])),
     responses(
         (status = 200, description = "The job first submitted with this Idempotency-Key", body = inline(GenerateAccepted)),
         (status = 202, description = "Queued", body = inline(GenerateAccepted)),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
+        answers::BadRequest,
+        answers::Unauthorized,
         (status = 409, description = "State conflict", body = ErrorBody),
-        (status = 413, description = "Body larger than the configured limit", body = ErrorBody),
-        (status = 415, description = "Wrong content type or unrecognised file format", body = ErrorBody),
-        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
+        answers::PayloadTooLarge,
+        answers::UnsupportedMediaType,
+        answers::Unprocessable,
         (status = 429, description = "The job queue is full (--max-queued-jobs); retry after the Retry-After seconds. Nothing was enqueued.", body = ErrorBody,
             headers(("Retry-After" = i64))),
     ))]

@@ -191,3 +191,69 @@ impl From<crate::jobs::ingest::IngestError> for ApiError {
         }
     }
 }
+
+/// A prediction's failure: a full queue is a 429 with Retry-After, a request the model cannot take a
+/// 422, anything else a 500.
+impl From<crate::jobs::inference::InferenceError> for ApiError {
+    fn from(e: crate::jobs::inference::InferenceError) -> ApiError {
+        use crate::jobs::inference::InferenceError as E;
+        match e {
+            E::Overloaded(slots) => ApiError::Overloaded {
+                reason: format!(
+                    "all {slots} prediction slots are busy (--max-concurrent-predictions)"
+                ),
+                retry_after_s: 1,
+            },
+            E::Invalid(m) => ApiError::Unprocessable(m),
+            E::Internal(m) => ApiError::Internal(anyhow::anyhow!(m)),
+        }
+    }
+}
+
+/// The error answers many operations share, stated once: an operation lists those it can give beside
+/// its own, `responses((status = 200, ...), answers::BadRequest, answers::NotFound)`. Each is an
+/// `ErrorBody` under its status; nothing constructs them (the handlers answer `ApiError`s).
+#[allow(dead_code)]
+pub mod answers {
+    use utoipa::IntoResponses;
+
+    use super::ErrorBody;
+
+    #[derive(IntoResponses)]
+    #[response(
+        status = 400,
+        description = "Malformed request (unparsable JSON, bad query parameter)"
+    )]
+    pub struct BadRequest(ErrorBody);
+
+    #[derive(IntoResponses)]
+    #[response(status = 401, description = "Missing or wrong bearer token")]
+    pub struct Unauthorized(ErrorBody);
+
+    #[derive(IntoResponses)]
+    #[response(status = 404, description = "Unknown id")]
+    pub struct NotFound(ErrorBody);
+
+    #[derive(IntoResponses)]
+    #[response(status = 413, description = "Body larger than the configured limit")]
+    pub struct PayloadTooLarge(ErrorBody);
+
+    #[derive(IntoResponses)]
+    #[response(
+        status = 415,
+        description = "Wrong content type or unrecognised file format"
+    )]
+    pub struct UnsupportedMediaType(ErrorBody);
+
+    #[derive(IntoResponses)]
+    #[response(status = 422, description = "Well-formed but invalid content")]
+    pub struct Unprocessable(ErrorBody);
+
+    #[derive(IntoResponses)]
+    #[response(
+        status = 429,
+        description = "Overloaded; retry after the Retry-After seconds",
+        headers(("Retry-After" = i64))
+    )]
+    pub struct Overloaded(ErrorBody);
+}

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::{IntoParams, ToSchema};
 
-use super::error::{ApiError, ErrorBody};
+use super::error::{answers, ApiError, ErrorBody};
 use super::extract::ApiJson;
 use super::openapi::ResourceId;
 use super::pagination::{Page, PageQuery};
@@ -103,7 +103,7 @@ pub(super) struct JobListQuery {
     params(PageQuery, JobListQuery),
     responses(
         (status = 200, description = "A page of jobs", body = inline(Page<JobView>)),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+        answers::BadRequest,
     ))]
 pub(super) async fn list_jobs(
     State(state): State<AppState>,
@@ -137,7 +137,7 @@ pub(super) async fn find_job(state: &AppState, id: &str) -> Result<JobRow, ApiEr
     params(ResourceId),
     responses(
         (status = 200, description = "Job", body = JobView),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::NotFound,
     ))]
 pub(super) async fn get_job(
     State(state): State<AppState>,
@@ -163,8 +163,8 @@ pub(super) async fn get_job(
     security(("bearer" = [])),
     responses(
         (status = 200, description = "Cancelled or stopping", body = JobView),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::Unauthorized,
+        answers::NotFound,
         (status = 409, description = "State conflict", body = ErrorBody),
     ))]
 pub(super) async fn cancel_job(
@@ -214,7 +214,7 @@ fn job_event_kinds() -> utoipa::openapi::Object {
     responses(
         (status = 200, description = "text/event-stream; events state, progress, cancel_requested",
             body = inline(JobEventFrame), content_type = "text/event-stream"),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::NotFound,
     ))]
 pub(super) async fn job_events(
     State(state): State<AppState>,
@@ -283,6 +283,25 @@ pub(super) async fn job_events(
 /// Attempts a job gets before a crash loop marks it failed.
 pub const MAX_ATTEMPTS: i64 = 3;
 const MAX_KEY_CHARS: usize = 200;
+
+/// The `Idempotency-Key` header `submit` honours, for an operation's `params(...)`: visible ASCII
+/// (what `HeaderValue::to_str` takes), 1 to `MAX_KEY_CHARS` characters, no whitespace around (HTTP
+/// trims it).
+#[derive(Deserialize, IntoParams)]
+#[into_params(parameter_in = Header)]
+#[allow(dead_code)] // `submit` reads the header from the HeaderMap; this type documents it
+pub(super) struct IdempotencyKey {
+    /// A retry with the same key and body answers the first submission's job (200) instead of
+    /// enqueuing another; the same key with another body is a 409
+    #[serde(rename = "Idempotency-Key")]
+    #[param(
+        min_length = 1,
+        max_length = 200,
+        pattern = r"^[\x21-\x7e]([\t\x20-\x7e]*[\x21-\x7e])?$",
+        nullable = false
+    )]
+    key: Option<String>,
+}
 
 /// Enqueues a validated job, honouring an `Idempotency-Key` header: a repeat of the same request with
 /// the same key returns the first job (200), the same key with another request is a 409.
@@ -395,18 +414,18 @@ async fn parent_model(state: &AppState, id: &str) -> Result<Parent, ApiError> {
 /// The request is checked against its dataset now (the dataset is ready and holds the response, or
 /// each of `responses`; the kind, preset or spec fits its records), so a bad job never reaches a worker.
 #[utoipa::path(post, path = "/v1/jobs", operation_id = "createJob",
-    params(("Idempotency-Key" = Option<String>, Header, max_length = 200, nullable = false)),
+    params(IdempotencyKey),
     request_body(content = TrainRequest, content_type = "application/json"),
     security(("bearer" = [])),
     responses(
         (status = 200, description = "The job first submitted with this Idempotency-Key", body = JobView),
         (status = 202, description = "Queued", body = JobView),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
+        answers::BadRequest,
+        answers::Unauthorized,
         (status = 409, description = "State conflict", body = ErrorBody),
-        (status = 413, description = "Body larger than the configured limit", body = ErrorBody),
-        (status = 415, description = "Wrong content type or unrecognised file format", body = ErrorBody),
-        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
+        answers::PayloadTooLarge,
+        answers::UnsupportedMediaType,
+        answers::Unprocessable,
         (status = 429, description = "The job queue is full (--max-queued-jobs); retry after the Retry-After seconds. Nothing was enqueued.",
             body = ErrorBody, headers(("Retry-After" = u64))),
     ))]

@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::{IntoParams, ToSchema};
 
-use super::error::{ApiError, ErrorBody};
+use super::error::{answers, ApiError, ErrorBody};
 use super::openapi::ResourceId;
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
@@ -89,7 +89,7 @@ fn kind_schema() -> utoipa::openapi::Object {
     params(PageQuery, ModelListQuery),
     responses(
         (status = 200, description = "A page of models", body = inline(Page<ModelView>)),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+        answers::BadRequest,
     ))]
 pub(super) async fn list_models(
     State(state): State<AppState>,
@@ -134,7 +134,7 @@ pub(super) async fn find_model(state: &AppState, id: &str) -> Result<ModelRow, A
     params(ResourceId),
     responses(
         (status = 200, description = "Model", body = ModelView),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::NotFound,
     ))]
 pub(super) async fn get_model(
     State(state): State<AppState>,
@@ -155,8 +155,8 @@ pub struct Deleted {
     security(("bearer" = [])),
     responses(
         (status = 200, description = "Deleted", body = inline(Deleted)),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::Unauthorized,
+        answers::NotFound,
         (status = 409, description = "The model is a member of a platform (the message names it); delete the platform first", body = ErrorBody),
     ))]
 pub(super) async fn delete_model(
@@ -189,7 +189,7 @@ pub(super) async fn delete_model(
     params(ResourceId),
     responses(
         (status = 200, description = "zip", body = inline(super::openapi::Binary), content_type = "application/zip"),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::NotFound,
     ))]
 pub(super) async fn download_checkpoint(
     State(state): State<AppState>,

@@ -14,7 +14,6 @@ use utoipa::{IntoParams, ToSchema};
 
 use super::error::ApiError;
 use super::extract::ApiJson;
-use super::predict::inference_error;
 use super::state::AppState;
 use crate::build_info;
 use crate::jobs::inference::PredictInput;
@@ -459,7 +458,7 @@ pub(super) async fn oip_infer(
         };
         let prediction = crate::jobs::platform::predict(&state.inference, &p, &input)
             .await
-            .map_err(|e| OipError(inference_error(e)))?;
+            .map_err(|e| OipError(e.into()))?;
         return Ok(Json(OipInferResponse {
             model_name: p.row.name,
             model_version: p.row.id,
@@ -481,13 +480,13 @@ pub(super) async fn oip_infer(
             },
         )
         .await
-        .map_err(|e| OipError(inference_error(e)))?;
+        .map_err(|e| OipError(e.into()))?;
     let nt = m.nt as usize;
     let outputs = if m.outputs() > 1 {
         let mut outputs = Vec::with_capacity(m.outputs());
         for (o, r) in m.responses().iter().enumerate() {
             let data = output_block(&prediction.values, n, m.outputs(), nt, o)
-                .map_err(|e| OipError(inference_error(e)))?;
+                .map_err(|e| OipError(e.into()))?;
             outputs.push(OipOutput::fp32(r.to_string(), n, nt, data));
         }
         outputs

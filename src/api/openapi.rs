@@ -80,17 +80,82 @@ use super::{
     ),
     // Schemas the hand-written operations refer to, beside those the paths above pull in.
     components(schemas(error::ErrorBody, crate::dataset::Response, NameSchema)),
-    modifiers(&Untagged)
+    modifiers(&Tags)
 )]
 pub struct Generated;
 
-/// utoipa tags each operation with its module's name; the hand-written operations have no tags, and
-/// /docs would list the two kinds apart. Until every operation is generated, none is tagged.
-struct Untagged;
+/// The groups /docs lists the operations in, in this order: (tag, description, the paths whose
+/// operations it holds, each with the paths below it).
+const TAGS: &[(&str, &str, &[&str])] = &[
+    (
+        "datasets",
+        "Wave records and responses: upload, generate (simulate), inspect, download",
+        &["/v1/datasets"],
+    ),
+    (
+        "jobs",
+        "Generation, training and assessment jobs: submit, follow, cancel",
+        &["/v1/jobs"],
+    ),
+    (
+        "runs",
+        "Training trials and their metric history",
+        &["/v1/runs"],
+    ),
+    (
+        "models",
+        "Registered models and their predictions",
+        &["/v1/models"],
+    ),
+    (
+        "studies",
+        "Several operator kinds trained on one dataset and compared",
+        &["/v1/studies"],
+    ),
+    (
+        "platforms",
+        "Digital twins: a platform's models, predictions, stream, assessments and calibration",
+        &["/v1/platforms"],
+    ),
+    (
+        "inference protocol",
+        "The Open Inference Protocol (KServe v2) for models and platforms",
+        &["/v2"],
+    ),
+    (
+        "service",
+        "Health, version, this document, Prometheus metrics and the dashboard",
+        &[
+            "/healthz",
+            "/readyz",
+            "/v1/version",
+            "/openapi.json",
+            "/docs",
+            "/metrics",
+            "/dashboard",
+            "/",
+        ],
+    ),
+];
 
-impl utoipa::Modify for Untagged {
+/// Tags each operation by its path (`TAGS`), replacing utoipa's tag of the handler's module.
+struct Tags;
+
+impl utoipa::Modify for Tags {
     fn modify(&self, openapi: &mut utoipa::openapi::OpenApi) {
-        for item in openapi.paths.paths.values_mut() {
+        for (path, item) in openapi.paths.paths.iter_mut() {
+            let tag = TAGS
+                .iter()
+                .find(|(_, _, roots)| {
+                    roots.iter().any(|root| {
+                        path == root
+                            || path
+                                .strip_prefix(root)
+                                .is_some_and(|rest| rest.starts_with('/') && *root != "/")
+                    })
+                })
+                .map(|(tag, _, _)| tag.to_string())
+                .unwrap_or_else(|| panic!("{path}: no tag in openapi::TAGS"));
             for op in [
                 &mut item.get,
                 &mut item.put,
@@ -104,10 +169,19 @@ impl utoipa::Modify for Untagged {
             .into_iter()
             .flatten()
             {
-                op.tags = None;
+                op.tags = Some(vec![tag.clone()]);
             }
         }
-        openapi.tags = None;
+        openapi.tags = Some(
+            TAGS.iter()
+                .map(|(name, description, _)| {
+                    utoipa::openapi::tag::TagBuilder::new()
+                        .name(*name)
+                        .description(Some(*description))
+                        .build()
+                })
+                .collect(),
+        );
     }
 }
 
@@ -153,9 +227,12 @@ pub fn document() -> &'static str {
     &DOCUMENT
 }
 
-/// `generated`'s paths and component schemas over `base`'s; everything else (openapi version, info,
-/// servers, security schemes) is `base`'s.
+/// `generated`'s paths, component schemas and tags over `base`'s; everything else (openapi version,
+/// info, servers, security schemes) is `base`'s.
 pub fn merge(mut base: Value, generated: Value) -> Value {
+    if let Some(tags) = generated.get("tags") {
+        base["tags"] = tags.clone();
+    }
     if let Some(paths) = generated["paths"].as_object() {
         for (path, item) in paths {
             base["paths"][path] = item.clone();

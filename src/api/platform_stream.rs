@@ -22,7 +22,7 @@ use utoipa::openapi::schema::{ObjectBuilder, Schema, Type};
 use utoipa::openapi::RefOr;
 use utoipa::{IntoParams, PartialSchema, ToSchema};
 
-use super::error::{ApiError, ErrorBody};
+use super::error::{answers, ApiError};
 use super::openapi::ResourceId;
 use super::platforms::find_platform;
 use super::state::AppState;
@@ -120,10 +120,10 @@ fn check_token(state: &AppState, headers: &HeaderMap, query: Option<&str>) -> Re
     security(("bearer" = [])),
     responses(
         (status = 101, description = "Switching to the WebSocket protocol"),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
-        (status = 404, description = "Unknown id", body = ErrorBody),
-        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
+        answers::BadRequest,
+        answers::Unauthorized,
+        answers::NotFound,
+        answers::Unprocessable,
     ))]
 pub(super) async fn stream(
     State(state): State<AppState>,

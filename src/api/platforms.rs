@@ -18,7 +18,7 @@ use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Schema, SchemaType, T
 use utoipa::openapi::RefOr;
 use utoipa::{PartialSchema, ToSchema};
 
-use super::error::{ApiError, ErrorBody};
+use super::error::{answers, ApiError, ErrorBody};
 use super::extract::ApiJson;
 use super::jobs::JobView;
 use super::models::Deleted;
@@ -221,11 +221,11 @@ pub fn platform_view(p: &Platform) -> PlatformView {
     security(("bearer" = [])),
     responses(
         (status = 201, description = "Created", body = PlatformView),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
-        (status = 413, description = "Body larger than the configured limit", body = ErrorBody),
-        (status = 415, description = "Wrong content type or unrecognised file format", body = ErrorBody),
-        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
+        answers::BadRequest,
+        answers::Unauthorized,
+        answers::PayloadTooLarge,
+        answers::UnsupportedMediaType,
+        answers::Unprocessable,
     ))]
 pub(super) async fn create_platform(
     State(state): State<AppState>,
@@ -322,20 +322,12 @@ pub(super) async fn platform_by_name(
     Ok(Some(Platform::from_members(row, members)))
 }
 
-/// A page of platforms.
-#[derive(Debug, Serialize, ToSchema)]
-pub struct PlatformPage {
-    pub items: Vec<PlatformView>,
-    #[schema(required = true)]
-    pub next_cursor: Option<String>,
-}
-
 /// List platforms, newest first
 #[utoipa::path(get, path = "/v1/platforms", operation_id = "listPlatforms",
     params(PageQuery),
     responses(
-        (status = 200, description = "A page of platforms", body = inline(PlatformPage)),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+        (status = 200, description = "A page of platforms", body = inline(Page<PlatformView>)),
+        answers::BadRequest,
     ))]
 pub(super) async fn list_platforms(
     State(state): State<AppState>,
@@ -358,7 +350,7 @@ pub(super) async fn list_platforms(
     params(ResourceId),
     responses(
         (status = 200, description = "Platform", body = PlatformView),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::NotFound,
     ))]
 pub(super) async fn show(
     State(state): State<AppState>,
@@ -373,8 +365,8 @@ pub(super) async fn show(
     security(("bearer" = [])),
     responses(
         (status = 200, description = "Deleted", body = inline(Deleted)),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::Unauthorized,
+        answers::NotFound,
     ))]
 pub(super) async fn remove(
     State(state): State<AppState>,
@@ -449,18 +441,6 @@ fn ic_schema() -> RefOr<Schema> {
         Records::schema(),
         "Varying-IC platforms: surge m, heave m, pitch deg and their rates, 6 per record",
     )
-}
-
-pub(super) fn inference_error(e: crate::jobs::inference::InferenceError) -> ApiError {
-    use crate::jobs::inference::InferenceError as E;
-    match e {
-        E::Overloaded(slots) => ApiError::Overloaded {
-            reason: format!("all {slots} prediction slots are busy (--max-concurrent-predictions)"),
-            retry_after_s: 1,
-        },
-        E::Invalid(m) => ApiError::Unprocessable(m),
-        E::Internal(m) => ApiError::Internal(anyhow::anyhow!(m)),
-    }
 }
 
 /// A platform's prediction: every response with its unit, on the time grid t.
@@ -578,14 +558,13 @@ pub fn responses_view(
     security(("bearer" = [])),
     responses(
         (status = 200, description = "Every response with its unit, on the time grid t", body = PlatformPredictionView),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
-        (status = 404, description = "Unknown id", body = ErrorBody),
-        (status = 413, description = "Body larger than the configured limit", body = ErrorBody),
-        (status = 415, description = "Wrong content type or unrecognised file format", body = ErrorBody),
-        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
-        (status = 429, description = "Overloaded; retry after the Retry-After seconds", body = ErrorBody,
-            headers(("Retry-After" = i64))),
+        answers::BadRequest,
+        answers::Unauthorized,
+        answers::NotFound,
+        answers::PayloadTooLarge,
+        answers::UnsupportedMediaType,
+        answers::Unprocessable,
+        answers::Overloaded,
     ))]
 pub(super) async fn predict(
     State(state): State<AppState>,
@@ -610,9 +589,7 @@ pub(super) async fn predict(
         ic,
         prefix: None,
     };
-    let prediction = platform::predict(&state.inference, &p, &input)
-        .await
-        .map_err(inference_error)?;
+    let prediction = platform::predict(&state.inference, &p, &input).await?;
     let t: Vec<f64> = (0..nt).map(|i| i as f64 * p.row.dt).collect();
     Ok(Json(PlatformPredictionView {
         platform_id: p.row.id.clone(),
@@ -725,22 +702,20 @@ impl ToSchema for AssessRequestSchema {
         difference come too. On a varying-IC platform each window starts from the motions predicted for it; \
         where one turns non-finite or strays beyond 50 training standard deviations, the job fails with an error \
         naming the response, the seed (seeds[i]) and the time.",
-    // The handler honours an Idempotency-Key (`jobs::submit`), undocumented here as in the hand-written
-    // document: the fuzzer sends an empty one, which submit refuses with 400.
-    params(ResourceId),
+    params(ResourceId, super::jobs::IdempotencyKey),
     request_body = AssessRequestSchema,
     security(("bearer" = [])),
     responses(
         (status = 202, description = "Assessment job queued", body = JobView),
         (status = 200, description = "The job already submitted with this Idempotency-Key", body = JobView),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
-        (status = 404, description = "Unknown id", body = ErrorBody),
-        (status = 413, description = "Body larger than the configured limit", body = ErrorBody),
-        (status = 415, description = "Wrong content type or unrecognised file format", body = ErrorBody),
-        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
-        (status = 429, description = "Overloaded; retry after the Retry-After seconds", body = ErrorBody,
-            headers(("Retry-After" = i64))),
+        answers::BadRequest,
+        answers::Unauthorized,
+        answers::NotFound,
+        (status = 409, description = "The Idempotency-Key was used with another request", body = ErrorBody),
+        answers::PayloadTooLarge,
+        answers::UnsupportedMediaType,
+        answers::Unprocessable,
+        answers::Overloaded,
     ))]
 pub(super) async fn assess(
     State(state): State<AppState>,
@@ -886,15 +861,14 @@ impl From<BandCalibration> for BandCalibrationView {
     security(("bearer" = [])),
     responses(
         (status = 200, description = "Coverage per response", body = CalibrationView),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::BadRequest,
+        answers::Unauthorized,
+        answers::NotFound,
         (status = 409, description = "The dataset is not ready", body = ErrorBody),
-        (status = 413, description = "Body larger than the configured limit", body = ErrorBody),
-        (status = 415, description = "Wrong content type or unrecognised file format", body = ErrorBody),
-        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
-        (status = 429, description = "Overloaded; retry after the Retry-After seconds", body = ErrorBody,
-            headers(("Retry-After" = i64))),
+        answers::PayloadTooLarge,
+        answers::UnsupportedMediaType,
+        answers::Unprocessable,
+        answers::Overloaded,
     ))]
 pub(super) async fn calibration(
     State(state): State<AppState>,
@@ -951,9 +925,7 @@ pub(super) async fn calibration(
         ic: p.row.varying_ic.then(|| pick(&ds.ic, 6)),
         prefix: None,
     };
-    let prediction = platform::predict(&state.inference, &p, &input)
-        .await
-        .map_err(inference_error)?;
+    let prediction = platform::predict(&state.inference, &p, &input).await?;
     let responses = prediction
         .responses
         .iter()

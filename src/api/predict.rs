@@ -12,12 +12,12 @@ use serde_json::Value;
 use utoipa::openapi::schema::{ObjectBuilder, Type};
 use utoipa::{PartialSchema, ToSchema};
 
-use super::error::{ApiError, ErrorBody};
+use super::error::{answers, ApiError};
 use super::extract::ApiJson;
 use super::openapi::ResourceId;
 use super::state::AppState;
 use crate::dataset::Response;
-use crate::jobs::inference::{InferenceError, PredictInput};
+use crate::jobs::inference::PredictInput;
 use crate::jobs::platform::output_block;
 use crate::store::models::ModelRow;
 
@@ -131,17 +131,6 @@ fn records(values: &[f32], nt: usize, single: bool) -> Records {
     }
 }
 
-pub(super) fn inference_error(e: InferenceError) -> ApiError {
-    match e {
-        InferenceError::Overloaded(slots) => ApiError::Overloaded {
-            reason: format!("all {slots} prediction slots are busy (--max-concurrent-predictions)"),
-            retry_after_s: 1,
-        },
-        InferenceError::Invalid(m) => ApiError::Unprocessable(m),
-        InferenceError::Internal(m) => ApiError::Internal(anyhow::anyhow!(m)),
-    }
-}
-
 /// Predict the response for one wave record or a batch
 ///
 /// A multi-response model answers every response it predicts (responses: {name: {unit, prediction}}); a single-response model its response, unit and prediction.
@@ -153,14 +142,13 @@ pub(super) fn inference_error(e: InferenceError) -> ApiError {
     security(("bearer" = [])),
     responses(
         (status = 200, description = "Prediction", body = Prediction),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
-        (status = 404, description = "Unknown id", body = ErrorBody),
-        (status = 413, description = "Body larger than the configured limit", body = ErrorBody),
-        (status = 415, description = "Wrong content type or unrecognised file format", body = ErrorBody),
-        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
-        (status = 429, description = "Overloaded; retry after the Retry-After seconds", body = ErrorBody,
-            headers(("Retry-After" = i64))),
+        answers::BadRequest,
+        answers::Unauthorized,
+        answers::NotFound,
+        answers::PayloadTooLarge,
+        answers::UnsupportedMediaType,
+        answers::Unprocessable,
+        answers::Overloaded,
     ))]
 pub(super) async fn predict(
     State(state): State<AppState>,
@@ -183,8 +171,7 @@ pub(super) async fn predict(
     let prediction = state
         .inference
         .predict(&model, PredictInput { eta, n, ic, prefix })
-        .await
-        .map_err(inference_error)?;
+        .await?;
     let t: Vec<f64> = (0..nt).map(|i| i as f64 * model.dt).collect();
     if model.outputs() > 1 {
         return Ok(Json(Prediction::Multi(MultiPrediction {
@@ -220,7 +207,7 @@ fn response_predictions(
     let nt = model.nt as usize;
     let mut out = BTreeMap::new();
     for (o, name) in model.responses().into_iter().enumerate() {
-        let block = output_block(values, n, model.outputs(), nt, o).map_err(inference_error)?;
+        let block = output_block(values, n, model.outputs(), nt, o)?;
         let unit = Response::parse(&name).map(|r| r.unit()).unwrap_or("");
         out.insert(
             name,

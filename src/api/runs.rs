@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::{IntoParams, ToSchema};
 
-use super::error::{ApiError, ErrorBody};
+use super::error::{answers, ApiError, ErrorBody};
 use super::openapi::ResourceId;
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
@@ -163,7 +163,7 @@ async fn find_run(state: &AppState, id: &str) -> Result<RunRow, ApiError> {
     params(ResourceId),
     responses(
         (status = 200, description = "Run", body = RunView),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::NotFound,
     ))]
 pub(super) async fn get_run(
     State(state): State<AppState>,
@@ -226,8 +226,8 @@ const MAX_POINTS: i64 = 100_000;
     params(ResourceId, MetricsQuery),
     responses(
         (status = 200, description = "History", body = MetricHistory),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::BadRequest,
+        answers::NotFound,
     ))]
 pub(super) async fn run_metrics(
     State(state): State<AppState>,

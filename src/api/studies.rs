@@ -15,7 +15,7 @@ use serde::Serialize;
 use serde_json::Value;
 use utoipa::ToSchema;
 
-use super::error::{ApiError, ErrorBody};
+use super::error::{answers, ApiError, ErrorBody};
 use super::extract::ApiJson;
 use super::jobs::MAX_ATTEMPTS;
 use super::openapi::ResourceId;
@@ -42,12 +42,12 @@ pub fn router() -> Router<AppState> {
     security(("bearer" = [])),
     responses(
         (status = 202, description = "Queued", body = StudyView),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
+        answers::BadRequest,
+        answers::Unauthorized,
         (status = 409, description = "State conflict", body = ErrorBody),
-        (status = 413, description = "Body larger than the configured limit", body = ErrorBody),
-        (status = 415, description = "Wrong content type or unrecognised file format", body = ErrorBody),
-        (status = 422, description = "Well-formed but invalid content", body = ErrorBody),
+        answers::PayloadTooLarge,
+        answers::UnsupportedMediaType,
+        answers::Unprocessable,
         (status = 429, description = "The job queue is full (--max-queued-jobs); retry after the Retry-After seconds. Nothing was enqueued.",
             body = ErrorBody, headers(("Retry-After" = u64, description = "Seconds to wait"))),
     ))]
@@ -212,7 +212,7 @@ async fn find_study(state: &AppState, id: &str) -> Result<StudyRow, ApiError> {
     params(ResourceId),
     responses(
         (status = 200, description = "Study", body = StudyView),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::NotFound,
     ))]
 pub(super) async fn get_study(
     State(state): State<AppState>,
@@ -240,7 +240,7 @@ pub struct StudySummary {
     params(PageQuery),
     responses(
         (status = 200, description = "A page of studies", body = inline(Page<StudySummary>)),
-        (status = 400, description = "Malformed request (unparsable JSON, bad query parameter)", body = ErrorBody),
+        answers::BadRequest,
     ))]
 pub(super) async fn list_studies(
     State(state): State<AppState>,
@@ -282,8 +282,8 @@ pub struct CancelledStudy {
     security(("bearer" = [])),
     responses(
         (status = 200, description = "Study", body = CancelledStudy),
-        (status = 401, description = "Missing or wrong bearer token", body = ErrorBody),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::Unauthorized,
+        answers::NotFound,
     ))]
 pub(super) async fn cancel_study(
     State(state): State<AppState>,
@@ -336,7 +336,7 @@ fn study_event_kinds() -> utoipa::openapi::Object {
     params(ResourceId),
     responses(
         (status = 200, description = "text/event-stream", content_type = "text/event-stream", body = inline(StudyEventFrame)),
-        (status = 404, description = "Unknown id", body = ErrorBody),
+        answers::NotFound,
     ))]
 pub(super) async fn study_events(
     State(state): State<AppState>,
