@@ -305,11 +305,8 @@ pub fn check_name(name: &str) -> Result<String, ApiError> {
     security(("bearer" = [])),
     responses(
         (status = 201, description = "Stored", body = DatasetView),
-        answers::BadRequest,
+        answers::JsonBody,
         answers::Unauthorized,
-        answers::PayloadTooLarge,
-        answers::UnsupportedMediaType,
-        answers::Unprocessable,
     ))]
 pub(super) async fn upload_dataset(
     State(state): State<AppState>,
@@ -410,14 +407,10 @@ pub struct GenerateAccepted {
     responses(
         (status = 200, description = "The job first submitted with this Idempotency-Key", body = inline(GenerateAccepted)),
         (status = 202, description = "Queued", body = inline(GenerateAccepted)),
-        answers::BadRequest,
+        answers::JsonBody,
         answers::Unauthorized,
         (status = 409, description = "State conflict", body = ErrorBody),
-        answers::PayloadTooLarge,
-        answers::UnsupportedMediaType,
-        answers::Unprocessable,
-        (status = 429, description = "The job queue is full (--max-queued-jobs); retry after the Retry-After seconds. Nothing was enqueued.", body = ErrorBody,
-            headers(("Retry-After" = i64))),
+        answers::QueueFull,
     ))]
 pub(super) async fn generate_dataset(
     State(state): State<AppState>,

@@ -249,6 +249,34 @@ pub mod answers {
     #[response(status = 422, description = "Well-formed but invalid content")]
     pub struct Unprocessable(ErrorBody);
 
+    /// An operation that enqueues a job, with the queue at `--max-queued-jobs`.
+    #[derive(IntoResponses)]
+    #[response(
+        status = 429,
+        description = "The job queue is full (--max-queued-jobs); retry after the Retry-After seconds. Nothing was enqueued.",
+        headers(("Retry-After" = u64, description = "Seconds to wait"))
+    )]
+    pub struct QueueFull(ErrorBody);
+
+    /// What any operation that reads a JSON body can answer besides its own: 400, 413, 415, 422.
+    #[derive(IntoResponses)]
+    pub enum JsonBody {
+        #[response(
+            status = 400,
+            description = "Malformed request (unparsable JSON, bad query parameter)"
+        )]
+        BadRequest(ErrorBody),
+        #[response(status = 413, description = "Body larger than the configured limit")]
+        PayloadTooLarge(ErrorBody),
+        #[response(
+            status = 415,
+            description = "Wrong content type or unrecognised file format"
+        )]
+        UnsupportedMediaType(ErrorBody),
+        #[response(status = 422, description = "Well-formed but invalid content")]
+        Unprocessable(ErrorBody),
+    }
+
     #[derive(IntoResponses)]
     #[response(
         status = 429,

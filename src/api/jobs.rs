@@ -420,14 +420,10 @@ async fn parent_model(state: &AppState, id: &str) -> Result<Parent, ApiError> {
     responses(
         (status = 200, description = "The job first submitted with this Idempotency-Key", body = JobView),
         (status = 202, description = "Queued", body = JobView),
-        answers::BadRequest,
+        answers::JsonBody,
         answers::Unauthorized,
         (status = 409, description = "State conflict", body = ErrorBody),
-        answers::PayloadTooLarge,
-        answers::UnsupportedMediaType,
-        answers::Unprocessable,
-        (status = 429, description = "The job queue is full (--max-queued-jobs); retry after the Retry-After seconds. Nothing was enqueued.",
-            body = ErrorBody, headers(("Retry-After" = u64))),
+        answers::QueueFull,
     ))]
 pub(super) async fn create_job(
     State(state): State<AppState>,

@@ -221,11 +221,8 @@ pub fn platform_view(p: &Platform) -> PlatformView {
     security(("bearer" = [])),
     responses(
         (status = 201, description = "Created", body = PlatformView),
-        answers::BadRequest,
+        answers::JsonBody,
         answers::Unauthorized,
-        answers::PayloadTooLarge,
-        answers::UnsupportedMediaType,
-        answers::Unprocessable,
     ))]
 pub(super) async fn create_platform(
     State(state): State<AppState>,
@@ -558,12 +555,9 @@ pub fn responses_view(
     security(("bearer" = [])),
     responses(
         (status = 200, description = "Every response with its unit, on the time grid t", body = PlatformPredictionView),
-        answers::BadRequest,
+        answers::JsonBody,
         answers::Unauthorized,
         answers::NotFound,
-        answers::PayloadTooLarge,
-        answers::UnsupportedMediaType,
-        answers::Unprocessable,
         answers::Overloaded,
     ))]
 pub(super) async fn predict(
@@ -708,13 +702,10 @@ impl ToSchema for AssessRequestSchema {
     responses(
         (status = 202, description = "Assessment job queued", body = JobView),
         (status = 200, description = "The job already submitted with this Idempotency-Key", body = JobView),
-        answers::BadRequest,
+        answers::JsonBody,
         answers::Unauthorized,
         answers::NotFound,
         (status = 409, description = "The Idempotency-Key was used with another request", body = ErrorBody),
-        answers::PayloadTooLarge,
-        answers::UnsupportedMediaType,
-        answers::Unprocessable,
         answers::Overloaded,
     ))]
 pub(super) async fn assess(
@@ -861,13 +852,10 @@ impl From<BandCalibration> for BandCalibrationView {
     security(("bearer" = [])),
     responses(
         (status = 200, description = "Coverage per response", body = CalibrationView),
-        answers::BadRequest,
+        answers::JsonBody,
         answers::Unauthorized,
         answers::NotFound,
         (status = 409, description = "The dataset is not ready", body = ErrorBody),
-        answers::PayloadTooLarge,
-        answers::UnsupportedMediaType,
-        answers::Unprocessable,
         answers::Overloaded,
     ))]
 pub(super) async fn calibration(

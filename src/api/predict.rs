@@ -142,12 +142,9 @@ fn records(values: &[f32], nt: usize, single: bool) -> Records {
     security(("bearer" = [])),
     responses(
         (status = 200, description = "Prediction", body = Prediction),
-        answers::BadRequest,
+        answers::JsonBody,
         answers::Unauthorized,
         answers::NotFound,
-        answers::PayloadTooLarge,
-        answers::UnsupportedMediaType,
-        answers::Unprocessable,
         answers::Overloaded,
     ))]
 pub(super) async fn predict(

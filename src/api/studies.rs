@@ -42,14 +42,10 @@ pub fn router() -> Router<AppState> {
     security(("bearer" = [])),
     responses(
         (status = 202, description = "Queued", body = StudyView),
-        answers::BadRequest,
+        answers::JsonBody,
         answers::Unauthorized,
         (status = 409, description = "State conflict", body = ErrorBody),
-        answers::PayloadTooLarge,
-        answers::UnsupportedMediaType,
-        answers::Unprocessable,
-        (status = 429, description = "The job queue is full (--max-queued-jobs); retry after the Retry-After seconds. Nothing was enqueued.",
-            body = ErrorBody, headers(("Retry-After" = u64, description = "Seconds to wait"))),
+        answers::QueueFull,
     ))]
 pub(super) async fn create_study(
     State(state): State<AppState>,
