@@ -76,11 +76,8 @@ async fn upload_get_list_download_delete() {
     assert_eq!(dataset_count(&app).await, 1);
 
     let downloaded = app
-        .client
-        .get(app.url(&format!("/v1/datasets/{id}/download")))
-        .send()
+        .get(&format!("/v1/datasets/{id}/download"))
         .await
-        .unwrap()
         .bytes()
         .await
         .unwrap();
@@ -91,21 +88,11 @@ async fn upload_get_list_download_delete() {
     let back = dataset::read_bytes(&downloaded, dataset::Format::Npz).unwrap();
     assert_eq!(back, ds, "the stored dataset is the uploaded one");
 
-    let r = app
-        .client
-        .delete(app.url(&format!("/v1/datasets/{id}")))
-        .send()
-        .await
-        .unwrap();
+    let r = app.delete(&format!("/v1/datasets/{id}")).await;
     assert_eq!(r.status(), 200);
     assert_eq!(dataset_count(&app).await, 0);
     assert!(stored_files(&app).is_empty(), "{:?}", stored_files(&app));
-    let r = app
-        .client
-        .get(app.url(&format!("/v1/datasets/{id}")))
-        .send()
-        .await
-        .unwrap();
+    let r = app.get(&format!("/v1/datasets/{id}")).await;
     expect_error(r, 404, "not_found").await;
 }
 
@@ -248,15 +235,10 @@ async fn bad_uploads_get_4xx_and_leave_nothing_behind() {
 async fn unknown_dataset_ids_are_404() {
     let app = spawn_app().await;
     for path in ["/v1/datasets/nope", "/v1/datasets/nope/download"] {
-        let r = app.client.get(app.url(path)).send().await.unwrap();
+        let r = app.get(path).await;
         expect_error(r, 404, "not_found").await;
     }
-    let r = app
-        .client
-        .delete(app.url("/v1/datasets/nope"))
-        .send()
-        .await
-        .unwrap();
+    let r = app.delete("/v1/datasets/nope").await;
     expect_error(r, 404, "not_found").await;
 }
 
@@ -331,12 +313,7 @@ async fn records_of_a_dataset_list_by_split_and_return_their_arrays() {
         ("records/x", 400, "bad_request", "non-negative integer"),
         ("records/6", 404, "not_found", "has 6 records; no record 6"),
     ] {
-        let r = app
-            .client
-            .get(app.url(&format!("/v1/datasets/{id}/{path}")))
-            .send()
-            .await
-            .unwrap();
+        let r = app.get(&format!("/v1/datasets/{id}/{path}")).await;
         let msg = expect_error(r, status, code).await;
         assert!(msg.contains(says), "{path}: {msg}");
     }

@@ -19,12 +19,7 @@ async fn job_count(app: &TestApp) -> usize {
 
 /// The `model.json` of a model's downloaded checkpoint.
 async fn checkpoint_meta(app: &TestApp, id: &str) -> Value {
-    let r = app
-        .client
-        .get(app.url(&format!("/v1/models/{id}/checkpoint")))
-        .send()
-        .await
-        .unwrap();
+    let r = app.get(&format!("/v1/models/{id}/checkpoint")).await;
     assert_eq!(r.status(), 200);
     let bytes = r.bytes().await.unwrap();
     let mut archive = zip::ZipArchive::new(std::io::Cursor::new(&bytes[..])).unwrap();

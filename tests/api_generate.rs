@@ -98,14 +98,11 @@ async fn cancelling_a_generation_stops_it_and_leaves_no_file() {
     let job = wait_for_job(&app, &id, 60).await;
     assert_eq!(job["state"], "cancelled", "{job}");
     let d: Value = app
-        .client
-        .get(app.url(&format!(
+        .get(&format!(
             "/v1/datasets/{}",
             submitted["dataset_id"].as_str().unwrap()
-        )))
-        .send()
+        ))
         .await
-        .unwrap()
         .json()
         .await
         .unwrap();
@@ -181,11 +178,7 @@ async fn token_is_required_on_mutating_routes_when_set() {
         .unwrap();
     assert_eq!(r.status(), 202);
     for open in ["/healthz", "/readyz", "/metrics", "/v1/version", "/v1/jobs"] {
-        assert_eq!(
-            app.client.get(app.url(open)).send().await.unwrap().status(),
-            200,
-            "{open}"
-        );
+        assert_eq!(app.get(open).await.status(), 200, "{open}");
     }
 }
 

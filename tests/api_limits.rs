@@ -270,19 +270,9 @@ async fn finished_jobs_past_the_retention_are_swept_with_their_files_and_models_
     // Restart with a retention of about a millisecond: the start-up sweep deletes what finished.
     tokio::time::sleep(Duration::from_millis(20)).await;
     let (app, handle, stop) = serve(dir.path(), |c| c.retention_days = 1e-8).await;
-    let gone = app
-        .client
-        .get(app.url(&format!("/v1/jobs/{gen_id}")))
-        .send()
-        .await
-        .unwrap();
+    let gone = app.get(&format!("/v1/jobs/{gen_id}")).await;
     expect_error(gone, 404, "not_found").await;
-    let gone = app
-        .client
-        .get(app.url(&format!("/v1/datasets/{gen_ds}")))
-        .send()
-        .await
-        .unwrap();
+    let gone = app.get(&format!("/v1/datasets/{gen_ds}")).await;
     expect_error(gone, 404, "not_found").await;
     let cancelled = app.get_json("/v1/jobs?state=cancelled").await;
     assert!(

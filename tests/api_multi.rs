@@ -221,11 +221,8 @@ async fn one_job_trains_one_network_for_several_responses_with_each_ones_metrics
     // The checkpoint itself, loaded by the library, predicts [surge block, tension block] per record:
     // the HTTP answer is that layout sliced by response.
     let zip = app
-        .client
-        .get(app.url(&format!("/v1/models/{id}/checkpoint")))
-        .send()
+        .get(&format!("/v1/models/{id}/checkpoint"))
         .await
-        .unwrap()
         .bytes()
         .await
         .unwrap();

@@ -227,12 +227,7 @@ async fn a_platform_of_one_multi_response_model_predicts_each_response_through_i
     assert_eq!(stats[0]["std_kn"], stats[1]["std_kn"]);
 
     // A model in a platform stays.
-    let r = app
-        .client
-        .delete(app.url(&format!("/v1/models/{multi}")))
-        .send()
-        .await
-        .unwrap();
+    let r = app.delete(&format!("/v1/models/{multi}")).await;
     expect_error(r, 409, "conflict").await;
 }
 

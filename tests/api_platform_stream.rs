@@ -144,12 +144,7 @@ async fn each_chunk_is_answered_with_the_prediction_of_its_window_and_bad_frames
         .unwrap();
     let m = expect_error(r, 422, "invalid_input").await;
     assert!(m.contains("between 1 and 32"), "{m}");
-    let r = app
-        .client
-        .get(app.url("/v1/platforms/nope/stream"))
-        .send()
-        .await
-        .unwrap();
+    let r = app.get("/v1/platforms/nope/stream").await;
     assert!(r.status().is_client_error());
 }
 
@@ -291,15 +286,7 @@ async fn a_client_that_stops_reading_is_disconnected_and_others_go_on() {
     };
     let mut waited = 0;
     loop {
-        let m = app
-            .client
-            .get(app.url("/metrics"))
-            .send()
-            .await
-            .unwrap()
-            .text()
-            .await
-            .unwrap();
+        let m = app.get_text("/metrics").await;
         if disconnected(&m) {
             break;
         }

@@ -158,39 +158,21 @@ async fn a_platform_predicts_every_response_as_its_models_do() {
 
     // A model of a platform cannot be deleted; the platform can, and then the model.
     let m = expect_error(
-        app.client
-            .delete(app.url(&format!("/v1/models/{}", models["heave"])))
-            .send()
-            .await
-            .unwrap(),
+        app.delete(&format!("/v1/models/{}", models["heave"])).await,
         409,
         "conflict",
     )
     .await;
     assert!(m.contains(&pid), "{m}");
-    let r = app
-        .client
-        .delete(app.url(&format!("/v1/platforms/{pid}")))
-        .send()
-        .await
-        .unwrap();
+    let r = app.delete(&format!("/v1/platforms/{pid}")).await;
     assert_eq!(r.status(), 200);
     expect_error(
-        app.client
-            .get(app.url(&format!("/v1/platforms/{pid}")))
-            .send()
-            .await
-            .unwrap(),
+        app.get(&format!("/v1/platforms/{pid}")).await,
         404,
         "not_found",
     )
     .await;
-    let r = app
-        .client
-        .delete(app.url(&format!("/v1/models/{}", models["heave"])))
-        .send()
-        .await
-        .unwrap();
+    let r = app.delete(&format!("/v1/models/{}", models["heave"])).await;
     assert_eq!(r.status(), 200);
 }
 

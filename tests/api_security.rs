@@ -329,7 +329,7 @@ async fn the_token_guards_every_mutating_route_and_reads_stay_open() {
         .unwrap();
     assert_eq!(r.status(), 202);
     for path in ["/healthz", "/readyz", "/v1/jobs", "/v1/version", "/metrics"] {
-        let r = app.client.get(app.url(path)).send().await.unwrap();
+        let r = app.get(path).await;
         assert_eq!(r.status(), 200, "{path}");
     }
     // Without the token, a method no route has is still a 405 naming the allowed ones, and an unknown

@@ -6,10 +6,10 @@ use common::{expect_error, spawn_app};
 #[tokio::test]
 async fn health_and_readiness_answer() {
     let app = spawn_app().await;
-    let r = app.client.get(app.url("/healthz")).send().await.unwrap();
+    let r = app.get("/healthz").await;
     assert_eq!(r.status(), 200);
     assert_eq!(r.json::<serde_json::Value>().await.unwrap()["status"], "ok");
-    let r = app.client.get(app.url("/readyz")).send().await.unwrap();
+    let r = app.get("/readyz").await;
     assert_eq!(r.status(), 200);
     assert_eq!(
         r.json::<serde_json::Value>().await.unwrap()["status"],
@@ -33,7 +33,7 @@ async fn version_reports_build_and_threads() {
 #[tokio::test]
 async fn responses_carry_a_request_id() {
     let app = spawn_app().await;
-    let r = app.client.get(app.url("/healthz")).send().await.unwrap();
+    let r = app.get("/healthz").await;
     let id = r
         .headers()
         .get("x-request-id")
@@ -52,7 +52,7 @@ async fn responses_carry_a_request_id() {
 #[tokio::test]
 async fn unknown_path_is_a_json_404() {
     let app = spawn_app().await;
-    let r = app.client.get(app.url("/v1/nowhere")).send().await.unwrap();
+    let r = app.get("/v1/nowhere").await;
     let msg = expect_error(r, 404, "not_found").await;
     assert!(msg.contains("/v1/nowhere"), "{msg}");
 }
@@ -60,7 +60,7 @@ async fn unknown_path_is_a_json_404() {
 #[tokio::test]
 async fn wrong_method_is_a_json_405() {
     let app = spawn_app().await;
-    let r = app.client.delete(app.url("/healthz")).send().await.unwrap();
+    let r = app.delete("/healthz").await;
     let msg = expect_error(r, 405, "method_not_allowed").await;
     assert!(msg.contains("DELETE"), "{msg}");
 }
@@ -86,21 +86,9 @@ async fn each_start_is_recorded_in_the_store() {
 async fn prometheus_metrics_count_requests_by_route_and_jobs_by_state() {
     let app = spawn_app().await;
     for _ in 0..3 {
-        app.client
-            .get(app.url("/v1/jobs/some-id"))
-            .send()
-            .await
-            .unwrap();
+        app.get("/v1/jobs/some-id").await;
     }
-    let text = app
-        .client
-        .get(app.url("/metrics"))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let text = app.get_text("/metrics").await;
     let line = text
         .lines()
         .find(|l| {

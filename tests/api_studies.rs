@@ -61,11 +61,8 @@ async fn a_two_kind_study_compares_its_runs() {
             .filter(|t| t["kind"] == kind)
         {
             let run: Value = app
-                .client
-                .get(app.url(&format!("/v1/runs/{}", t["run_id"].as_str().unwrap())))
-                .send()
+                .get(&format!("/v1/runs/{}", t["run_id"].as_str().unwrap()))
                 .await
-                .unwrap()
                 .json()
                 .await
                 .unwrap();
@@ -94,15 +91,7 @@ async fn a_two_kind_study_compares_its_runs() {
     let list: Value = app.get_json("/v1/studies").await;
     assert_eq!(list["items"][0]["id"], id.as_str());
     // The event stream ends with the finished table.
-    let text = app
-        .client
-        .get(app.url(&format!("/v1/studies/{id}/events")))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let text = app.get_text(&format!("/v1/studies/{id}/events")).await;
     assert!(text.contains("event: finished"), "{text}");
 }
 
@@ -169,11 +158,6 @@ async fn bad_studies_are_refused_and_enqueue_nothing() {
     assert!(jobs["items"].as_array().unwrap().is_empty());
     let studies: Value = app.get_json("/v1/studies").await;
     assert!(studies["items"].as_array().unwrap().is_empty());
-    let r = app
-        .client
-        .get(app.url("/v1/studies/nope"))
-        .send()
-        .await
-        .unwrap();
+    let r = app.get("/v1/studies/nope").await;
     expect_error(r, 404, "not_found").await;
 }

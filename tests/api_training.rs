@@ -111,12 +111,7 @@ async fn generate_train_two_kinds_list_and_predict() {
     assert_eq!(rest["items"][0]["kind"], "fno");
     let none: Value = app.get_json("/v1/runs?dataset_id=nope").await;
     assert!(none["items"].as_array().unwrap().is_empty());
-    let bad = app
-        .client
-        .get(app.url("/v1/runs?limit=0"))
-        .send()
-        .await
-        .unwrap();
+    let bad = app.get("/v1/runs?limit=0").await;
     assert_eq!(bad.status(), 400);
 
     let listed: Value = app.get_json("/v1/models?response=heave").await;
@@ -151,11 +146,8 @@ async fn generate_train_two_kinds_list_and_predict() {
             .collect();
 
         let zipped = app
-            .client
-            .get(app.url(&format!("/v1/models/{model_id}/checkpoint")))
-            .send()
+            .get(&format!("/v1/models/{model_id}/checkpoint"))
             .await
-            .unwrap()
             .bytes()
             .await
             .unwrap();
@@ -219,20 +211,10 @@ async fn generate_train_two_kinds_list_and_predict() {
     );
 
     // Deleting a model removes it and its checkpoint.
-    let r = app
-        .client
-        .delete(app.url(&format!("/v1/models/{m}")))
-        .send()
-        .await
-        .unwrap();
+    let r = app.delete(&format!("/v1/models/{m}")).await;
     assert_eq!(r.status(), 200);
     assert!(!app.dir.path().join("models").join(m).exists());
-    let r = app
-        .client
-        .get(app.url(&format!("/v1/models/{m}")))
-        .send()
-        .await
-        .unwrap();
+    let r = app.get(&format!("/v1/models/{m}")).await;
     expect_error(r, 404, "not_found").await;
 }
 
@@ -265,15 +247,7 @@ async fn cancelling_a_training_job_stops_it() {
     let models: Value = app.get_json("/v1/models").await;
     assert!(models["items"].as_array().unwrap().is_empty());
     // The event stream replays the job's history and ends at its terminal state.
-    let text = app
-        .client
-        .get(app.url(&format!("/v1/jobs/{id}/events")))
-        .send()
-        .await
-        .unwrap()
-        .text()
-        .await
-        .unwrap();
+    let text = app.get_text(&format!("/v1/jobs/{id}/events")).await;
     assert!(text.contains("event: progress"), "{text}");
     assert!(
         text.trim_end().ends_with(r#"data: {"state":"cancelled"}"#),
@@ -349,19 +323,9 @@ async fn bad_training_jobs_are_refused_and_enqueue_nothing() {
     }
     let jobs: Value = app.get_json("/v1/jobs?state=queued").await;
     assert!(jobs["items"].as_array().unwrap().is_empty());
-    let r = app
-        .client
-        .get(app.url("/v1/jobs?state=sleeping"))
-        .send()
-        .await
-        .unwrap();
+    let r = app.get("/v1/jobs?state=sleeping").await;
     expect_error(r, 400, "bad_request").await;
-    let r = app
-        .client
-        .get(app.url("/v1/jobs/nope"))
-        .send()
-        .await
-        .unwrap();
+    let r = app.get("/v1/jobs/nope").await;
     expect_error(r, 404, "not_found").await;
 }
 

@@ -317,7 +317,7 @@ async fn live_responses_fit_their_schemas() {
     calls.insert("/v1/models/{id}".into(), ("/v1/models/nope".into(), 404));
     calls.insert("/v2/models/{name}".into(), ("/v2/models/nope".into(), 404));
     for (template, (url, expected)) in calls {
-        let r = app.client.get(app.url(&url)).send().await.unwrap();
+        let r = app.get(&url).await;
         let status = r.status().as_u16();
         assert_eq!(status, expected, "{url}");
         let body: Value = r.json().await.unwrap();
@@ -327,11 +327,7 @@ async fn live_responses_fit_their_schemas() {
         check(schema, &body, &doc, &url).unwrap();
     }
     for path in ["/openapi.json", "/docs", "/metrics"] {
-        assert_eq!(
-            app.client.get(app.url(path)).send().await.unwrap().status(),
-            200,
-            "{path}"
-        );
+        assert_eq!(app.get(path).await.status(), 200, "{path}");
     }
 }
 

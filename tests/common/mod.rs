@@ -20,6 +20,25 @@ impl TestApp {
         format!("http://{}{}", self.addr, path)
     }
 
+    /// GET `path`: the response as it came, whatever the status.
+    pub async fn get(&self, path: &str) -> reqwest::Response {
+        self.client.get(self.url(path)).send().await.expect("GET")
+    }
+
+    /// DELETE `path`: the response as it came.
+    pub async fn delete(&self, path: &str) -> reqwest::Response {
+        self.client
+            .delete(self.url(path))
+            .send()
+            .await
+            .expect("DELETE")
+    }
+
+    /// GET `path` and read the body as text to its end (an event stream until the server ends it).
+    pub async fn get_text(&self, path: &str) -> String {
+        self.get(path).await.text().await.expect("text body")
+    }
+
     /// GET `path` and parse the body as JSON, whatever the status.
     pub async fn get_json(&self, path: &str) -> serde_json::Value {
         self.client
