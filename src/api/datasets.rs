@@ -399,7 +399,8 @@ pub struct GenerateAccepted {
 // The simulator's request (`sea_states` or `case`, `initial`, `seed`, `spectrum`, `split`, `options`)
 // plus an optional `name`, validated now and simulated by a worker. The body stays a Value parsed
 // here: `name` is taken out before `sea::SimulateRequest` (a core type) reads the rest, and the
-// GenerateRequest schema that describes both is still hand-written.
+// GenerateRequest schema that describes both is hand-written (tests/openapi.rs holds it to the
+// type's fields).
 #[utoipa::path(post, path = "/v1/datasets/generate", operation_id = "generateDataset",
     params(super::jobs::IdempotencyKey),
     request_body(content = inline(GenerateRequestSchema)),

@@ -1,7 +1,8 @@
-//! The OpenAPI document served at `/openapi.json`: the part utoipa generates from the migrated handlers
-//! and their typed bodies (`Generated`), merged over what is left of the hand-written
-//! `openapi/openapi.json` (info, security schemes, and the operations and schemas not migrated yet).
-//! A path or schema has one source: the test in tests/openapi.rs fails if one is in both.
+//! The OpenAPI document served at `/openapi.json`: every operation utoipa generates from its handler
+//! and the types that handler reads and returns (`Generated`), merged over `openapi/openapi.json`, which
+//! holds only info, security schemes and the schemas of five core types (the core is free of utoipa;
+//! tests/openapi.rs holds those schemas to the types' serde fields and defaults). A path or schema has
+//! one source: the test fails if one is in both.
 
 use std::borrow::Cow;
 use std::sync::LazyLock;
@@ -17,8 +18,8 @@ use super::{
     runs, studies, telemetry,
 };
 
-/// The operations and schemas generated from code. To migrate a resource: give its handlers
-/// `#[utoipa::path]` and typed bodies, list them here, and delete them from openapi/openapi.json.
+/// The operations and schemas generated from code. A new handler gets `#[utoipa::path]` and typed
+/// bodies and is listed here (tests/openapi.rs fails for a route the document lacks).
 #[derive(OpenApi)]
 #[openapi(
     paths(
@@ -78,7 +79,8 @@ use super::{
         platforms::calibration,
         platform_stream::stream,
     ),
-    // Schemas the hand-written operations refer to, beside those the paths above pull in.
+    // Schemas referred to by name (by the hand-written ones, or through `schema_with`), beside those the
+    // paths above pull in.
     components(schemas(error::ErrorBody, crate::dataset::Response, NameSchema)),
     modifiers(&Tags)
 )]
@@ -185,7 +187,7 @@ impl utoipa::Modify for Tags {
     }
 }
 
-/// The hand-written remainder, embedded at build time.
+/// The hand-written part (info, security schemes, the core types' schemas), embedded at build time.
 pub const HANDWRITTEN: &str = include_str!("../../openapi/openapi.json");
 
 /// The generated part alone, as JSON.
@@ -312,8 +314,8 @@ impl utoipa::PartialSchema for Binary {
 
 impl utoipa::ToSchema for Binary {}
 
-/// A schema still hand-written in openapi/openapi.json, referred to by name from a generated one until
-/// its own resource is migrated (tests/openapi.rs checks that every reference resolves).
+/// A schema hand-written in openapi/openapi.json (a core type's), referred to by name from a generated
+/// one (tests/openapi.rs checks that every reference resolves).
 pub(super) fn handwritten_ref(name: &str) -> Ref {
     Ref::from_schema_name(name)
 }
