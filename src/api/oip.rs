@@ -131,32 +131,28 @@ pub(super) struct ModelName {
     name: String,
 }
 
-/// A platform of this name or id, when no model has it: a platform is served as one model with an
-/// output per response.
-async fn oip_platform(state: &AppState, name: &str) -> Result<Option<Platform>, OipError> {
-    if state
-        .store
-        .model_by_id_or_name(name)
-        .await
-        .map_err(ApiError::from)?
-        .is_some()
-    {
-        return Ok(None);
-    }
-    Ok(super::platforms::platform_by_name(state, name).await?)
+/// What a `{name}` under `/v2/models` serves: a model of that name or id, else a platform (served as
+/// one model with an output per response). One store lookup each, on every request of the protocol.
+enum Served {
+    Model(ModelRow),
+    Platform(Platform),
 }
 
-async fn oip_find(state: &AppState, name: &str) -> Result<ModelRow, OipError> {
-    state
+async fn served(state: &AppState, name: &str) -> Result<Served, OipError> {
+    if let Some(m) = state
         .store
         .model_by_id_or_name(name)
         .await
         .map_err(ApiError::from)?
-        .ok_or_else(|| {
-            OipError(ApiError::NotFound(format!(
-                "no model named or with id '{name}'"
-            )))
-        })
+    {
+        return Ok(Served::Model(m));
+    }
+    match super::platforms::platform_by_name(state, name).await? {
+        Some(p) => Ok(Served::Platform(p)),
+        None => Err(OipError(ApiError::NotFound(format!(
+            "no model named or with id '{name}'"
+        )))),
+    }
 }
 
 /// A tensor's name, type and shape (-1: any batch size).
@@ -235,10 +231,10 @@ pub(super) async fn oip_model(
     State(state): State<AppState>,
     Path(ModelName { name }): Path<ModelName>,
 ) -> Result<Json<OipModelMetadata>, OipError> {
-    if let Some(p) = oip_platform(&state, &name).await? {
-        return Ok(Json(platform_metadata(&p)));
-    }
-    let m = oip_find(&state, &name).await?;
+    let m = match served(&state, &name).await? {
+        Served::Platform(p) => return Ok(Json(platform_metadata(&p))),
+        Served::Model(m) => m,
+    };
     Ok(Json(OipModelMetadata {
         inputs: OipTensorMetadata::inputs(m.nt, m.varying_ic),
         outputs: m
@@ -270,9 +266,9 @@ pub(super) async fn oip_model_ready(
     State(state): State<AppState>,
     Path(ModelName { name }): Path<ModelName>,
 ) -> Result<Json<OipModelReady>, OipError> {
-    let name = match oip_platform(&state, &name).await? {
-        Some(p) => p.row.name,
-        None => oip_find(&state, &name).await?.name,
+    let name = match served(&state, &name).await? {
+        Served::Platform(p) => p.row.name,
+        Served::Model(m) => m.name,
     };
     Ok(Json(OipModelReady { name, ready: true }))
 }
@@ -447,26 +443,10 @@ pub(super) async fn oip_infer(
         .id
         .clone()
         .unwrap_or_else(|| uuid::Uuid::new_v4().to_string());
-    if let Some(p) = oip_platform(&state, &name).await? {
-        let nt = p.row.nt;
-        let (eta, n) = eta_records(&request, nt)?;
-        let input = PredictInput {
-            eta,
-            n,
-            ic: ic_values(&request)?,
-            prefix: None,
-        };
-        let prediction = crate::jobs::platform::predict(&state.inference, &p, &input)
-            .await
-            .map_err(|e| OipError(e.into()))?;
-        return Ok(Json(OipInferResponse {
-            model_name: p.row.name,
-            model_version: p.row.id,
-            id,
-            outputs: platform_outputs(prediction, n, nt as usize),
-        }));
-    }
-    let m = oip_find(&state, &name).await?;
+    let m = match served(&state, &name).await? {
+        Served::Model(m) => m,
+        Served::Platform(p) => return infer_platform(&state, p, &request, id).await,
+    };
     let (eta, n) = eta_records(&request, m.nt)?;
     let prediction = state
         .inference
@@ -503,6 +483,32 @@ pub(super) async fn oip_infer(
         model_version: m.id,
         id,
         outputs,
+    }))
+}
+
+/// A platform's inference: every response it has, and their ensembles' spread.
+async fn infer_platform(
+    state: &AppState,
+    p: Platform,
+    request: &OipRequest,
+    id: String,
+) -> Result<Json<OipInferResponse>, OipError> {
+    let nt = p.row.nt;
+    let (eta, n) = eta_records(request, nt)?;
+    let input = PredictInput {
+        eta,
+        n,
+        ic: ic_values(request)?,
+        prefix: None,
+    };
+    let prediction = crate::jobs::platform::predict(&state.inference, &p, &input)
+        .await
+        .map_err(|e| OipError(e.into()))?;
+    Ok(Json(OipInferResponse {
+        model_name: p.row.name,
+        model_version: p.row.id,
+        id,
+        outputs: platform_outputs(prediction, n, nt as usize),
     }))
 }
 

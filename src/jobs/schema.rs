@@ -8,6 +8,7 @@
 
 use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, OneOfBuilder, Schema, Type};
 use utoipa::openapi::{Ref, RefOr};
+use utoipa::ToSchema;
 
 use super::train::MAX_TRIALS;
 use crate::operators::KINDS;
@@ -67,9 +68,15 @@ pub fn study_kinds() -> OneOfBuilder {
     OneOfBuilder::new().item(one).item(many)
 }
 
+/// A reference to the `Response` schema (`dataset::Response`'s, named by its own `ToSchema`).
+fn response() -> RefOr<Schema> {
+    RefOr::Ref(Ref::from_schema_name(
+        <crate::dataset::Response as ToSchema>::name(),
+    ))
+}
+
 /// A study's responses: one (`Response`) or a list of them.
 pub fn study_responses() -> OneOfBuilder {
-    let response = || RefOr::<Schema>::Ref(Ref::from_schema_name("Response"));
     OneOfBuilder::new()
         .item(response())
         .item(ArrayBuilder::new().items(response()))
@@ -78,7 +85,7 @@ pub fn study_responses() -> OneOfBuilder {
 /// A multi-response network's responses: two to four, each once (`TrainRequest.responses`).
 pub fn responses() -> utoipa::openapi::schema::Array {
     ArrayBuilder::new()
-        .items(RefOr::<Schema>::Ref(Ref::from_schema_name("Response")))
+        .items(response())
         .min_items(Some(2))
         .max_items(Some(4))
         .unique_items(true)
