@@ -206,15 +206,18 @@ fn main() -> anyhow::Result<()> {
                     keep_normalizer,
                 });
                 let t = Instant::now();
-                let out = operators::train_from(
+                let start = operators::StartFrom {
+                    resume: None,
+                    warm: warm.as_ref(),
+                };
+                let out = operators::train_multi_from(
                     &small,
-                    response,
+                    &[response],
                     &p.spec,
                     &options(args.epochs, seed),
                     &mut |_| {},
                     &cancel,
-                    None,
-                    warm.as_ref(),
+                    start,
                 )?;
                 let mut e = test_error(&out.model, &variant, response)?;
                 e["seconds"] = json!(t.elapsed().as_secs_f64());

@@ -143,13 +143,12 @@ impl Application {
         tch::set_num_threads(threads as i32);
         let workers = Workers::start(
             config.workers,
-            crate::jobs::WorkerSettings {
+            crate::jobs::WorkerSettings::from_seconds(
                 threads,
-                resume_interval: Duration::from_secs(config.checkpoint_interval_s),
-                job_timeout: (config.job_timeout_s > 0)
-                    .then(|| Duration::from_secs(config.job_timeout_s)),
+                config.checkpoint_interval_s,
+                config.job_timeout_s,
                 lease_ms,
-            },
+            ),
             store.clone(),
             tokio::runtime::Handle::current(),
             Arc::new(crate::jobs::execute),

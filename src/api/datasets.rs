@@ -13,7 +13,7 @@ use tokio::io::AsyncWriteExt;
 use utoipa::openapi::schema::{ObjectBuilder, OneOfBuilder, SchemaType, Type};
 use utoipa::{IntoParams, ToSchema};
 
-use super::error::{answers, ApiError, ErrorBody};
+use super::error::{answers, ApiError, ErrorBody, OrNotFound};
 use super::extract::ApiJson;
 use super::jobs::{submit, JobView};
 use super::models::Deleted;
@@ -145,11 +145,7 @@ pub(super) async fn list_datasets(
 }
 
 pub(super) async fn find_dataset(state: &AppState, id: &str) -> Result<DatasetRow, ApiError> {
-    state
-        .store
-        .dataset(id)
-        .await?
-        .ok_or_else(|| ApiError::NotFound(format!("no dataset with id '{id}'")))
+    state.store.dataset(id).await?.or_not_found("dataset", id)
 }
 
 /// A dataset
@@ -228,7 +224,7 @@ pub(super) async fn delete_dataset(
         )));
     }
     let Some(d) = state.store.delete_dataset(&id).await? else {
-        return Err(ApiError::NotFound(format!("no dataset with id '{id}'")));
+        return Err(ApiError::no("dataset", &id));
     };
     if let Some(path) = d.path {
         if let Err(e) = state.store.artifacts().remove(&path).await {

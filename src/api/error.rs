@@ -38,6 +38,11 @@ pub enum ApiError {
 }
 
 impl ApiError {
+    /// The 404 of a resource that is not there: "no dataset with id 'x'".
+    pub fn no(what: &str, id: &str) -> ApiError {
+        ApiError::NotFound(format!("no {what} with id '{id}'"))
+    }
+
     pub fn status(&self) -> StatusCode {
         match self {
             ApiError::BadRequest(_) => StatusCode::BAD_REQUEST,
@@ -194,6 +199,17 @@ impl From<crate::jobs::ingest::IngestError> for ApiError {
 
 /// A prediction's failure: a full queue is a 429 with Retry-After, a request the model cannot take a
 /// 422, anything else a 500.
+/// A looked-up resource, or `ApiError::no` when it is not there.
+pub trait OrNotFound<T> {
+    fn or_not_found(self, what: &str, id: &str) -> Result<T, ApiError>;
+}
+
+impl<T> OrNotFound<T> for Option<T> {
+    fn or_not_found(self, what: &str, id: &str) -> Result<T, ApiError> {
+        self.ok_or_else(|| ApiError::no(what, id))
+    }
+}
+
 impl From<crate::jobs::inference::InferenceError> for ApiError {
     fn from(e: crate::jobs::inference::InferenceError) -> ApiError {
         use crate::jobs::inference::InferenceError as E;

@@ -67,6 +67,15 @@ pub(super) async fn healthz() -> Json<Status> {
     })
 }
 
+/// Ok when the store answers, else the 503 of both readiness probes (`/readyz` and OIP's).
+pub(super) async fn store_reachable(state: &AppState) -> Result<(), ApiError> {
+    state
+        .store
+        .ping()
+        .await
+        .map_err(|e| ApiError::NotReady(format!("store is not reachable: {e}")))
+}
+
 /// The store answers (SQLite, or the shared Postgres: 503 while it cannot be reached)
 #[utoipa::path(get, path = "/readyz", operation_id = "readyz",
     responses(
@@ -74,11 +83,7 @@ pub(super) async fn healthz() -> Json<Status> {
         (status = 503, description = "Store not reachable", body = ErrorBody),
     ))]
 pub(super) async fn readyz(State(state): State<AppState>) -> Result<Json<Status>, ApiError> {
-    state
-        .store
-        .ping()
-        .await
-        .map_err(|e| ApiError::NotReady(format!("store is not reachable: {e}")))?;
+    store_reachable(&state).await?;
     Ok(Json(Status {
         status: "ready",
         store: Some(state.store.engine()),

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::{IntoParams, ToSchema};
 
-use super::error::{answers, ApiError, ErrorBody};
+use super::error::{answers, ApiError, ErrorBody, OrNotFound};
 use super::extract::ApiJson;
 use super::openapi::ResourceId;
 use super::pagination::{Page, PageQuery};
@@ -125,11 +125,7 @@ pub(super) async fn list_jobs(
 }
 
 pub(super) async fn find_job(state: &AppState, id: &str) -> Result<JobRow, ApiError> {
-    state
-        .store
-        .job(id)
-        .await?
-        .ok_or_else(|| ApiError::NotFound(format!("no job with id '{id}'")))
+    state.store.job(id).await?.or_not_found("job", id)
 }
 
 /// A job with its runs
@@ -182,7 +178,7 @@ pub(super) async fn cancel_job(
             "job {id} has already finished (state '{}'); only queued or running jobs can be cancelled",
             job.state
         ))),
-        CancelOutcome::NotFound => Err(ApiError::NotFound(format!("no job with id '{id}'"))),
+        CancelOutcome::NotFound => Err(ApiError::no("job", &id)),
     }
 }
 

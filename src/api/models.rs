@@ -11,7 +11,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::{IntoParams, ToSchema};
 
-use super::error::{answers, ApiError, ErrorBody};
+use super::error::{answers, ApiError, ErrorBody, OrNotFound};
 use super::openapi::ResourceId;
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
@@ -122,11 +122,7 @@ pub(super) async fn list_models(
 }
 
 pub(super) async fn find_model(state: &AppState, id: &str) -> Result<ModelRow, ApiError> {
-    state
-        .store
-        .model(id)
-        .await?
-        .ok_or_else(|| ApiError::NotFound(format!("no model with id '{id}'")))
+    state.store.model(id).await?.or_not_found("model", id)
 }
 
 /// A model
@@ -174,7 +170,7 @@ pub(super) async fn delete_model(
         .store
         .delete_model(&id)
         .await?
-        .ok_or_else(|| ApiError::NotFound(format!("no model with id '{id}'")))?;
+        .or_not_found("model", &id)?;
     state.inference.evict(&id);
     if let Err(e) = state.store.artifacts().remove(&model.checkpoint_path).await {
         tracing::warn!(model = %id, "cannot remove checkpoint {}: {e}", model.checkpoint_path);

@@ -112,11 +112,9 @@ pub struct OipReady {
         (status = 503, description = "Not ready", body = OipErrorBody),
     ))]
 pub(super) async fn oip_ready(State(state): State<AppState>) -> Result<Json<OipReady>, OipError> {
-    state
-        .store
-        .ping()
+    super::health::store_reachable(&state)
         .await
-        .map_err(|e| OipError(ApiError::NotReady(format!("store is not reachable: {e}"))))?;
+        .map_err(OipError)?;
     Ok(Json(OipReady {
         live: true,
         ready: true,

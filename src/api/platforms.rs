@@ -18,7 +18,7 @@ use utoipa::openapi::schema::{ArrayBuilder, ObjectBuilder, Schema, SchemaType, T
 use utoipa::openapi::RefOr;
 use utoipa::{PartialSchema, ToSchema};
 
-use super::error::{answers, ApiError, ErrorBody};
+use super::error::{answers, ApiError, ErrorBody, OrNotFound};
 use super::extract::ApiJson;
 use super::jobs::JobView;
 use super::models::Deleted;
@@ -302,7 +302,7 @@ pub(super) async fn find_platform(state: &AppState, id: &str) -> Result<Platform
         .store
         .platform(id)
         .await?
-        .ok_or_else(|| ApiError::NotFound(format!("no platform with id '{id}'")))?;
+        .or_not_found("platform", id)?;
     let members = state.store.platform_members(&row.id).await?;
     Ok(Platform::from_members(row, members))
 }
@@ -370,7 +370,7 @@ pub(super) async fn remove(
     Path(ResourceId { id }): Path<ResourceId>,
 ) -> Result<Json<Deleted>, ApiError> {
     if !state.store.delete_platform(&id).await? {
-        return Err(ApiError::NotFound(format!("no platform with id '{id}'")));
+        return Err(ApiError::no("platform", &id));
     }
     Ok(Json(Deleted { deleted: id }))
 }
@@ -547,8 +547,7 @@ pub fn responses_view(
 }
 
 /// Predict every response of a platform for one wave record or a batch
-// The body is read as a Value and then as PredictRequest, so that a mistyped one gets this
-// handler's message (what eta must be) rather than the extractor's.
+// The body is read as a Value, then by `prediction_request`.
 #[utoipa::path(post, path = "/v1/platforms/{id}/predict", operation_id = "predictPlatform",
     params(ResourceId),
     request_body = PredictRequest,
@@ -565,11 +564,7 @@ pub(super) async fn predict(
     Path(ResourceId { id }): Path<ResourceId>,
     ApiJson(body): ApiJson<Value>,
 ) -> Result<Json<PlatformPredictionView>, ApiError> {
-    let request: PredictRequest = serde_json::from_value(body).map_err(|e| {
-        ApiError::Unprocessable(format!(
-            "invalid prediction request: {e} (eta must be an array of numbers, or of arrays of numbers)"
-        ))
-    })?;
+    let request: PredictRequest = super::predict::prediction_request(body)?;
     let p = find_platform(&state, &id).await?;
     let nt = p.row.nt as usize;
     let (eta, n, single) = request.eta.flatten("eta", nt)?;

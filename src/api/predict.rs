@@ -131,11 +131,22 @@ fn records(values: &[f32], nt: usize, single: bool) -> Records {
     }
 }
 
+/// A prediction body (a model's or a platform's) read from the JSON value its handler took, so that a
+/// mistyped one is answered with what eta must be rather than the extractor's generic message.
+pub(super) fn prediction_request<T: serde::de::DeserializeOwned>(
+    body: Value,
+) -> Result<T, ApiError> {
+    serde_json::from_value(body).map_err(|e| {
+        ApiError::Unprocessable(format!(
+            "invalid prediction request: {e} (eta must be an array of numbers, or of arrays of numbers)"
+        ))
+    })
+}
+
 /// Predict the response for one wave record or a batch
 ///
 /// A multi-response model answers every response it predicts (responses: {name: {unit, prediction}}); a single-response model its response, unit and prediction.
-// The body is read as a Value and then as PredictRequest, so that a mistyped one gets this
-// handler's message (what eta must be) rather than the extractor's.
+// The body is read as a Value, then by `prediction_request`.
 #[utoipa::path(post, path = "/v1/models/{id}/predict", operation_id = "predict",
     params(ResourceId),
     request_body = PredictRequest,
@@ -152,8 +163,7 @@ pub(super) async fn predict(
     Path(ResourceId { id }): Path<ResourceId>,
     ApiJson(body): ApiJson<Value>,
 ) -> Result<Json<Prediction>, ApiError> {
-    let request: PredictRequest = serde_json::from_value(body)
-        .map_err(|e| ApiError::Unprocessable(format!("invalid prediction request: {e} (eta must be an array of numbers, or of arrays of numbers)")))?;
+    let request: PredictRequest = prediction_request(body)?;
     let model = super::models::find_model(&state, &id).await?;
     let (eta, n, single) = request.eta.flatten("eta")?;
     let ic = request

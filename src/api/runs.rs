@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 use serde_json::Value;
 use utoipa::{IntoParams, ToSchema};
 
-use super::error::{answers, ApiError, ErrorBody};
+use super::error::{answers, ApiError, ErrorBody, OrNotFound};
 use super::openapi::ResourceId;
 use super::pagination::{Page, PageQuery};
 use super::state::AppState;
@@ -151,11 +151,7 @@ async fn model_ids(state: &AppState, run_id: &str) -> Result<Vec<String>, ApiErr
 }
 
 async fn find_run(state: &AppState, id: &str) -> Result<RunRow, ApiError> {
-    state
-        .store
-        .run(id)
-        .await?
-        .ok_or_else(|| ApiError::NotFound(format!("no run with id '{id}'")))
+    state.store.run(id).await?.or_not_found("run", id)
 }
 
 /// A run (one training trial)

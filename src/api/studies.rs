@@ -15,7 +15,7 @@ use serde::Serialize;
 use serde_json::Value;
 use utoipa::ToSchema;
 
-use super::error::{answers, ApiError, ErrorBody};
+use super::error::{answers, ApiError, ErrorBody, OrNotFound};
 use super::extract::ApiJson;
 use super::jobs::MAX_ATTEMPTS;
 use super::openapi::ResourceId;
@@ -196,11 +196,7 @@ pub async fn study_view(state: &AppState, study: &StudyRow) -> Result<StudyView,
 }
 
 async fn find_study(state: &AppState, id: &str) -> Result<StudyRow, ApiError> {
-    state
-        .store
-        .study(id)
-        .await?
-        .ok_or_else(|| ApiError::NotFound(format!("no study with id '{id}'")))
+    state.store.study(id).await?.or_not_found("study", id)
 }
 
 /// Progress and the comparison table

@@ -27,10 +27,8 @@ pub struct StudyArgs {
     pub preset: String,
     #[arg(long, default_value_t = 1)]
     pub trials: usize,
-    #[arg(long)]
-    pub epochs: Option<usize>,
-    #[arg(long)]
-    pub iterations: Option<usize>,
+    #[command(flatten)]
+    pub adjust: super::train::Adjustments,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
     /// libtorch threads (default: all cores).
@@ -63,11 +61,11 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         specs: Default::default(),
         trials: args.trials,
         seed: args.seed,
-        epochs: args.epochs,
-        iterations: args.iterations,
-        batch_size: None,
-        learning_rate: None,
-        patience: None,
+        epochs: args.adjust.epochs,
+        iterations: args.adjust.iterations,
+        batch_size: args.adjust.batch_size,
+        learning_rate: args.adjust.lr,
+        patience: args.adjust.patience,
         name: None,
     };
     let opts = dataset::ReadOptions {
@@ -98,8 +96,7 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
             targets: &[response],
             spec: &resolved.spec,
             options: &resolved.options,
-            warm: None,
-            resume: None,
+            start: Default::default(),
         };
         let result = match train_trial(&plan, &mut |_| {}, &cancel) {
             Ok(t) => TrialResult {

@@ -39,17 +39,8 @@ pub struct TrainArgs {
     /// Training options JSON file (budget, batch_size, schedule, ...), overriding the preset's.
     #[arg(long)]
     pub training: Option<PathBuf>,
-    #[arg(long)]
-    pub epochs: Option<usize>,
-    #[arg(long)]
-    pub iterations: Option<usize>,
-    #[arg(long)]
-    pub batch_size: Option<usize>,
-    /// Constant learning rate (replaces the preset's schedule).
-    #[arg(long)]
-    pub lr: Option<f64>,
-    #[arg(long)]
-    pub patience: Option<usize>,
+    #[command(flatten)]
+    pub adjust: Adjustments,
     /// Seed of the split, the initial weights and the batch order.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -58,6 +49,26 @@ pub struct TrainArgs {
     pub threads: Option<usize>,
     #[arg(long)]
     pub out: PathBuf,
+}
+
+/// What `seakeep train` and `seakeep study` change of the preset's training, as the HTTP requests'
+/// fields of the same names do (`jobs::train::TrainRequest`, `jobs::study::StudyRequest`).
+#[derive(Debug, Clone, Copy, clap::Args)]
+pub struct Adjustments {
+    /// Epochs to train (the preset's budget otherwise; not with --iterations).
+    #[arg(long)]
+    pub epochs: Option<usize>,
+    /// Optimiser steps to train (the preset's budget otherwise; not with --epochs).
+    #[arg(long)]
+    pub iterations: Option<usize>,
+    #[arg(long)]
+    pub batch_size: Option<usize>,
+    /// Constant learning rate (replaces the preset's schedule).
+    #[arg(long)]
+    pub lr: Option<f64>,
+    /// Stop after this many epochs without a better validation loss.
+    #[arg(long)]
+    pub patience: Option<usize>,
 }
 
 #[derive(Debug, Clone, Copy, clap::ValueEnum)]
@@ -117,11 +128,11 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         preset: args.preset.clone(),
         spec,
         training,
-        epochs: args.epochs,
-        iterations: args.iterations,
-        batch_size: args.batch_size,
-        learning_rate: args.lr,
-        patience: args.patience,
+        epochs: args.adjust.epochs,
+        iterations: args.adjust.iterations,
+        batch_size: args.adjust.batch_size,
+        learning_rate: args.adjust.lr,
+        patience: args.adjust.patience,
         seed: args.seed,
         trials: 1,
         name: None,
@@ -165,8 +176,10 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         targets: &[response],
         spec: &resolved.spec,
         options: &resolved.options,
-        warm: warm.as_ref(),
-        resume: None,
+        start: operators::StartFrom {
+            resume: None,
+            warm: warm.as_ref(),
+        },
     };
     let Trial {
         outcome, report, ..

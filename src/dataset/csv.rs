@@ -71,26 +71,13 @@ fn err_at(line: usize, col: &str, msg: String) -> DatasetError {
     malformed(FMT, format!("line {line}, column `{col}`: {msg}"))
 }
 
-fn num(line: usize, col: &str, s: &str) -> Result<f64> {
-    let v: f64 = s
+/// A finite number of column `col`, parsed straight to its type (f32 at one correct rounding, so
+/// written floats read back bit-exactly).
+fn num<T: std::str::FromStr + Copy + Into<f64>>(line: usize, col: &str, s: &str) -> Result<T> {
+    let v: T = s
         .parse()
         .map_err(|_| err_at(line, col, format!("cannot read {s:?} as a number")))?;
-    if !v.is_finite() {
-        return Err(DatasetError::NonFinite {
-            array: col.into(),
-            position: format!("line {line}"),
-            value: s.into(),
-        });
-    }
-    Ok(v)
-}
-
-/// Parses straight to f32 (one correct rounding, so written floats read back bit-exactly).
-fn num32(line: usize, col: &str, s: &str) -> Result<f32> {
-    let v: f32 = s
-        .parse()
-        .map_err(|_| err_at(line, col, format!("cannot read {s:?} as a number")))?;
-    if !v.is_finite() {
+    if !v.into().is_finite() {
         return Err(DatasetError::NonFinite {
             array: col.into(),
             position: format!("line {line}"),
@@ -187,7 +174,7 @@ pub fn read_csv(bytes: &[u8]) -> Result<Dataset> {
         let id = match c_record {
             None => 0,
             Some(c) => {
-                let v = num(ln, "record", fields[c])?;
+                let v = num::<f64>(ln, "record", fields[c])?;
                 if v.fract() != 0.0 || v.abs() > 9e15 {
                     return Err(err_at(ln, "record", format!("{v} is not an integer id")));
                 }
@@ -200,9 +187,9 @@ pub fn read_csv(bytes: &[u8]) -> Result<Dataset> {
             ..Record::default()
         });
         rec.t.push(num(ln, "t", fields[c_t])?);
-        rec.eta.push(num32(ln, "eta", fields[c_eta])?);
+        rec.eta.push(num::<f32>(ln, "eta", fields[c_eta])?);
         for (k, (r, c)) in c_resp.iter().enumerate() {
-            rec.resp[k].push(num32(ln, r.name(), fields[*c])?);
+            rec.resp[k].push(num::<f32>(ln, r.name(), fields[*c])?);
         }
         for (k, c) in c_meta.iter().enumerate() {
             let Some(c) = c else { continue };

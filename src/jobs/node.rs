@@ -5,7 +5,6 @@
 
 use std::future::Future;
 use std::sync::Arc;
-use std::time::Duration;
 
 use anyhow::Context;
 
@@ -50,13 +49,12 @@ pub async fn run(
     let reaper = super::worker::spawn_reaper(store.clone(), lease_ms);
     let workers = Workers::start(
         config.workers,
-        WorkerSettings {
+        WorkerSettings::from_seconds(
             threads,
-            resume_interval: Duration::from_secs(config.checkpoint_interval_s),
-            job_timeout: (config.job_timeout_s > 0)
-                .then(|| Duration::from_secs(config.job_timeout_s)),
+            config.checkpoint_interval_s,
+            config.job_timeout_s,
             lease_ms,
-        },
+        ),
         store.clone(),
         tokio::runtime::Handle::current(),
         Arc::new(super::execute),

@@ -610,8 +610,10 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             targets: &targets,
             spec: &resolved.spec,
             options: &options,
-            warm: warm.as_ref(),
-            resume: Some(&resume),
+            start: operators::StartFrom {
+                resume: Some(&resume),
+                warm: warm.as_ref(),
+            },
         };
         let trained = super::trial::train_trial(&plan, &mut progress, &ctx.stop);
         // Keep the saved state only for a run that will be resumed (stopped by shutdown or a lost

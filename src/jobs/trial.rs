@@ -10,8 +10,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::dataset::{Dataset, Response};
 use crate::operators::{
-    self, CancelFlag, EpochProgress, Metrics, ModelSpec, OperatorError, ResponseMetrics,
-    TrainOptions, TrainOutcome, TrainedModel, WarmStart,
+    self, CancelFlag, EpochProgress, Metrics, ModelSpec, OperatorError, ResponseMetrics, StartFrom,
+    TrainOptions, TrainOutcome, TrainedModel,
 };
 
 /// One response's test metrics beside the trivial predictor's (the training split's mean response).
@@ -121,9 +121,8 @@ pub struct TrialPlan<'a> {
     pub targets: &'a [Response],
     pub spec: &'a ModelSpec,
     pub options: &'a TrainOptions,
-    pub warm: Option<&'a WarmStart<'a>>,
-    /// Where a resumable training (an HTTP job) keeps its state.
-    pub resume: Option<&'a operators::resume::ResumeConfig>,
+    /// A model to start from, and where a resumable training (an HTTP job) keeps its state.
+    pub start: StartFrom<'a>,
 }
 
 /// Trains one trial and reports it.
@@ -140,8 +139,7 @@ pub fn train_trial(
         plan.options,
         progress,
         cancel,
-        plan.resume,
-        plan.warm,
+        plan.start,
     )?;
     let train_seconds = started.elapsed().as_secs_f64();
     let inference_ms = inference_ms_per_record(

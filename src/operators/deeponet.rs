@@ -60,6 +60,20 @@ impl Mlp {
     }
 }
 
+/// The trunk of a DeepONet-form net: `inputs` values in (the time, and for the history kind the past
+/// responses), then `net.trunk`'s widths.
+pub fn trunk(root: &nn::Path, inputs: usize, net: &DeepOnetSpec) -> Mlp {
+    let sizes: Vec<usize> = std::iter::once(inputs)
+        .chain(net.trunk.iter().copied())
+        .collect();
+    Mlp::new(
+        &(root / "trunk"),
+        &sizes,
+        net.activation,
+        net.trunk_last_activation,
+    )
+}
+
 fn latent(widths: &[usize], what: &str) -> Result<usize> {
     match widths.last() {
         Some(&q) if q > 0 && widths.iter().all(|&w| w > 0) => Ok(q),
@@ -76,6 +90,19 @@ pub struct Branches {
 }
 
 impl Branches {
+    /// The branches of a DeepONet-form net (`net`: vanilla, the history kind's and W-DeepONet's) whose
+    /// record branch takes `input` values.
+    pub fn of(root: &nn::Path, input: usize, net: &DeepOnetSpec) -> Result<Branches> {
+        Branches::new(
+            root,
+            input,
+            &net.branch,
+            &net.ic_branch,
+            net.io.initial_conditions,
+            net.activation,
+        )
+    }
+
     /// `ic_hidden`: hidden widths of the IC branch (empty: reuse the record branch's hidden widths).
     pub fn new(
         root: &nn::Path,
@@ -138,23 +165,8 @@ impl DeepOnet {
     pub fn new(root: &nn::Path, spec: &DeepOnetSpec) -> Result<DeepOnet> {
         check_match(&spec.branch, &spec.trunk)?;
         let nt = spec.io.nt;
-        let branches = Branches::new(
-            root,
-            nt,
-            &spec.branch,
-            &spec.ic_branch,
-            spec.io.initial_conditions,
-            spec.activation,
-        )?;
-        let sizes: Vec<usize> = std::iter::once(1)
-            .chain(spec.trunk.iter().copied())
-            .collect();
-        let trunk = Mlp::new(
-            &(root / "trunk"),
-            &sizes,
-            spec.activation,
-            spec.trunk_last_activation,
-        );
+        let branches = Branches::of(root, nt, spec)?;
+        let trunk = trunk(root, 1, spec);
         let bias = root.zeros("bias", &[1]);
         let grid = Tensor::linspace(0.0, spec.time_span, nt as i64, (Kind::Float, root.device()))
             .view([-1, 1]);
@@ -264,23 +276,8 @@ impl HistoryDeepOnet {
                 spec.history
             )));
         }
-        let branches = Branches::new(
-            root,
-            net.io.nt,
-            &net.branch,
-            &net.ic_branch,
-            net.io.initial_conditions,
-            net.activation,
-        )?;
-        let sizes: Vec<usize> = std::iter::once(1 + spec.history)
-            .chain(net.trunk.iter().copied())
-            .collect();
-        let trunk = Mlp::new(
-            &(root / "trunk"),
-            &sizes,
-            net.activation,
-            net.trunk_last_activation,
-        );
+        let branches = Branches::of(root, net.io.nt, net)?;
+        let trunk = trunk(root, 1 + spec.history, net);
         let bias = root.zeros("bias", &[1]);
         Ok(HistoryDeepOnet {
             branches,

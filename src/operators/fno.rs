@@ -31,6 +31,41 @@ pub fn grid_in_channels(initial_conditions: bool) -> i64 {
     }
 }
 
+// The layers FNO and WNO share around their own: the lift of the input channels to `width`, a 1x1
+// convolution beside each layer, and the two-layer projection head. Their var-store names ("lift",
+// "pointwise{l}", "head", "out") are those checkpoints hold; each is made where the network's
+// construction makes it, so a seed draws the same initial weights as before they were shared.
+
+/// The lifting layer: `grid_in_channels` -> `width`.
+pub(super) fn lift(root: &nn::Path, initial_conditions: bool, width: usize) -> nn::Linear {
+    let w = width as i64;
+    nn::linear(
+        root / "lift",
+        grid_in_channels(initial_conditions),
+        w,
+        Default::default(),
+    )
+}
+
+/// Layer `l`'s pointwise path W: a 1x1 convolution `width` -> `width`.
+pub(super) fn pointwise(root: &nn::Path, l: usize, width: usize) -> nn::Conv1D {
+    let w = width as i64;
+    nn::conv1d(root / format!("pointwise{l}"), w, w, 1, Default::default())
+}
+
+/// The projection head: `width` -> `head_width` ("head", activated by the caller) -> `outputs` ("out").
+pub(super) fn projection(
+    root: &nn::Path,
+    width: usize,
+    head_width: usize,
+    outputs: usize,
+) -> (nn::Linear, nn::Linear) {
+    let (w, hw) = (width as i64, head_width as i64);
+    let head = nn::linear(root / "head", w, hw, Default::default());
+    let out = nn::linear(root / "out", hw, outputs as i64, Default::default());
+    (head, out)
+}
+
 impl Fno {
     pub fn new(root: &nn::Path, spec: &FnoSpec) -> Result<Fno> {
         if spec.width == 0 || spec.layers == 0 {
@@ -53,13 +88,7 @@ impl Fno {
                 spec.io.nt as i64 + 2 * pad
             )));
         }
-        let w = spec.width as i64;
-        let lift = nn::linear(
-            root / "lift",
-            grid_in_channels(spec.io.initial_conditions),
-            w,
-            Default::default(),
-        );
+        let lift = lift(root, spec.io.initial_conditions, spec.width);
         let mut spectral = Vec::new();
         let mut pointwise = Vec::new();
         for l in 0..spec.layers {
@@ -69,21 +98,9 @@ impl Fno {
                 spec.width,
                 spec.modes,
             )?);
-            pointwise.push(nn::conv1d(
-                root / format!("pointwise{l}"),
-                w,
-                w,
-                1,
-                Default::default(),
-            ));
+            pointwise.push(self::pointwise(root, l, spec.width));
         }
-        let head = nn::linear(root / "head", w, spec.head_width as i64, Default::default());
-        let out = nn::linear(
-            root / "out",
-            spec.head_width as i64,
-            spec.io.outputs as i64,
-            Default::default(),
-        );
+        let (head, out) = projection(root, spec.width, spec.head_width, spec.io.outputs);
         Ok(Fno {
             lift,
             spectral,

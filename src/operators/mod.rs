@@ -30,8 +30,8 @@ pub use presets::{preset, Preset};
 pub use spec::*;
 pub use split::dataset_fingerprint;
 pub use trainer::{
-    process_cpu_seconds, train, train_from, train_multi, train_multi_from, train_resumable, Budget,
-    CancelFlag, EpochProgress, Loss, LrSchedule, ResponseMetrics, TrainOptions, TrainOutcome,
+    process_cpu_seconds, train, train_multi, train_multi_from, train_resumable, Budget, CancelFlag,
+    EpochProgress, Loss, LrSchedule, ResponseMetrics, StartFrom, TrainOptions, TrainOutcome,
     WarmStart,
 };
 

@@ -234,43 +234,24 @@ fn paper(kind: &str, response: Response, case: u8, nt: usize) -> Result<Preset> 
     };
     match kind {
         "deeponet" => {
-            if surge {
-                let net = don(io, &[750; 4], &[750; 4], true);
-                p(
-                    ModelSpec::Deeponet(net),
-                    opts(
-                        Budget::Iterations(100_000),
-                        DON_BATCH,
-                        LrSchedule::Constant { lr: 1e-4 },
-                        0.0,
-                    ),
-                    "table S6 (surge), batch from the W-DeepONet code",
-                )
+            // (branch and trunk widths, iterations, source); Adam at a constant 1e-4
+            let (widths, iterations, source): (&[usize], usize, &'static str) = if surge {
+                (&[750; 4], 100_000, "table S6 (surge), batch from the W-DeepONet code")
             } else if response == Response::Tension {
-                let net = don(io, &[256; 4], &[256; 4], true);
-                p(
-                    ModelSpec::Deeponet(net),
-                    opts(
-                        Budget::Iterations(400_000),
-                        DON_BATCH,
-                        LrSchedule::Constant { lr: 1e-4 },
-                        0.0,
-                    ),
-                    "table S2 (tension: depth 4, width 256)",
-                )
+                (&[256; 4], 400_000, "table S2 (tension: depth 4, width 256)")
             } else {
-                let net = don(io, &[100; 3], &[100; 3], true);
-                p(
-                    ModelSpec::Deeponet(net),
-                    opts(
-                        Budget::Iterations(100_000),
-                        DON_BATCH,
-                        LrSchedule::Constant { lr: 1e-4 },
-                        0.0,
-                    ),
-                    "table S2 (heave/pitch: depth 3, width 100)",
-                )
-            }
+                (&[100; 3], 100_000, "table S2 (heave/pitch: depth 3, width 100)")
+            };
+            p(
+                ModelSpec::Deeponet(don(io, widths, widths, true)),
+                opts(
+                    Budget::Iterations(iterations),
+                    DON_BATCH,
+                    LrSchedule::Constant { lr: 1e-4 },
+                    0.0,
+                ),
+                source,
+            )
         }
         "pod-deeponet" => p(
             ModelSpec::PodDeeponet(PodDeepOnetSpec {

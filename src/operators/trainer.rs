@@ -278,7 +278,13 @@ pub fn train_multi(
     cancel: &CancelFlag,
 ) -> Result<TrainOutcome> {
     train_multi_from(
-        dataset, responses, spec, options, progress, cancel, None, None,
+        dataset,
+        responses,
+        spec,
+        options,
+        progress,
+        cancel,
+        StartFrom::default(),
     )
 }
 
@@ -294,9 +300,8 @@ pub fn train_resumable(
     cancel: &CancelFlag,
     resume: Option<&ResumeConfig>,
 ) -> Result<TrainOutcome> {
-    train_from(
-        dataset, response, spec, options, progress, cancel, resume, None,
-    )
+    let start = StartFrom { resume, warm: None };
+    train_multi_from(dataset, &[response], spec, options, progress, cancel, start)
 }
 
 /// Fine-tuning: the trained model a training starts from instead of a fresh initialisation. Its spec
@@ -308,34 +313,18 @@ pub struct WarmStart<'a> {
     pub keep_normalizer: bool,
 }
 
-/// As `train_resumable`, starting from `warm`'s weights (data-derived buffers included) when given.
-#[allow(clippy::too_many_arguments)]
-pub fn train_from(
-    dataset: &Dataset,
-    response: Response,
-    spec: &ModelSpec,
-    options: &TrainOptions,
-    progress: &mut dyn FnMut(&EpochProgress),
-    cancel: &CancelFlag,
-    resume: Option<&ResumeConfig>,
-    warm: Option<&WarmStart>,
-) -> Result<TrainOutcome> {
-    train_multi_from(
-        dataset,
-        &[response],
-        spec,
-        options,
-        progress,
-        cancel,
-        resume,
-        warm,
-    )
+/// What a training starts from besides its data and spec. The default is a fresh training.
+#[derive(Clone, Copy, Default)]
+pub struct StartFrom<'a> {
+    /// Its own state saved in a directory: saved at epoch boundaries, and continued when the
+    /// directory holds the state of this same training (`train_resumable`).
+    pub resume: Option<&'a ResumeConfig>,
+    /// A trained model's weights (data-derived buffers included) instead of a fresh initialisation.
+    pub warm: Option<&'a WarmStart<'a>>,
 }
 
-/// As `train_from` for one network over several responses (`train_multi`'s form, `spec.io().outputs`
-/// equal to their count), resumable and optionally fine-tuned from a model of the same responses: the
-/// training jobs' path for a multi-response model, and the one every other entry point calls.
-#[allow(clippy::too_many_arguments)]
+/// One network over several responses (`train_multi`'s form: `spec.io().outputs` equal to their
+/// count), started as `start` says: the training jobs' path, and the one every other entry point calls.
 pub fn train_multi_from(
     dataset: &Dataset,
     responses: &[Response],
@@ -343,9 +332,9 @@ pub fn train_multi_from(
     options: &TrainOptions,
     progress: &mut dyn FnMut(&EpochProgress),
     cancel: &CancelFlag,
-    resume: Option<&ResumeConfig>,
-    warm: Option<&WarmStart>,
+    start: StartFrom,
 ) -> Result<TrainOutcome> {
+    let StartFrom { resume, warm } = start;
     check_request(dataset, responses, spec, options, warm)?;
     if let Some(t) = options.threads {
         tch::set_num_threads(t.max(1) as i32);

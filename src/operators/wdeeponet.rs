@@ -3,7 +3,7 @@
 //! time grid, and the latent q splits in halves predicting the A and D bands, trained on both.
 use tch::{nn, Kind, Tensor};
 
-use super::deeponet::{Branches, Mlp};
+use super::deeponet::{trunk, Branches, Mlp};
 use super::spec::WDeepOnetSpec;
 use super::wavelet::{Dwt1d, Wavelet};
 use super::{Inputs, NeuralOperator, OperatorError, Result};
@@ -38,23 +38,8 @@ impl WDeepOnet {
         let dwt = Dwt1d::new(Wavelet::daubechies(&spec.wavelet)?, nt, 1, root.device())?;
         let la = dwt.approx_len();
         let ld = dwt.detail_lens()[0];
-        let branches = Branches::new(
-            root,
-            la + ld,
-            &net.branch,
-            &net.ic_branch,
-            net.io.initial_conditions,
-            net.activation,
-        )?;
-        let sizes: Vec<usize> = std::iter::once(1)
-            .chain(net.trunk.iter().copied())
-            .collect();
-        let trunk = Mlp::new(
-            &(root / "trunk"),
-            &sizes,
-            net.activation,
-            net.trunk_last_activation,
-        );
+        let branches = Branches::of(root, la + ld, net)?;
+        let trunk = trunk(root, 1, net);
         let grid = Tensor::linspace(0.0, net.time_span, nt as i64, (Kind::Float, root.device()))
             .view([1, 1, -1]);
         let (grid_a, _) = dwt.forward(&grid);

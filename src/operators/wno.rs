@@ -6,7 +6,7 @@
 //! (WNO v2), as the spec's `fine_details` says.
 use tch::{nn, Kind, Tensor};
 
-use super::fno::grid_in_channels;
+use super::fno;
 use super::spec::{Activation, FineDetails, WnoSpec};
 use super::wavelet::{CoarseBands, Dwt1d, Wavelet};
 use super::{
@@ -100,13 +100,7 @@ impl Wno {
             ));
         }
         let wavelet = Wavelet::daubechies(&spec.wavelet)?;
-        let w = spec.width as i64;
-        let lift = nn::linear(
-            root / "lift",
-            grid_in_channels(spec.io.initial_conditions),
-            w,
-            Default::default(),
-        );
+        let lift = fno::lift(root, spec.io.initial_conditions, spec.width);
         let dwt = Dwt1d::new(wavelet, spec.io.nt, spec.level, root.device())?;
         let bands = dwt.coarse_bands_n(Kind::Float, spec.learned_details)?;
         let mut layers = Vec::new();
@@ -118,21 +112,9 @@ impl Wno {
                 &bands,
                 spec.fine_details,
             ));
-            pointwise.push(nn::conv1d(
-                root / format!("pointwise{l}"),
-                w,
-                w,
-                1,
-                Default::default(),
-            ));
+            pointwise.push(fno::pointwise(root, l, spec.width));
         }
-        let head = nn::linear(root / "head", w, spec.head_width as i64, Default::default());
-        let out = nn::linear(
-            root / "out",
-            spec.head_width as i64,
-            spec.io.outputs as i64,
-            Default::default(),
-        );
+        let (head, out) = fno::projection(root, spec.width, spec.head_width, spec.io.outputs);
         Ok(Wno {
             lift,
             wavelet: layers,

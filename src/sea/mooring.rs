@@ -566,32 +566,11 @@ impl MooringSystem {
         let mut out = Vec::with_capacity(self.lines.len());
         for line in &self.lines {
             let body = line.fairlead_body_m;
-            let series = match model {
-                MooringModel::QuasiStatic => (0..n)
-                    .map(|k| {
-                        let (x, _, _) = platform(k as f64 * dt_s);
-                        let (r, _, _) = fairlead_kinematics(body, x, [0.0; 3], [0.0; 3]);
-                        self.catenary_tension_n(line, r)
-                    })
-                    .collect::<Result<Vec<f64>, SeaError>>()?,
-                MooringModel::Dynamic => {
-                    let lumped = self.lumped_line(line.anchor_m)?;
-                    let path = |t: f64| {
-                        let (x, v, a) = platform(t);
-                        fairlead_kinematics(body, x, v, a)
-                    };
-                    super::lumped::simulate_prescribed(
-                        &lumped,
-                        &self.config.dynamic,
-                        (n - 1) as f64 * dt_s,
-                        dt_s,
-                        &path,
-                    )?
-                    .iter()
-                    .map(|l| l.tension_n)
-                    .collect()
-                }
+            let path = |t: f64| {
+                let (x, v, a) = platform(t);
+                fairlead_kinematics(body, x, v, a)
             };
+            let series = self.tension_along(line, model, n, dt_s, &path)?;
             out.push(series);
         }
         Ok(out)
@@ -633,6 +612,20 @@ impl MooringSystem {
             }
             (r, v, a)
         };
+        self.tension_along(line, model, n, dt_s, &path)
+    }
+
+    /// Top tension (N) of `line`, `n` samples every `dt_s`, with its fairlead moving along `path`
+    /// (position m, velocity m/s and acceleration m/s^2 in earth axes at t s): a catenary at each
+    /// position, or the lumped-mass line driven from rest in its x = 0 shape.
+    fn tension_along(
+        &self,
+        line: &MooringLine,
+        model: MooringModel,
+        n: usize,
+        dt_s: f64,
+        path: &dyn Fn(f64) -> ([f64; 3], [f64; 3], [f64; 3]),
+    ) -> Result<Vec<f64>, SeaError> {
         match model {
             MooringModel::QuasiStatic => (0..n)
                 .map(|k| {
@@ -642,16 +635,14 @@ impl MooringSystem {
                 .collect(),
             MooringModel::Dynamic => {
                 let lumped = self.lumped_line(line.anchor_m)?;
-                Ok(super::lumped::simulate_prescribed(
+                let loads = super::lumped::simulate_prescribed(
                     &lumped,
                     &self.config.dynamic,
                     (n - 1) as f64 * dt_s,
                     dt_s,
-                    &path,
-                )?
-                .iter()
-                .map(|l| l.tension_n)
-                .collect())
+                    path,
+                )?;
+                Ok(loads.iter().map(|l| l.tension_n).collect())
             }
         }
     }

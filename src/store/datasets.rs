@@ -3,7 +3,7 @@
 use serde_json::Value;
 use sqlx::FromRow;
 
-use super::{now_rfc3339, JsonText, Store, StoreError};
+use super::{now_rfc3339, JsonText, Store, StoreError, Table};
 
 text_enum!(
     "dataset status",
@@ -36,6 +36,11 @@ pub struct DatasetRow {
 
 const DATASET_COLUMNS: &str =
     "id, name, source, status, format, path, bytes, sha256, summary, recipe, job_id, error, created_at";
+
+impl Table for DatasetRow {
+    const TABLE: &'static str = "datasets";
+    const COLUMNS: &'static str = DATASET_COLUMNS;
+}
 
 pub struct ReadyDataset<'a> {
     pub format: &'a str,
@@ -108,12 +113,7 @@ impl Store {
     }
 
     pub async fn dataset(&self, id: &str) -> Result<Option<DatasetRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
-            "SELECT {DATASET_COLUMNS} FROM datasets WHERE id = $1"
-        ))
-        .bind(id)
-        .fetch_optional(p)
-        .await?))
+        self.by_id(id).await
     }
 
     pub async fn datasets(
@@ -121,14 +121,7 @@ impl Store {
         limit: i64,
         before: Option<&str>,
     ) -> Result<Vec<DatasetRow>, StoreError> {
-        Ok(on_pool!(self, |p| {
-            sqlx::query_as(&format!(
-            "SELECT {DATASET_COLUMNS} FROM datasets WHERE ($1 IS NULL OR id < $1) ORDER BY id DESC LIMIT $2"
-        ))
-        .bind(before)
-        .bind(limit)
-        .fetch_all(p).await?
-        }))
+        self.page(limit, before).await
     }
 
     /// Jobs not yet finished that read this dataset: a dataset in use must not be deleted.

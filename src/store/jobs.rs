@@ -9,7 +9,7 @@ use serde::Serialize;
 use serde_json::Value;
 use sqlx::FromRow;
 
-use super::{now_ms, now_rfc3339, Engine, JsonText, Store, StoreError, Tx};
+use super::{now_ms, now_rfc3339, Engine, JsonText, Store, StoreError, Table, Tx};
 
 text_enum!(
     "job state",
@@ -142,6 +142,11 @@ pub(crate) const JOB_COLUMNS: &str = "id, kind, state, request, idempotency_key,
     lease_expires_ms, cancel_requested, progress, message, error, result, dataset_id, created_at, started_at, \
     finished_at, updated_at";
 
+impl Table for JobRow {
+    const TABLE: &'static str = "jobs";
+    const COLUMNS: &'static str = JOB_COLUMNS;
+}
+
 /// `FOR UPDATE SKIP LOCKED` where the engine has it (Postgres); SQLite's single writer needs none.
 fn skip_locked(engine: Engine) -> &'static str {
     match engine {
@@ -270,11 +275,7 @@ impl Store {
     }
 
     pub async fn job(&self, id: &str) -> Result<Option<JobRow>, StoreError> {
-        let sql = format!("SELECT {JOB_COLUMNS} FROM jobs WHERE id = $1");
-        Ok(on_pool!(self, |p| sqlx::query_as(&sql)
-            .bind(id)
-            .fetch_optional(p)
-            .await?))
+        self.by_id(id).await
     }
 
     /// Jobs newest first, optionally in one state, at most `limit`, older than the cursor id `before`.
@@ -372,9 +373,8 @@ impl Store {
         message: &str,
         event: Option<&Value>,
     ) -> Result<bool, StoreError> {
-        let mut tx = match self.write_tx().await {
-            Err(StoreError::LeaseLost { .. }) => return Ok(false),
-            other => other?,
+        let Some(mut tx) = self.lease_guarded_tx().await? else {
+            return Ok(false);
         };
         let updated = on_tx!(&mut tx, |c| {
             sqlx::query(
@@ -413,9 +413,8 @@ impl Store {
     ) -> Result<bool, StoreError> {
         debug_assert!(state.is_terminal());
         let now = now_rfc3339();
-        let mut tx = match self.write_tx().await {
-            Err(StoreError::LeaseLost { .. }) => return Ok(false),
-            other => other?,
+        let Some(mut tx) = self.lease_guarded_tx().await? else {
+            return Ok(false);
         };
         let updated = on_tx!(&mut tx, |c| {
             sqlx::query(
@@ -449,9 +448,8 @@ impl Store {
 
     /// Gives a running job back to the queue (graceful shutdown): the attempt is not counted.
     pub async fn release_job(&self, id: &str, owner: &str) -> Result<bool, StoreError> {
-        let mut tx = match self.write_tx().await {
-            Err(StoreError::LeaseLost { .. }) => return Ok(false),
-            other => other?,
+        let Some(mut tx) = self.lease_guarded_tx().await? else {
+            return Ok(false);
         };
         let updated = on_tx!(&mut tx, |c| sqlx::query(
             "UPDATE jobs SET state = 'queued', lease_owner = NULL, lease_expires_ms = NULL, \

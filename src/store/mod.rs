@@ -298,6 +298,48 @@ const PG_MAX_CONNECTIONS: u32 = 8;
 /// `/readyz` and in a worker's heartbeat within seconds rather than sqlx's default 30 s.
 const PG_ACQUIRE_TIMEOUT: Duration = Duration::from_secs(5);
 
+/// A row type read whole from one table (`SELECT COLUMNS FROM TABLE`) by id, the key every table has
+/// and the cursor of its pages.
+pub(crate) trait Table:
+    for<'r> sqlx::FromRow<'r, sqlx::sqlite::SqliteRow>
+    + for<'r> sqlx::FromRow<'r, sqlx::postgres::PgRow>
+    + Send
+    + Unpin
+{
+    const TABLE: &'static str;
+    /// The select list, in the order the row's fields are read.
+    const COLUMNS: &'static str;
+}
+
+impl Store {
+    /// The row with this id, if any.
+    pub(crate) async fn by_id<R: Table>(&self, id: &str) -> Result<Option<R>, StoreError> {
+        let sql = format!("SELECT {} FROM {} WHERE id = $1", R::COLUMNS, R::TABLE);
+        Ok(on_pool!(self, |p| sqlx::query_as(&sql)
+            .bind(id)
+            .fetch_optional(p)
+            .await?))
+    }
+
+    /// A page of the table newest first: at most `limit` rows, with ids below the cursor `before`.
+    pub(crate) async fn page<R: Table>(
+        &self,
+        limit: i64,
+        before: Option<&str>,
+    ) -> Result<Vec<R>, StoreError> {
+        let sql = format!(
+            "SELECT {} FROM {} WHERE ($1 IS NULL OR id < $1) ORDER BY id DESC LIMIT $2",
+            R::COLUMNS,
+            R::TABLE
+        );
+        Ok(on_pool!(self, |p| sqlx::query_as(&sql)
+            .bind(before)
+            .bind(limit)
+            .fetch_all(p)
+            .await?))
+    }
+}
+
 impl Store {
     /// Opens (creating if needed) the SQLite store in `data_dir` and applies pending migrations.
     pub async fn open(data_dir: &Path) -> Result<Store, StoreError> {
@@ -404,6 +446,15 @@ impl Store {
                 owner: owner.to_string(),
                 attempt,
             })),
+        }
+    }
+
+    /// `write_tx` for the job updates guarded by a lease: `None` where this store's fence is lost (the
+    /// update then reports `false`, as when its own lease check matches no row).
+    pub(crate) async fn lease_guarded_tx(&self) -> Result<Option<Tx>, StoreError> {
+        match self.write_tx().await {
+            Err(StoreError::LeaseLost { .. }) => Ok(None),
+            other => other.map(Some),
         }
     }
 

@@ -4,7 +4,7 @@
 
 use sqlx::FromRow;
 
-use super::{now_rfc3339, JsonText, Store, StoreError};
+use super::{now_rfc3339, JsonText, Store, StoreError, Table};
 
 #[derive(Debug, Clone, FromRow)]
 pub struct ModelRow {
@@ -72,6 +72,11 @@ impl NewModel<'_> {
 const MODEL_COLUMNS: &str =
     "id, name, run_id, kind, response, dataset_id, varying_ic, nt, dt, metrics, checkpoint_path, created_at, responses";
 
+impl Table for ModelRow {
+    const TABLE: &'static str = "models";
+    const COLUMNS: &'static str = MODEL_COLUMNS;
+}
+
 impl Store {
     pub async fn insert_model(&self, m: &NewModel<'_>) -> Result<ModelRow, StoreError> {
         Ok(on_pool!(self, |p| {
@@ -97,12 +102,7 @@ impl Store {
     }
 
     pub async fn model(&self, id: &str) -> Result<Option<ModelRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
-            "SELECT {MODEL_COLUMNS} FROM models WHERE id = $1"
-        ))
-        .bind(id)
-        .fetch_optional(p)
-        .await?))
+        self.by_id(id).await
     }
 
     /// A model by id or, failing that, by name (the newest of that name): OIP clients address models by name.

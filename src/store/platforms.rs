@@ -5,7 +5,7 @@
 use sqlx::FromRow;
 
 use super::models::ModelRow;
-use super::{now_rfc3339, Store, StoreError};
+use super::{now_rfc3339, Store, StoreError, Table};
 
 #[derive(Debug, Clone, FromRow)]
 pub struct PlatformRow {
@@ -35,6 +35,11 @@ pub struct NewMember<'a> {
 }
 
 const PLATFORM_COLUMNS: &str = "id, name, nt, dt, varying_ic, created_at";
+
+impl Table for PlatformRow {
+    const TABLE: &'static str = "platforms";
+    const COLUMNS: &'static str = PLATFORM_COLUMNS;
+}
 const MEMBER_COLUMNS: &str = "platform_id, response, model_id, output, position";
 
 impl Store {
@@ -107,14 +112,7 @@ impl Store {
         limit: i64,
         before: Option<&str>,
     ) -> Result<Vec<PlatformRow>, StoreError> {
-        Ok(on_pool!(self, |p| {
-            sqlx::query_as(&format!(
-            "SELECT {PLATFORM_COLUMNS} FROM platforms WHERE ($1 IS NULL OR id < $1) ORDER BY id DESC LIMIT $2"
-        ))
-        .bind(before)
-        .bind(limit)
-        .fetch_all(p).await?
-        }))
+        self.page(limit, before).await
     }
 
     /// The members of a platform with their models, in the order they were given.

@@ -6,7 +6,7 @@ use serde::Serialize;
 use serde_json::Value;
 use sqlx::FromRow;
 
-use super::{now_ms, now_rfc3339, JsonText, Store, StoreError};
+use super::{now_ms, now_rfc3339, JsonText, Store, StoreError, Table};
 use crate::build_info;
 
 #[derive(Debug, Clone, FromRow)]
@@ -38,6 +38,11 @@ pub struct MetricPoint {
 const RUN_COLUMNS: &str =
     "id, job_id, trial, kind, response, dataset_id, params, state, code_version, \
     test_metrics, train_seconds, started_at, finished_at";
+
+impl Table for RunRow {
+    const TABLE: &'static str = "runs";
+    const COLUMNS: &'static str = RUN_COLUMNS;
+}
 
 /// Filters of `Store::runs`; `None` matches everything.
 #[derive(Debug, Default)]
@@ -92,12 +97,7 @@ impl Store {
     }
 
     pub async fn run(&self, id: &str) -> Result<Option<RunRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
-            "SELECT {RUN_COLUMNS} FROM runs WHERE id = $1"
-        ))
-        .bind(id)
-        .fetch_optional(p)
-        .await?))
+        self.by_id(id).await
     }
 
     /// Newest first, optionally only those of one job, kind, response, dataset or state.

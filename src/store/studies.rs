@@ -5,7 +5,7 @@ use serde_json::Value;
 use sqlx::FromRow;
 
 use super::jobs::{append_event, queue_full, JobRow, QueueFull, JOB_COLUMNS};
-use super::{now_rfc3339, Store, StoreError};
+use super::{now_rfc3339, Store, StoreError, Table};
 
 #[derive(Debug, Clone, FromRow)]
 pub struct StudyRow {
@@ -17,6 +17,11 @@ pub struct StudyRow {
 }
 
 const STUDY_COLUMNS: &str = "id, name, dataset_id, request, created_at";
+
+impl Table for StudyRow {
+    const TABLE: &'static str = "studies";
+    const COLUMNS: &'static str = STUDY_COLUMNS;
+}
 
 impl Store {
     /// Inserts the study and one queued training job per request in `jobs`, atomically; or nothing,
@@ -79,12 +84,7 @@ impl Store {
     }
 
     pub async fn study(&self, id: &str) -> Result<Option<StudyRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
-            "SELECT {STUDY_COLUMNS} FROM studies WHERE id = $1"
-        ))
-        .bind(id)
-        .fetch_optional(p)
-        .await?))
+        self.by_id(id).await
     }
 
     pub async fn studies(
@@ -92,14 +92,7 @@ impl Store {
         limit: i64,
         before: Option<&str>,
     ) -> Result<Vec<StudyRow>, StoreError> {
-        Ok(on_pool!(self, |p| {
-            sqlx::query_as(&format!(
-            "SELECT {STUDY_COLUMNS} FROM studies WHERE ($1 IS NULL OR id < $1) ORDER BY id DESC LIMIT $2"
-        ))
-        .bind(before)
-        .bind(limit)
-        .fetch_all(p).await?
-        }))
+        self.page(limit, before).await
     }
 
     pub async fn jobs_of_study(&self, study_id: &str) -> Result<Vec<JobRow>, StoreError> {

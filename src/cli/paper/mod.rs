@@ -481,8 +481,7 @@ fn train_one(
         targets: &[d.response],
         spec: &spec,
         options: &o,
-        warm: None,
-        resume: None,
+        start: Default::default(),
     };
     let Trial {
         outcome: out,

@@ -193,13 +193,17 @@ impl S3Artifacts {
         Ok(())
     }
 
-    pub(super) async fn get(&self, rel: &str) -> Result<Bytes> {
+    /// The object at `rel`, its body not read yet.
+    async fn object(&self, rel: &str) -> Result<object_store::GetResult> {
         let path = self.path(rel)?;
-        let got = self
-            .store
+        self.store
             .get(&path)
             .await
-            .map_err(self.err("reading", rel))?;
+            .map_err(self.err("reading", rel))
+    }
+
+    pub(super) async fn get(&self, rel: &str) -> Result<Bytes> {
+        let got = self.object(rel).await?;
         got.bytes().await.map_err(self.err("reading", rel))
     }
 
@@ -207,12 +211,7 @@ impl S3Artifacts {
         &self,
         rel: &str,
     ) -> Result<BoxStream<'static, std::result::Result<Bytes, std::io::Error>>> {
-        let path = self.path(rel)?;
-        let got = self
-            .store
-            .get(&path)
-            .await
-            .map_err(self.err("reading", rel))?;
+        let got = self.object(rel).await?;
         Ok(got.into_stream().map_err(std::io::Error::other).boxed())
     }
 
