@@ -5,20 +5,23 @@
 //! bucket and a Postgres store: a worker killed mid-training has its run resumed by another worker
 //! with an empty cache from the state mirrored in the bucket. A bucket that cannot be used (nothing
 //! listening, no such bucket, credentials refused) stops the start with a message naming it.
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 use std::time::{Duration, Instant};
 
 use futures_util::TryStreamExt;
 use object_store::aws::AmazonS3Builder;
 use object_store::ObjectStore;
-use serde_json::{json, Value};
+use serde_json::json;
 
 mod common;
 mod postgres;
 mod s3;
 
-use common::child::{free_port, get_json, start_child_with_env, wait_job, ChildServer};
-use common::{files_under, sample_npz};
+use common::child::{
+    delete, free_port, generate_dataset, get_json, heave_fno_job, post_json, start_child_with_env,
+    start_worker, submit, upload, wait_job, ChildServer, Worker,
+};
+use common::{files_under, finished, sample_npz, train_loss_steps};
 use s3::MotoServer;
 
 const BUCKET: &str = "seakeep-artifacts";
@@ -48,50 +51,32 @@ async fn objects(moto: &MotoServer, prefix: &str) -> Vec<(String, u64)> {
     all
 }
 
+/// Every key under `prefix`, sorted.
+async fn keys(moto: &MotoServer, prefix: &str) -> Vec<String> {
+    objects(moto, prefix)
+        .await
+        .into_iter()
+        .map(|(k, _)| k)
+        .collect()
+}
+
 async fn start_serve(moto: &MotoServer, data_dir: &std::path::Path, extra: &[&str]) -> ChildServer {
     start_child_with_env(data_dir, extra, &moto.env()).await
 }
 
-/// A worker process; killed when dropped.
-struct Worker(Child);
-
-impl Drop for Worker {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn start_worker(moto: &MotoServer, url: &str, artifacts: &str, cache: &std::path::Path) -> Worker {
-    let child = Command::new(env!("CARGO_BIN_EXE_seakeep"))
-        .args(["worker", "--store", url, "--artifacts", artifacts])
-        .arg("--artifacts-cache")
-        .arg(cache)
-        .args(["--workers", "1", "--threads", "1", "--lease-s", "3"])
-        .args(["--checkpoint-interval-s", "0"])
-        .envs(moto.env())
-        .env("RUST_LOG", "error")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn seakeep worker");
-    Worker(child)
-}
-
-async fn post(url: String, body: &Value) -> Value {
-    reqwest::Client::new()
-        .post(url)
-        .json(body)
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap()
-}
-
-fn finished(j: &Value) -> bool {
-    ["succeeded", "failed", "cancelled"].contains(&j["state"].as_str().unwrap_or_default())
+/// A worker with its own artifacts cache (a machine of its own), talking to moto.
+fn start_worker_on(
+    moto: &MotoServer,
+    url: &str,
+    artifacts: &str,
+    cache: &std::path::Path,
+) -> Worker {
+    start_worker(
+        url,
+        artifacts,
+        &["--artifacts-cache".as_ref(), cache.as_os_str()],
+        &moto.env(),
+    )
 }
 
 /// The same prediction up to float rounding. The server and this process run the same weights with
@@ -113,7 +98,8 @@ fn assert_same_prediction(actual: &[f32], expected: &[f32], what: &str) {
 }
 
 async fn predict(base: &str, model: &str, eta: &[f32]) -> Vec<f32> {
-    let v = post(
+    let (_, v) = post_json(
+        &reqwest::Client::new(),
         format!("{base}/v1/models/{model}/predict"),
         &json!({ "eta": eta }),
     )
@@ -138,15 +124,7 @@ async fn datasets_and_checkpoints_live_in_the_bucket() {
     let client = reqwest::Client::new();
 
     // An upload becomes one object, the canonical NPZ, with the bytes the server serves back.
-    let r = client
-        .post(format!("{}/v1/datasets?name=tank", server.base))
-        .body(sample_npz(30, 64, 7))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 201);
-    let dataset: Value = r.json().await.unwrap();
-    let id = dataset["id"].as_str().unwrap().to_string();
+    let id = upload(&client, &server.base, "tank", sample_npz(30, 64, 7)).await;
     let key = format!("team-a/datasets/{id}.npz");
     let stored = objects(&moto, "team-a").await;
     assert_eq!(stored.len(), 1, "{stored:?}");
@@ -167,9 +145,13 @@ async fn datasets_and_checkpoints_live_in_the_bucket() {
         .await
         .unwrap();
     assert_eq!(served, object, "the download is the object");
-    let summary: Value = get_json(format!("{}/v1/datasets/{id}", server.base)).await;
+    let summary = get_json(&client, format!("{}/v1/datasets/{id}", server.base)).await;
     assert_eq!(summary["summary"]["n"], 30, "{summary}");
-    let records: Value = get_json(format!("{}/v1/datasets/{id}/records/3", server.base)).await;
+    let records = get_json(
+        &client,
+        format!("{}/v1/datasets/{id}/records/3", server.base),
+    )
+    .await;
     assert_eq!(
         records["eta"].as_array().map(Vec::len),
         Some(64),
@@ -177,10 +159,11 @@ async fn datasets_and_checkpoints_live_in_the_bucket() {
     );
 
     // Training reads the dataset from the bucket and writes the checkpoint there.
-    let job = post(
-        format!("{}/v1/jobs", server.base),
-        &json!({"dataset_id": id, "response": "heave", "model": "fno", "preset": "small",
-                "epochs": 4, "seed": 3}),
+    let job = submit(
+        &client,
+        &server.base,
+        "/v1/jobs",
+        &heave_fno_job(&id, 4, Some(3)),
     )
     .await;
     let done = wait_job(&server.base, job["id"].as_str().unwrap(), 300, finished).await;
@@ -189,11 +172,7 @@ async fn datasets_and_checkpoints_live_in_the_bucket() {
         .as_str()
         .unwrap()
         .to_string();
-    let keys: Vec<String> = objects(&moto, "team-a")
-        .await
-        .into_iter()
-        .map(|(k, _)| k)
-        .collect();
+    let keys = keys(&moto, "team-a").await;
     assert_eq!(
         keys,
         [
@@ -244,23 +223,15 @@ async fn datasets_and_checkpoints_live_in_the_bucket() {
         .is_file());
 
     // Deleting removes the objects (and the cache's copy).
-    let r = client
-        .delete(format!("{}/v1/models/{model}", server.base))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 200);
+    let status = delete(&client, format!("{}/v1/models/{model}", server.base)).await;
+    assert_eq!(status, 200, "DELETE models/{model}");
     assert_eq!(objects(&moto, "team-a").await.len(), 1);
     assert!(!data
         .path()
         .join(format!("artifacts-cache/models/{model}"))
         .exists());
-    let r = client
-        .delete(format!("{}/v1/datasets/{id}", server.base))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 200);
+    let status = delete(&client, format!("{}/v1/datasets/{id}", server.base)).await;
+    assert_eq!(status, 200, "DELETE datasets/{id}");
     assert_eq!(objects(&moto, "team-a").await, []);
 }
 
@@ -286,7 +257,8 @@ async fn a_worker_resumes_a_killed_workers_run_from_the_bucket() {
         &["--store", &url, "--workers", "0", "--artifacts", &artifacts],
     )
     .await;
-    let first = start_worker(&moto, &url, &artifacts, cache_1.path());
+    let mut first = start_worker_on(&moto, &url, &artifacts, cache_1.path());
+    let client = reqwest::Client::new();
     let store = seakeep::store::Store::connect(
         &seakeep::store::Location::Postgres(url.clone()),
         api_dir.path(),
@@ -294,19 +266,8 @@ async fn a_worker_resumes_a_killed_workers_run_from_the_bucket() {
     .await
     .unwrap();
 
-    let r = post(
-        format!("{}/v1/datasets/generate", api.base),
-        &json!({"sea_states": [{"hs": 4.5, "tz": 9.5, "count": 12}], "seed": 2}),
-    )
-    .await;
-    let generated = wait_job(&api.base, r["job"]["id"].as_str().unwrap(), 120, finished).await;
-    assert_eq!(generated["state"], "succeeded", "{generated}");
-    let dataset = r["dataset_id"].as_str().unwrap();
-    let keys: Vec<String> = objects(&moto, "shared/datasets")
-        .await
-        .into_iter()
-        .map(|(k, _)| k)
-        .collect();
+    let dataset = generate_dataset(&client, &api.base).await;
+    let keys = keys(&moto, "shared/datasets").await;
     assert_eq!(
         keys,
         [format!("shared/datasets/{dataset}.npz")],
@@ -314,10 +275,11 @@ async fn a_worker_resumes_a_killed_workers_run_from_the_bucket() {
     );
 
     let epochs = 30;
-    let job = post(
-        format!("{}/v1/jobs", api.base),
-        &json!({"dataset_id": dataset, "response": "heave", "model": "fno", "preset": "small",
-                "epochs": epochs, "seed": 4}),
+    let job = submit(
+        &client,
+        &api.base,
+        "/v1/jobs",
+        &heave_fno_job(&dataset, epochs as u64, Some(4)),
     )
     .await;
     let job = job["id"].as_str().unwrap().to_string();
@@ -332,22 +294,14 @@ async fn a_worker_resumes_a_killed_workers_run_from_the_bucket() {
         mirrored.iter().any(|(k, _)| k.ends_with("/state.json")),
         "the training state is mirrored: {mirrored:?}"
     );
-    let mut first = first;
-    first.0.kill().unwrap(); // SIGKILL
-    first.0.wait().unwrap();
+    first.kill();
     let killed_at_ms = chrono::Utc::now().timestamp_millis();
-    let _second = start_worker(&moto, &url, &artifacts, cache_2.path());
+    let _second = start_worker_on(&moto, &url, &artifacts, cache_2.path());
 
     let done = wait_job(&api.base, &job, 400, finished).await;
     assert_eq!(done["state"], "succeeded", "{done}");
     assert_eq!(store.job(&job).await.unwrap().unwrap().attempts, 2);
-    let steps: Vec<(i64, i64)> = store
-        .metric_history(&run, Some("train_loss"), None, 10_000)
-        .await
-        .unwrap()
-        .iter()
-        .map(|p| (p.step, p.wall_ms))
-        .collect();
+    let steps = train_loss_steps(&store, &run).await;
     assert_eq!(
         steps.iter().map(|s| s.0).collect::<Vec<_>>(),
         (1..=epochs).collect::<Vec<i64>>(),

@@ -4,7 +4,7 @@
 //! from the last saved epoch; the lease history shows no job run by two workers at once; every metric
 //! step is there once.
 use std::collections::BTreeMap;
-use std::process::{Child, Command, Stdio};
+use std::process::Command;
 
 use seakeep::store::{Location, Store};
 use serde_json::{json, Value};
@@ -12,31 +12,10 @@ use serde_json::{json, Value};
 mod common;
 mod postgres;
 
-use common::child::{get_json, start_child, wait_job};
-
-/// A worker process; killed when dropped so a failing assertion leaves none behind.
-struct Worker(Child);
-
-impl Drop for Worker {
-    fn drop(&mut self) {
-        let _ = self.0.kill();
-        let _ = self.0.wait();
-    }
-}
-
-fn start_worker(url: &str, artifacts: &std::path::Path) -> Worker {
-    let child = Command::new(env!("CARGO_BIN_EXE_seakeep"))
-        .args(["worker", "--store", url, "--artifacts"])
-        .arg(artifacts)
-        .args(["--workers", "1", "--threads", "1", "--lease-s", "3"])
-        .args(["--checkpoint-interval-s", "0"])
-        .env("RUST_LOG", "error")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn seakeep worker");
-    Worker(child)
-}
+use common::child::{
+    generate_dataset, get_json, start_child, start_worker, submit, wait_job, Worker,
+};
+use common::{finished, train_loss_steps};
 
 /// The process id in a lease owner (`<pid>-<instance>-<thread>`).
 fn owner_pid(owner: &str) -> u32 {
@@ -51,44 +30,26 @@ async fn a_study_spreads_over_three_workers_and_survives_one_killed() {
     let artifacts = tempfile::tempdir().unwrap();
     let api = start_child(artifacts.path(), &["--store", &url, "--workers", "0"]).await;
     let mut workers: Vec<Worker> = (0..3)
-        .map(|_| start_worker(&url, artifacts.path()))
+        .map(|_| start_worker(&url, artifacts.path(), &[], &[]))
         .collect();
     let client = reqwest::Client::new();
     let store = Store::connect(&Location::Postgres(url.clone()), artifacts.path())
         .await
         .unwrap();
 
-    let ready = get_json(format!("{}/readyz", api.base)).await;
+    let ready = get_json(&client, format!("{}/readyz", api.base)).await;
     assert_eq!(ready["store"], "postgres", "{ready}");
-    let r: Value = client
-        .post(format!("{}/v1/datasets/generate", api.base))
-        .json(&json!({"sea_states": [{"hs": 4.5, "tz": 9.5, "count": 12}], "seed": 2}))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
-    let gen = r["job"]["id"].as_str().unwrap().to_string();
-    let generated = wait_job(&api.base, &gen, 120, |j| {
-        ["succeeded", "failed"].contains(&j["state"].as_str().unwrap_or_default())
-    })
-    .await;
-    assert_eq!(generated["state"], "succeeded", "{generated}");
+    let dataset = generate_dataset(&client, &api.base).await;
 
     let epochs = 25;
-    let study: Value = client
-        .post(format!("{}/v1/studies", api.base))
-        .json(
-            &json!({"dataset_id": r["dataset_id"], "responses": "heave", "kinds": ["fno"],
-                      "preset": "small", "epochs": epochs, "trials": 4, "seed": 5}),
-        )
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let study = submit(
+        &client,
+        &api.base,
+        "/v1/studies",
+        &json!({"dataset_id": dataset, "responses": "heave", "kinds": ["fno"],
+                "preset": "small", "epochs": epochs, "trials": 4, "seed": 5}),
+    )
+    .await;
     let jobs: Vec<String> = store
         .jobs_of_study(study["id"].as_str().unwrap())
         .await
@@ -117,16 +78,11 @@ async fn a_study_spreads_over_three_workers_and_survives_one_killed() {
         .iter()
         .position(|w| w.0.id() == victim_pid)
         .expect("the lease owner is one of the workers");
-    let mut killed = workers.remove(victim);
-    killed.0.kill().unwrap(); // SIGKILL
-    killed.0.wait().unwrap();
+    workers.remove(victim).kill();
     let killed_at_ms = chrono::Utc::now().timestamp_millis();
 
     for id in &jobs {
-        let done = wait_job(&api.base, id, 400, |j| {
-            ["succeeded", "failed", "cancelled"].contains(&j["state"].as_str().unwrap_or_default())
-        })
-        .await;
+        let done = wait_job(&api.base, id, 400, finished).await;
         assert_eq!(done["state"], "succeeded", "{done}");
     }
 
@@ -158,13 +114,7 @@ async fn a_study_spreads_over_three_workers_and_survives_one_killed() {
         }
         let job = store.job(id).await.unwrap().unwrap();
         let run = &store.runs_of_job(id).await.unwrap()[0];
-        let steps: Vec<(i64, i64)> = store
-            .metric_history(&run.id, Some("train_loss"), None, 10_000)
-            .await
-            .unwrap()
-            .iter()
-            .map(|p| (p.step, p.wall_ms))
-            .collect();
+        let steps = train_loss_steps(&store, &run.id).await;
         assert_eq!(
             steps.iter().map(|s| s.0).collect::<Vec<_>>(),
             (1..=epochs).collect::<Vec<i64>>(),

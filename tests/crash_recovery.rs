@@ -3,11 +3,15 @@
 //! history has every epoch exactly once; the store passes SQLite's integrity check.
 use std::process::Command;
 
-use serde_json::{json, Value};
+use serde_json::json;
 
 mod common;
 
-use common::child::{get_json, start_child, wait_job as wait, ChildServer as Server};
+use common::child::{
+    generate_dataset, get_json, heave_fno_job, post_json, sqlite_integrity, start_child, submit,
+    wait_job as wait, ChildServer as Server,
+};
+use common::{finished, metric_steps};
 
 async fn start(dir: &std::path::Path) -> Server {
     start_child(dir, &["--checkpoint-interval-s", "0"]).await
@@ -18,28 +22,15 @@ async fn a_killed_server_resumes_its_training_job_without_losing_or_repeating_me
     let dir = tempfile::tempdir().unwrap();
     let client = reqwest::Client::new();
     let mut server = start(dir.path()).await;
-    let r: Value = client
-        .post(format!("{}/v1/datasets/generate", server.base))
-        .json(&json!({"sea_states": [{"hs": 4.5, "tz": 9.5, "count": 12}], "seed": 2}))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
-    let gen = r["job"]["id"].as_str().unwrap().to_string();
-    wait(&server.base, &gen, 120, |j| j["state"] == "succeeded").await;
+    let dataset = generate_dataset(&client, &server.base).await;
     let epochs = 30;
-    let job: Value = client
-        .post(format!("{}/v1/jobs", server.base))
-        .json(&json!({"dataset_id": r["dataset_id"], "response": "heave", "model": "fno", "preset": "small",
-                      "epochs": epochs}))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let job = submit(
+        &client,
+        &server.base,
+        "/v1/jobs",
+        &heave_fno_job(&dataset, epochs as u64, None),
+    )
+    .await;
     let id = job["id"].as_str().unwrap().to_string();
 
     let mut kills = 0;
@@ -53,8 +44,7 @@ async fn a_killed_server_resumes_its_training_job_without_losing_or_repeating_me
         if at["state"] == "succeeded" {
             break;
         }
-        server.child.kill().unwrap();
-        server.child.wait().unwrap();
+        server.kill();
         if kills == 0 {
             first_kill_ms = chrono::Utc::now().timestamp_millis();
         }
@@ -62,26 +52,17 @@ async fn a_killed_server_resumes_its_training_job_without_losing_or_repeating_me
         server = start(dir.path()).await;
     }
     assert!(kills >= 1, "the job finished before any kill");
-    let done = wait(&server.base, &id, 600, |j| {
-        ["succeeded", "failed", "cancelled"].contains(&j["state"].as_str().unwrap_or_default())
-    })
-    .await;
+    let done = wait(&server.base, &id, 600, finished).await;
     assert_eq!(done["state"], "succeeded", "{done}");
     assert_eq!(done["attempts"].as_i64().unwrap(), kills + 1);
     let run = done["runs"][0]["id"].as_str().unwrap();
-    let m = get_json(format!(
-        "{}/v1/runs/{run}/metrics?name=train_loss",
-        server.base
-    ))
+    let m = get_json(
+        &client,
+        format!("{}/v1/runs/{run}/metrics?name=train_loss", server.base),
+    )
     .await;
-    let steps: Vec<i64> = m["metrics"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|p| p["step"].as_i64().unwrap())
-        .collect();
     assert_eq!(
-        steps,
+        metric_steps(&m),
         (1..=epochs).collect::<Vec<i64>>(),
         "every epoch once"
     );
@@ -103,22 +84,16 @@ async fn a_killed_server_resumes_its_training_job_without_losing_or_repeating_me
 
     // The registered model loads and predicts.
     let model = done["result"]["trials"][0]["model_id"].as_str().unwrap();
-    let r = client
-        .post(format!("{}/v1/models/{model}/predict", server.base))
-        .json(&json!({"eta": vec![0.1f32; 1000]}))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 200);
-    server.child.kill().unwrap();
-    server.child.wait().unwrap();
+    let (status, _) = post_json(
+        &client,
+        format!("{}/v1/models/{model}/predict", server.base),
+        &json!({"eta": vec![0.1f32; 1000]}),
+    )
+    .await;
+    assert_eq!(status, 200);
+    server.kill();
 
-    let store = seakeep::store::Store::open(dir.path()).await.unwrap();
-    let check: String = sqlx::query_scalar("PRAGMA integrity_check")
-        .fetch_one(store.sqlite_pool().expect("a SQLite store"))
-        .await
-        .unwrap();
-    assert_eq!(check, "ok");
+    assert_eq!(sqlite_integrity(dir.path()).await, "ok");
     let leftovers: Vec<_> = std::fs::read_dir(dir.path().join("models"))
         .unwrap()
         .flatten()
@@ -142,6 +117,5 @@ async fn a_second_server_on_the_same_data_directory_is_refused() {
         err.contains("another seakeep server is using the data directory"),
         "{err}"
     );
-    first.child.kill().unwrap();
-    first.child.wait().unwrap();
+    first.kill();
 }

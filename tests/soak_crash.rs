@@ -15,9 +15,13 @@ use std::time::{Duration, Instant};
 
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use serde_json::{json, Value};
+use serde_json::json;
 
-use common::child::{env_or, start_child, ChildServer as Server};
+use common::child::{
+    env_or, get_json as get, heave_fno_job, post_json as post, sqlite_integrity, start_child,
+    upload, ChildServer as Server,
+};
+use common::finished as terminal;
 
 async fn start(dir: &std::path::Path) -> Server {
     start_child(
@@ -25,16 +29,6 @@ async fn start(dir: &std::path::Path) -> Server {
         &["--checkpoint-interval-s", "0", "--retention-days", "0"],
     )
     .await
-}
-
-async fn get(c: &reqwest::Client, url: String) -> Value {
-    c.get(&url).send().await.unwrap().json().await.unwrap()
-}
-
-async fn post(c: &reqwest::Client, url: String, body: Value) -> (u16, Value) {
-    let r = c.post(&url).json(&body).send().await.unwrap();
-    let status = r.status().as_u16();
-    (status, r.json().await.unwrap_or(Value::Null))
 }
 
 /// An upload sent slowly over a raw connection (1 KiB every 40 ms), so a kill can land mid-body.
@@ -63,10 +57,6 @@ async fn slow_upload(port: u16, name: String, body: Vec<u8>) -> Option<u16> {
         .ok()
 }
 
-fn terminal(j: &Value) -> bool {
-    ["succeeded", "failed", "cancelled"].contains(&j["state"].as_str().unwrap_or_default())
-}
-
 /// What the server was doing when it was killed.
 async fn doing(c: &reqwest::Client, base: &str, uploading: bool) -> &'static str {
     let running = get(c, format!("{base}/v1/jobs?state=running")).await;
@@ -93,17 +83,7 @@ async fn the_server_survives_repeated_sigkill_with_every_job_and_file_accounted_
 
     // A dataset to train on, uploaded whole before the first kill.
     let nt = 64;
-    let r = c
-        .post(format!("{}/v1/datasets?name=base", server.base))
-        .body(common::sample_npz(40, nt, seed))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 201);
-    let base_ds = r.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let base_ds = upload(&c, &server.base, "base", common::sample_npz(40, nt, seed)).await;
 
     let mut train_jobs: BTreeMap<String, u64> = BTreeMap::new(); // job id -> epochs asked
     let mut jobs: BTreeSet<String> = BTreeSet::new();
@@ -118,8 +98,7 @@ async fn the_server_survives_repeated_sigkill_with_every_job_and_file_accounted_
         let (s, j) = post(
             &c,
             format!("{}/v1/jobs", server.base),
-            json!({"dataset_id": base_ds, "response": "heave", "model": "fno", "preset": "small",
-                   "epochs": epochs, "seed": round}),
+            &heave_fno_job(&base_ds, epochs, Some(round)),
         )
         .await;
         assert_eq!(s, 202, "{j}");
@@ -131,8 +110,8 @@ async fn the_server_survives_repeated_sigkill_with_every_job_and_file_accounted_
             let (s, j) = post(
                 &c,
                 format!("{}/v1/datasets/generate", server.base),
-                json!({"name": format!("gen-{round}"), "sea_states": [{"hs": 3.5, "tz": 8.5, "count": count}],
-                       "seed": round}),
+                &json!({"name": format!("gen-{round}"), "sea_states": [{"hs": 3.5, "tz": 8.5, "count": count}],
+                        "seed": round}),
             )
             .await;
             assert_eq!(s, 202, "{j}");
@@ -167,8 +146,7 @@ async fn the_server_survives_repeated_sigkill_with_every_job_and_file_accounted_
         }
         let uploading = upload.as_ref().is_some_and(|(_, h)| !h.is_finished());
         let what = doing(&c, &server.base, uploading).await;
-        server.child.kill().unwrap();
-        server.child.wait().unwrap();
+        server.kill();
         *moments.entry(what).or_default() += 1;
         if let Some((name, handle)) = upload {
             match handle.await.unwrap() {
@@ -252,7 +230,7 @@ async fn the_server_survives_repeated_sigkill_with_every_job_and_file_accounted_
         let (s, body) = post(
             &c,
             format!("{}/v1/models/{id}/predict", server.base),
-            json!({"eta": vec![0.25f32; n]}),
+            &json!({"eta": vec![0.25f32; n]}),
         )
         .await;
         if s != 200 {
@@ -313,17 +291,11 @@ async fn the_server_survives_repeated_sigkill_with_every_job_and_file_accounted_
             failures.push(format!("model {m} has no complete checkpoint"));
         }
     }
-    server.child.kill().unwrap();
-    server.child.wait().unwrap();
-    let store = seakeep::store::Store::open(dir.path()).await.unwrap();
-    let check: String = sqlx::query_scalar("PRAGMA integrity_check")
-        .fetch_one(store.sqlite_pool().expect("a SQLite store"))
-        .await
-        .unwrap();
+    server.kill();
+    let check = sqlite_integrity(dir.path()).await;
     if check != "ok" {
         failures.push(format!("integrity_check: {check}"));
     }
-    store.close().await;
 
     println!(
         "soak-crash: kills survived={kills} (seed {seed}; at {moments:?}), jobs={} {states:?}, \

@@ -13,7 +13,7 @@ use serde_json::{json, Value};
 
 mod common;
 
-use common::child::{env_or, start_child};
+use common::child::{env_or, get_json, heave_fno_job, start_child, submit, upload, wait_job};
 
 /// Prediction slots of the server under test; requests beyond wait `QUEUE_WAIT_MS`, then get 429.
 const SLOTS: u64 = 2;
@@ -59,23 +59,12 @@ fn dir_bytes(dir: &std::path::Path) -> u64 {
         .unwrap_or(0)
 }
 
-async fn wait_state(c: &reqwest::Client, base: &str, id: &str, want: &[&str]) -> Value {
-    let deadline = Instant::now() + Duration::from_secs(600);
-    loop {
-        let j: Value = c
-            .get(format!("{base}/v1/jobs/{id}"))
-            .send()
-            .await
-            .unwrap()
-            .json()
-            .await
-            .unwrap();
-        if want.contains(&j["state"].as_str().unwrap_or_default()) {
-            return j;
-        }
-        assert!(Instant::now() < deadline, "job not {want:?}: {j}");
-        tokio::time::sleep(Duration::from_millis(50)).await;
-    }
+/// Polls the job until its state is one of `want` (up to 600 s).
+async fn wait_state(base: &str, id: &str, want: &[&str]) -> Value {
+    wait_job(base, id, 600, |j| {
+        want.contains(&j["state"].as_str().unwrap_or_default())
+    })
+    .await
 }
 
 #[tokio::test(flavor = "multi_thread", worker_threads = 2)]
@@ -98,51 +87,18 @@ async fn concurrent_predictions_during_training_answer_200_or_429_within_bounded
     let c = reqwest::Client::new();
 
     // A model to serve, and a long training job to compete with.
-    let r = c
-        .post(format!("{base}/v1/datasets?name=load"))
-        .body(common::sample_npz(20, NT, 7))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 201);
-    let ds = r.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    let train = |epochs: u64| json!({"dataset_id": ds, "response": "heave", "model": "fno", "preset": "small", "epochs": epochs});
-    let j: Value = c
-        .post(format!("{base}/v1/jobs"))
-        .json(&train(2))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
-    let done = wait_state(
-        &c,
-        &base,
-        j["id"].as_str().unwrap(),
-        &["succeeded", "failed"],
-    )
-    .await;
+    let ds = upload(&c, &base, "load", common::sample_npz(20, NT, 7)).await;
+    let j = submit(&c, &base, "/v1/jobs", &heave_fno_job(&ds, 2, None)).await;
+    let done = wait_state(&base, j["id"].as_str().unwrap(), &["succeeded", "failed"]).await;
     assert_eq!(done["state"], "succeeded", "{done}");
     let model = done["result"]["trials"][0]["model_id"]
         .as_str()
         .unwrap()
         .to_string();
     let checkpoint_bytes = dir_bytes(&dir.path().join("models").join(&model));
-    let bg: Value = c
-        .post(format!("{base}/v1/jobs"))
-        .json(&train(1_000_000))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let bg = submit(&c, &base, "/v1/jobs", &heave_fno_job(&ds, 1_000_000, None)).await;
     let bg = bg["id"].as_str().unwrap().to_string();
-    wait_state(&c, &base, &bg, &["running"]).await;
+    wait_state(&base, &bg, &["running"]).await;
     // Warm the model cache, then take the memory baseline.
     let eta: Vec<f32> = (0..NT).map(|i| (i as f32 * 0.12).sin()).collect();
     let body = Arc::new(serde_json::to_vec(&json!({"eta": eta})).unwrap());
@@ -209,14 +165,7 @@ async fn concurrent_predictions_during_training_answer_200_or_429_within_bounded
     }
     let hwm_after = proc_kib(pid, "VmHWM");
     // The training job ran through it all.
-    let bg_job: Value = c
-        .get(format!("{base}/v1/jobs/{bg}"))
-        .send()
-        .await
-        .unwrap()
-        .json()
-        .await
-        .unwrap();
+    let bg_job = get_json(&c, format!("{base}/v1/jobs/{bg}")).await;
     assert_eq!(bg_job["state"], "running", "{bg_job}");
     let r = c
         .post(format!("{base}/v1/jobs/{bg}/cancel"))

@@ -96,12 +96,14 @@ pub async fn expect_error(response: reqwest::Response, status: u16, code: &str) 
     message
 }
 
+/// Whether a job (as `GET /v1/jobs/{id}` shows it) is in a terminal state.
+pub fn finished(job: &serde_json::Value) -> bool {
+    ["succeeded", "failed", "cancelled"].contains(&job["state"].as_str().unwrap_or_default())
+}
+
 /// Polls a job until it reaches a terminal state (or `timeout_s` passes) and returns it.
 pub async fn wait_for_job(app: &TestApp, id: &str, timeout_s: u64) -> serde_json::Value {
-    wait_until(app, id, timeout_s, |job| {
-        ["succeeded", "failed", "cancelled"].contains(&job["state"].as_str().unwrap_or_default())
-    })
-    .await
+    wait_until(app, id, timeout_s, finished).await
 }
 
 /// Polls a job until `pred` holds for it.
@@ -213,4 +215,25 @@ pub fn files_under(root: &std::path::Path) -> Vec<String> {
     walk(root, root, &mut out);
     out.sort();
     out
+}
+
+/// The steps of a metric history as `GET /v1/runs/{id}/metrics` answers it, in order.
+pub fn metric_steps(m: &serde_json::Value) -> Vec<i64> {
+    m["metrics"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|p| p["step"].as_i64().unwrap())
+        .collect()
+}
+
+/// Run `run`'s `train_loss` history as `store` holds it: (step, wall clock in ms), in order.
+pub async fn train_loss_steps(store: &seakeep::store::Store, run: &str) -> Vec<(i64, i64)> {
+    store
+        .metric_history(run, Some("train_loss"), None, 10_000)
+        .await
+        .unwrap()
+        .iter()
+        .map(|p| (p.step, p.wall_ms))
+        .collect()
 }
