@@ -4,7 +4,7 @@
 //! the model's own predict route. Bad requests are refused by name.
 mod common;
 
-use common::twin::{floats, four_response_npz, train};
+use common::twin::{create_platform_id, floats, four_response_npz, train};
 use common::{expect_error, spawn_app, wait_for_job, TestApp};
 use seakeep::jobs::extremes::tension_statistics;
 use seakeep::jobs::long_sea;
@@ -22,14 +22,11 @@ async fn windowed(app: &TestApp, model: &str, eta: &[f32]) -> Vec<f64> {
     let mut prev = 0;
     loop {
         let v: Value = app
-            .post_json(
+            .post_for_json(
                 &format!("/v1/models/{model}/predict"),
                 &json!({"eta": &eta[end - NT..end]}),
             )
-            .await
-            .json()
-            .await
-            .unwrap();
+            .await;
         let p = floats(&v["prediction"]);
         let keep = end - prev;
         for j in 0..keep {
@@ -51,17 +48,11 @@ async fn an_assessment_gives_the_tension_extremes_and_the_simulators_on_the_same
         .await;
     let tension = train(&app, &ds, "tension", "fno").await;
     let heave = train(&app, &ds, "heave", "fno").await;
-    let r = app
-        .post_json(
-            "/v1/platforms",
-            &json!({"models": {"tension": tension, "heave": heave}}),
-        )
-        .await;
-    assert_eq!(r.status(), 201);
-    let pid = r.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let pid = create_platform_id(
+        &app,
+        json!({"models": {"tension": tension, "heave": heave}}),
+    )
+    .await;
 
     let (hs, tz, duration, seeds) = (6.0, 10.0, 1200.0, [11u64, 12, 13]);
     let r = app
@@ -142,20 +133,8 @@ async fn bad_assessments_are_refused_by_name() {
         .await;
     let heave = train(&app, &ds, "heave", "fno").await;
     let tension = train(&app, &ds, "tension", "fno").await;
-    let only_heave = app
-        .post_json("/v1/platforms", &json!({"models": {"heave": heave}}))
-        .await;
-    let only_heave = only_heave.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
-    let with_tension = app
-        .post_json("/v1/platforms", &json!({"models": {"tension": tension}}))
-        .await;
-    let with_tension = with_tension.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let only_heave = create_platform_id(&app, json!({"models": {"heave": heave}})).await;
+    let with_tension = create_platform_id(&app, json!({"models": {"tension": tension}})).await;
     let post = |pid: &str, body: Value| {
         let app = &app;
         let url = format!("/v1/platforms/{pid}/assess");

@@ -4,8 +4,11 @@
 //! recomputed here.
 mod common;
 
-use common::spawn_app;
-use common::twin::{assert_close, floats, four_response_npz, train_job};
+use common::twin::{
+    assert_close, create_platform, floats, four_response_npz, model_predict, output_names,
+    train_job,
+};
+use common::{spawn_app, TestApp};
 use futures_util::{SinkExt, StreamExt};
 use serde_json::{json, Value};
 
@@ -29,6 +32,15 @@ fn mean_std(members: &[Vec<f32>]) -> (Vec<f32>, Vec<f32>) {
     (mean, std)
 }
 
+/// Each member model's own prediction of `eta` (one record), in the order of `ids`.
+async fn member_predictions(app: &TestApp, ids: &[String], eta: &Value) -> Vec<Vec<f32>> {
+    let mut members = Vec::new();
+    for id in ids {
+        members.push(model_predict(app, id, json!({ "eta": eta })).await);
+    }
+    members
+}
+
 #[tokio::test]
 async fn a_jobs_trials_form_an_ensemble_with_a_measured_band() {
     let app = spawn_app().await;
@@ -43,43 +55,27 @@ async fn a_jobs_trials_form_an_ensemble_with_a_measured_band() {
         .map(|t| t["model_id"].as_str().unwrap().to_string())
         .collect();
     assert_eq!(ids.len(), 3);
-    let r = app
-        .post_json(
-            "/v1/platforms",
-            &json!({"name": "ens", "models": {"heave": {"job_id": job["id"]}}}),
-        )
-        .await;
-    assert_eq!(r.status(), 201);
-    let p: Value = r.json().await.unwrap();
+    let p = create_platform(
+        &app,
+        json!({"name": "ens", "models": {"heave": {"job_id": job["id"]}}}),
+    )
+    .await;
     let pid = p["id"].as_str().unwrap().to_string();
     assert_eq!(p["responses"]["heave"]["ensemble"], true);
     assert_eq!(p["responses"]["heave"]["model_ids"], json!(ids));
 
     let eta: Vec<f32> = (0..NT).map(|i| (i as f32 * 0.4).sin()).collect();
-    let mut members = Vec::new();
-    for id in &ids {
-        let v: Value = app
-            .post_json(&format!("/v1/models/{id}/predict"), &json!({"eta": eta}))
-            .await
-            .json()
-            .await
-            .unwrap();
-        members.push(floats(&v["prediction"]));
-    }
-    let (mean, std) = mean_std(&members);
+    let (mean, std) = mean_std(&member_predictions(&app, &ids, &json!(eta)).await);
     assert!(
         std.iter().any(|s| *s > 0.0),
         "three trials of different seeds disagree somewhere"
     );
-    let out: Value = app
-        .post_json(
+    let out = app
+        .post_for_json(
             &format!("/v1/platforms/{pid}/predict"),
             &json!({"eta": eta}),
         )
-        .await
-        .json()
-        .await
-        .unwrap();
+        .await;
     let h = &out["responses"]["heave"];
     assert_close(&floats(&h["prediction"]), &mean, "mean");
     assert_close(&floats(&h["std"]), &std, "std");
@@ -89,22 +85,13 @@ async fn a_jobs_trials_form_an_ensemble_with_a_measured_band() {
     assert_close(&floats(&h["upper"]), &upper, "upper");
 
     // OIP: the spread is an output of its own.
-    let infer: Value = app
-        .post_json(
+    let infer = app
+        .post_for_json(
             "/v2/models/ens/infer",
             &json!({"inputs": [{"name": "eta", "shape": [1, NT], "datatype": "FP32", "data": eta}]}),
         )
-        .await
-        .json()
-        .await
-        .unwrap();
-    let names: Vec<&str> = infer["outputs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|o| o["name"].as_str().unwrap())
-        .collect();
-    assert_eq!(names, ["heave", "heave_std"]);
+        .await;
+    assert_eq!(output_names(&infer), ["heave", "heave_std"]);
     assert_close(&floats(&infer["outputs"][1]["data"]), &std, "OIP std");
 
     // The stream: a chunk's answer carries the spread of its window's last samples.
@@ -121,17 +108,7 @@ async fn a_jobs_trials_form_an_ensemble_with_a_measured_band() {
     let window: Vec<f32> = std::iter::repeat_n(0.0, NT - 4)
         .chain(eta[..4].iter().copied())
         .collect();
-    let mut wm = Vec::new();
-    for id in &ids {
-        let v: Value = app
-            .post_json(&format!("/v1/models/{id}/predict"), &json!({"eta": window}))
-            .await
-            .json()
-            .await
-            .unwrap();
-        wm.push(floats(&v["prediction"]));
-    }
-    let (_, wstd) = mean_std(&wm);
+    let (_, wstd) = mean_std(&member_predictions(&app, &ids, &json!(window)).await);
     assert_close(
         &floats(&a["responses"]["heave"]["std"]),
         &wstd[NT - 4..],
@@ -139,14 +116,12 @@ async fn a_jobs_trials_form_an_ensemble_with_a_measured_band() {
     );
 
     // Calibration: the coverage of the test records' truth by the band, recomputed here.
-    let r = app
-        .post_json(
+    let c = app
+        .post_ok(
             &format!("/v1/platforms/{pid}/calibration"),
             &json!({"dataset_id": ds, "split": "test"}),
         )
         .await;
-    assert_eq!(r.status(), 200);
-    let c: Value = r.json().await.unwrap();
     let test: Vec<usize> = (0..25).filter(|i| i % 5 == 4).collect();
     assert_eq!(c["records"], test.len());
     let (mut inside, mut points) = (0usize, 0usize);
@@ -155,20 +130,7 @@ async fn a_jobs_trials_form_an_ensemble_with_a_measured_band() {
             .get_json(&format!("/v1/datasets/{ds}/records/{i}"))
             .await;
         let truth = floats(&rec["responses"]["heave"]);
-        let mut m = Vec::new();
-        for id in &ids {
-            let v: Value = app
-                .post_json(
-                    &format!("/v1/models/{id}/predict"),
-                    &json!({"eta": rec["eta"]}),
-                )
-                .await
-                .json()
-                .await
-                .unwrap();
-            m.push(floats(&v["prediction"]));
-        }
-        let (mean, std) = mean_std(&m);
+        let (mean, std) = mean_std(&member_predictions(&app, &ids, &rec["eta"]).await);
         inside += (0..NT)
             .filter(|&k| (truth[k] - mean[k]).abs() <= 2.0 * std[k])
             .count();

@@ -4,49 +4,25 @@
 //! no model is refused with the mismatch named, and nothing is enqueued.
 mod common;
 
-use std::io::Read;
-
 use common::twin::{floats, four_response_npz, train};
-use common::{expect_error, spawn_app, wait_for_job, TestApp};
+use common::{expect_error, max_abs_diff, model_of, spawn_app, TestApp};
 use serde_json::{json, Value};
 
 const NT: usize = 64;
 
-async fn job_count(app: &TestApp) -> usize {
-    let v: Value = app.get_json("/v1/jobs?limit=200").await;
-    v["items"].as_array().map(|a| a.len()).unwrap_or(0)
-}
-
 /// The `model.json` of a model's downloaded checkpoint.
 async fn checkpoint_meta(app: &TestApp, id: &str) -> Value {
-    let r = app.get(&format!("/v1/models/{id}/checkpoint")).await;
-    assert_eq!(r.status(), 200);
-    let bytes = r.bytes().await.unwrap();
-    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(&bytes[..])).unwrap();
-    let mut f = archive
-        .by_name("model.json")
-        .expect("model.json in the zip");
-    let mut text = String::new();
-    f.read_to_string(&mut text).unwrap();
+    let dir = app.checkpoint_dir(id).await;
+    let text =
+        std::fs::read_to_string(dir.path().join("model.json")).expect("model.json in the zip");
     serde_json::from_str(&text).unwrap()
 }
 
 async fn predict(app: &TestApp, id: &str, eta: &[f32]) -> Vec<f32> {
-    let r = app
-        .post_json(&format!("/v1/models/{id}/predict"), &json!({"eta": eta}))
+    let v = app
+        .post_ok(&format!("/v1/models/{id}/predict"), &json!({"eta": eta}))
         .await;
-    assert_eq!(r.status(), 200);
-    let v: Value = r.json().await.unwrap();
     floats(&v["prediction"])
-}
-
-async fn finetune(app: &TestApp, body: Value) -> Value {
-    let r = app.post_json("/v1/jobs", &body).await;
-    assert_eq!(r.status(), 202, "{}", r.text().await.unwrap());
-    let job: Value = r.json().await.unwrap();
-    let done = wait_for_job(app, job["id"].as_str().unwrap(), 300).await;
-    assert_eq!(done["state"], "succeeded", "{done}");
-    done
 }
 
 #[tokio::test]
@@ -63,12 +39,12 @@ async fn finetuning_starts_from_the_parent_and_names_it() {
 
     // One epoch at a negligible learning rate: the fine-tuned model is its parent to float rounding,
     // which a fresh initialisation is not (it predicts about nothing before training).
-    let done = finetune(
-        &app,
-        json!({"dataset_id": other, "response": "heave", "from_model": parent,
-               "normalizer": "keep", "preset": "small", "epochs": 1, "learning_rate": 1e-12}),
-    )
-    .await;
+    let done = app
+        .run_job(
+            json!({"dataset_id": other, "response": "heave", "from_model": parent,
+                   "normalizer": "keep", "preset": "small", "epochs": 1, "learning_rate": 1e-12}),
+        )
+        .await;
     let trial = &done["result"]["trials"][0];
     let child = trial["model_id"].as_str().unwrap().to_string();
     let eta: Vec<f32> = (0..NT).map(|i| (0.3 * i as f32).sin() * 1.5).collect();
@@ -77,11 +53,7 @@ async fn finetuning_starts_from_the_parent_and_names_it() {
         predict(&app, &child, &eta).await,
     );
     let scale = p.iter().fold(0.0f32, |m, v| m.max(v.abs()));
-    let worst = p
-        .iter()
-        .zip(&c)
-        .map(|(a, b)| (a - b).abs())
-        .fold(0.0f32, f32::max);
+    let worst = max_abs_diff(&p, &c);
     assert!(scale > 0.05, "the parent predicts something: {scale}");
     assert!(
         worst <= 1e-4 * scale,
@@ -110,14 +82,14 @@ async fn finetuning_starts_from_the_parent_and_names_it() {
     );
     assert_eq!(pm["normalizer"], cm["normalizer"]);
     assert_eq!(pm["spec"], cm["spec"]);
-    let refit = finetune(
-        &app,
-        json!({"dataset_id": other, "response": "heave", "from_model": parent,
-               "normalizer": "refit", "preset": "small", "epochs": 1}),
-    )
-    .await;
-    let refit_id = refit["result"]["trials"][0]["model_id"].as_str().unwrap();
-    let rm = checkpoint_meta(&app, refit_id).await;
+    let refit = app
+        .run_job(
+            json!({"dataset_id": other, "response": "heave", "from_model": parent,
+                   "normalizer": "refit", "preset": "small", "epochs": 1}),
+        )
+        .await;
+    let refit_id = model_of(&refit);
+    let rm = checkpoint_meta(&app, &refit_id).await;
     assert_ne!(pm["normalizer"]["eta"], rm["normalizer"]["eta"]);
     let m: Value = app.get_json(&format!("/v1/models/{refit_id}")).await;
     assert_eq!(m["metrics"]["from_model"]["normalizer"], "refit", "{m}");
@@ -136,7 +108,7 @@ async fn finetuning_requests_that_do_not_fit_the_parent_are_refused() {
         .upload(four_response_npz(20, NT, true, 3), "varying")
         .await;
     let parent = train(&app, &base, "heave", "fno").await;
-    let before = job_count(&app).await;
+    let before = app.job_count().await;
     let cases = [
         (
             json!({"dataset_id": base, "response": "heave", "from_model": "no-such-model"}),
@@ -179,7 +151,7 @@ async fn finetuning_requests_that_do_not_fit_the_parent_are_refused() {
         assert!(msg.contains(expected), "{body}: {msg}");
     }
     assert_eq!(
-        job_count(&app).await,
+        app.job_count().await,
         before,
         "a refused request enqueued a job"
     );

@@ -2,14 +2,12 @@
 //! submission, cancellation, and JSON bodies that are malformed, invalid, mistyped or too large.
 mod common;
 
-use common::{expect_error, spawn_app, spawn_app_with, wait_for_job, wait_until, TestApp};
+use common::{expect_error, id_of, spawn_app, spawn_app_with, wait_for_job, wait_until, TestApp};
 use seakeep::dataset::{self, Response};
 use serde_json::{json, Value};
 
 async fn generate(app: &TestApp, body: Value) -> Value {
-    let r = app.post_json("/v1/datasets/generate", &body).await;
-    assert_eq!(r.status(), 202, "{:?}", r.text().await);
-    r.json().await.unwrap()
+    app.post_accepted("/v1/datasets/generate", &body).await
 }
 
 async fn counts(app: &TestApp) -> (usize, usize) {
@@ -86,17 +84,9 @@ async fn cancelling_a_generation_stops_it_and_leaves_no_file() {
         json!({"sea_states": [{"hs": 5.5, "tz": 13.5, "count": 20000}]}),
     )
     .await;
-    let id = submitted["job"]["id"].as_str().unwrap().to_string();
+    let id = id_of(&submitted["job"]);
     wait_until(&app, &id, 60, |j| j["state"] == "running").await;
-    let r = app
-        .client
-        .post(app.url(&format!("/v1/jobs/{id}/cancel")))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 200);
-    let job = wait_for_job(&app, &id, 60).await;
-    assert_eq!(job["state"], "cancelled", "{job}");
+    app.cancel_job(&id).await;
     let d: Value = app
         .get(&format!(
             "/v1/datasets/{}",
@@ -111,12 +101,7 @@ async fn cancelling_a_generation_stops_it_and_leaves_no_file() {
         .unwrap()
         .collect();
     assert!(files.is_empty(), "{files:?}");
-    let r = app
-        .client
-        .post(app.url(&format!("/v1/jobs/{id}/cancel")))
-        .send()
-        .await
-        .unwrap();
+    let r = app.post_empty(&format!("/v1/jobs/{id}/cancel")).await;
     expect_error(r, 409, "conflict").await;
 }
 
@@ -159,24 +144,15 @@ async fn token_is_required_on_mutating_routes_when_set() {
     let body = json!({"sea_states": [{"hs": 1.5, "tz": 6.5, "count": 1}]});
     let r = app.post_json("/v1/datasets/generate", &body).await;
     expect_error(r, 401, "unauthorized").await;
-    let r = app
-        .client
-        .post(app.url("/v1/datasets/generate"))
-        .bearer_auth("wrong")
-        .json(&body)
-        .send()
-        .await
-        .unwrap();
-    expect_error(r, 401, "unauthorized").await;
-    let r = app
-        .client
-        .post(app.url("/v1/datasets/generate"))
-        .bearer_auth("s3cret")
-        .json(&body)
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 202);
+    let with_token = |token: &str| {
+        app.client
+            .post(app.url("/v1/datasets/generate"))
+            .bearer_auth(token)
+            .json(&body)
+            .send()
+    };
+    expect_error(with_token("wrong").await.unwrap(), 401, "unauthorized").await;
+    assert_eq!(with_token("s3cret").await.unwrap().status(), 202);
     for open in ["/healthz", "/readyz", "/metrics", "/v1/version", "/v1/jobs"] {
         assert_eq!(app.get(open).await.status(), 200, "{open}");
     }

@@ -6,13 +6,36 @@ mod common;
 
 use std::time::Duration;
 
-use common::{expect_error, sample_npz, spawn_app_with, wait_for_job, TestApp};
+use common::{expect_error, id_of, model_of, sample_npz, spawn_app_with, wait_for_job, TestApp};
 use seakeep::config::ServeConfig;
 use seakeep::server::Application;
 use serde_json::{json, Value};
 
 fn train_body(dataset: &str, epochs: usize) -> Value {
     json!({"dataset_id": dataset, "response": "heave", "model": "fno", "preset": "small", "epochs": epochs})
+}
+
+/// A server configured by `edit`, holding an uploaded dataset (20 records of 64 points, `seed`) named
+/// `name`; returns the server and the dataset's id.
+async fn app_with_dataset(
+    edit: impl FnOnce(&mut ServeConfig),
+    seed: u64,
+    name: &str,
+) -> (TestApp, String) {
+    let app = spawn_app_with(edit).await;
+    let ds = app.upload(sample_npz(20, 64, seed), name).await;
+    (app, ds)
+}
+
+/// `POST /v1/jobs` of `body` with an `Idempotency-Key`.
+async fn post_keyed(app: &TestApp, key: &str, body: &Value) -> reqwest::Response {
+    app.client
+        .post(app.url("/v1/jobs"))
+        .header("idempotency-key", key)
+        .json(body)
+        .send()
+        .await
+        .unwrap()
 }
 
 async fn queued(app: &TestApp) -> usize {
@@ -25,22 +48,20 @@ async fn queued(app: &TestApp) -> usize {
 #[tokio::test]
 async fn a_full_queue_refuses_jobs_generations_and_whole_studies() {
     // No workers: whatever is submitted stays queued.
-    let app = spawn_app_with(|c| {
-        c.workers = 0;
-        c.max_queued_jobs = 3;
-    })
+    let (app, ds) = app_with_dataset(
+        |c| {
+            c.workers = 0;
+            c.max_queued_jobs = 3;
+        },
+        1,
+        "limits",
+    )
     .await;
-    let ds = app.upload(sample_npz(20, 64, 1), "limits").await;
     let mut ids = Vec::new();
     for e in 1..=3 {
-        let r = app.post_json("/v1/jobs", &train_body(&ds, e)).await;
-        assert_eq!(r.status(), 202);
-        ids.push(
-            r.json::<Value>().await.unwrap()["id"]
-                .as_str()
-                .unwrap()
-                .to_string(),
-        );
+        ids.push(id_of(
+            &app.post_accepted("/v1/jobs", &train_body(&ds, e)).await,
+        ));
     }
     let r = app.post_json("/v1/jobs", &train_body(&ds, 9)).await;
     let retry = r.headers().get("retry-after").cloned();
@@ -61,14 +82,7 @@ async fn a_full_queue_refuses_jobs_generations_and_whole_studies() {
     assert_eq!(datasets["items"].as_array().unwrap().len(), 1, "{datasets}");
 
     // A repeated submission of a queued job (same Idempotency-Key) is not new work: still answered.
-    let keyed = app
-        .client
-        .post(app.url("/v1/jobs"))
-        .header("idempotency-key", "k-1")
-        .json(&train_body(&ds, 11))
-        .send()
-        .await
-        .unwrap();
+    let keyed = post_keyed(&app, "k-1", &train_body(&ds, 11)).await;
     expect_error(keyed, 429, "overloaded").await;
 
     // Room for one job: a study of two is refused whole, then a single job fits.
@@ -88,43 +102,30 @@ async fn a_full_queue_refuses_jobs_generations_and_whole_studies() {
     );
     let studies = app.get_json("/v1/studies").await;
     assert!(studies["items"].as_array().unwrap().is_empty(), "{studies}");
-    let keyed = app
-        .client
-        .post(app.url("/v1/jobs"))
-        .header("idempotency-key", "k-1")
-        .json(&train_body(&ds, 11))
-        .send()
-        .await
-        .unwrap();
+    let keyed = post_keyed(&app, "k-1", &train_body(&ds, 11)).await;
     assert_eq!(keyed.status(), 202);
     assert_eq!(queued(&app).await, 3);
     // Full again; the repeat of the job just accepted is answered with that job, not refused.
-    let again = app
-        .client
-        .post(app.url("/v1/jobs"))
-        .header("idempotency-key", "k-1")
-        .json(&train_body(&ds, 11))
-        .send()
-        .await
-        .unwrap();
+    let again = post_keyed(&app, "k-1", &train_body(&ds, 11)).await;
     assert_eq!(again.status(), 200);
 }
 
 #[tokio::test]
 async fn a_job_past_its_time_out_fails_with_the_reason_and_leaves_no_partial_files() {
-    let app = spawn_app_with(|c| {
-        c.job_timeout_s = 1;
-        c.checkpoint_interval_s = 0;
-    })
+    let (app, ds) = app_with_dataset(
+        |c| {
+            c.job_timeout_s = 1;
+            c.checkpoint_interval_s = 0;
+        },
+        2,
+        "timeout",
+    )
     .await;
-    let ds = app.upload(sample_npz(20, 64, 2), "timeout").await;
     // Far more epochs than a second holds.
-    let r = app.post_json("/v1/jobs", &train_body(&ds, 1_000_000)).await;
-    assert_eq!(r.status(), 202);
-    let id = r.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = id_of(
+        &app.post_accepted("/v1/jobs", &train_body(&ds, 1_000_000))
+            .await,
+    );
     let job = wait_for_job(&app, &id, 120).await;
     assert_eq!(job["state"], "failed", "{job}");
     let error = job["error"].as_str().unwrap();
@@ -235,19 +236,14 @@ async fn finished_jobs_past_the_retention_are_swept_with_their_files_and_models_
     let (app, handle, stop) = serve(dir.path(), |c| c.retention_days = 0.0).await;
     let ds = app.upload(sample_npz(20, 64, 4), "retention").await;
     // One job trains and registers a model; a generation is cancelled while queued behind it.
-    let ok = app.post_json("/v1/jobs", &train_body(&ds, 2)).await;
-    let ok = ok.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let ok = id_of(&app.post_accepted("/v1/jobs", &train_body(&ds, 2)).await);
     let gen = app
-        .post_json(
+        .post_accepted(
             "/v1/datasets/generate",
             &json!({"sea_states": [{"hs": 2.5, "tz": 7.5, "count": 200}], "seed": 1}),
         )
         .await;
-    let gen: Value = gen.json().await.unwrap();
-    let gen_id = gen["job"]["id"].as_str().unwrap().to_string();
+    let gen_id = id_of(&gen["job"]);
     let gen_ds = gen["dataset_id"].as_str().unwrap().to_string();
     let r = app
         .post_json(&format!("/v1/jobs/{gen_id}/cancel"), &json!({}))
@@ -260,10 +256,7 @@ async fn finished_jobs_past_the_retention_are_swept_with_their_files_and_models_
     // A cancelled generation's dataset is failed, not 'generating' forever.
     let d = app.get_json(&format!("/v1/datasets/{gen_ds}")).await;
     assert_eq!(d["status"], "failed", "{d}");
-    let model = done["result"]["trials"][0]["model_id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let model = model_of(&done);
     stop.send(()).unwrap();
     handle.await.unwrap();
 

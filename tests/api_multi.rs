@@ -6,47 +6,13 @@
 //! refused with a 422 naming the problem before anything is enqueued.
 mod common;
 
-use std::io::Read;
-
-use common::twin::{assert_close, floats, four_response_npz, train};
-use common::{expect_error, sample_npz, spawn_app, wait_for_job, TestApp};
+use common::twin::{assert_close, floats, four_response_npz, output_names, train, train_multi};
+use common::{expect_error, model_of, sample_npz, spawn_app, TestApp};
 use seakeep::dataset::{Dataset, Format, Response};
 use serde_json::{json, Value};
 
 const NT: usize = 64;
 const N: usize = 30;
-
-/// Submits a training job and waits for it to succeed; returns the finished job.
-async fn train_ok(app: &TestApp, body: Value) -> Value {
-    let r = app.post_json("/v1/jobs", &body).await;
-    assert_eq!(r.status(), 202, "{}", r.text().await.unwrap());
-    let job: Value = r.json().await.unwrap();
-    let done = wait_for_job(app, job["id"].as_str().unwrap(), 300).await;
-    assert_eq!(done["state"], "succeeded", "{done}");
-    done
-}
-
-/// One multi-response FNO (small preset) for `responses`; returns the finished job.
-async fn train_multi(app: &TestApp, dataset_id: &str, responses: &[&str], epochs: usize) -> Value {
-    train_ok(
-        app,
-        json!({"dataset_id": dataset_id, "responses": responses, "model": "fno",
-               "preset": "small", "epochs": epochs, "seed": 3}),
-    )
-    .await
-}
-
-fn model_of(done: &Value) -> String {
-    done["result"]["trials"][0]["model_id"]
-        .as_str()
-        .expect("model id")
-        .to_string()
-}
-
-async fn job_count(app: &TestApp) -> usize {
-    let v: Value = app.get_json("/v1/jobs?limit=200").await;
-    v["items"].as_array().map(|a| a.len()).unwrap_or(0)
-}
 
 /// `POST /v1/models/{id}/predict` of a multi-response model: its `responses` object.
 async fn predict_responses(app: &TestApp, id: &str, body: Value) -> Value {
@@ -220,20 +186,7 @@ async fn one_job_trains_one_network_for_several_responses_with_each_ones_metrics
 
     // The checkpoint itself, loaded by the library, predicts [surge block, tension block] per record:
     // the HTTP answer is that layout sliced by response.
-    let zip = app
-        .get(&format!("/v1/models/{id}/checkpoint"))
-        .await
-        .bytes()
-        .await
-        .unwrap();
-    let dir = tempfile::tempdir().unwrap();
-    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(&zip[..])).unwrap();
-    for i in 0..archive.len() {
-        let mut f = archive.by_index(i).unwrap();
-        let mut buf = Vec::new();
-        f.read_to_end(&mut buf).unwrap();
-        std::fs::write(dir.path().join(f.name()), buf).unwrap();
-    }
+    let dir = app.checkpoint_dir(&id).await;
     let loaded = seakeep::operators::load_checkpoint(dir.path()).unwrap();
     assert_eq!(loaded.responses(), [Response::Surge, Response::Tension]);
     let direct = seakeep::operators::predict(&loaded, &eta[0], 1, None).unwrap();
@@ -246,13 +199,7 @@ async fn one_job_trains_one_network_for_several_responses_with_each_ones_metrics
 
     // The Open Inference Protocol: one output per response.
     let meta = app.get_json(&format!("/v2/models/{id}")).await;
-    let names: Vec<&str> = meta["outputs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|o| o["name"].as_str().unwrap())
-        .collect();
-    assert_eq!(names, ["surge", "tension"]);
+    assert_eq!(output_names(&meta), ["surge", "tension"]);
     assert_eq!(meta["outputs"][1]["shape"], json!([-1, NT]));
     let flat: Vec<f32> = eta[..2].iter().flatten().copied().collect();
     let r = app
@@ -280,7 +227,7 @@ async fn multi_response_requests_that_cannot_work_are_refused_before_anything_is
     let heave_only = app.upload(sample_npz(20, NT, 1), "heave-only").await;
     let single = train(&app, &ds, "heave", "fno").await;
     let multi = model_of(&train_multi(&app, &ds, &["surge", "tension"], 1).await);
-    let before = job_count(&app).await;
+    let before = app.job_count().await;
     let fno = |extra: Value| {
         let mut body = json!({"dataset_id": ds, "model": "fno", "preset": "small", "epochs": 1});
         for (k, v) in extra.as_object().unwrap() {
@@ -335,7 +282,7 @@ async fn multi_response_requests_that_cannot_work_are_refused_before_anything_is
         let msg = expect_error(r, 422, "invalid_input").await;
         assert!(msg.contains(needle), "{body}: {msg}");
     }
-    assert_eq!(job_count(&app).await, before, "a refused job was enqueued");
+    assert_eq!(app.job_count().await, before, "a refused job was enqueued");
 }
 
 #[tokio::test]
@@ -349,12 +296,12 @@ async fn a_multi_response_model_fine_tunes_from_its_own_weights() {
         .await;
     let parent = model_of(&train_multi(&app, &ds, &["heave", "pitch"], 2).await);
     // one epoch at a negligible learning rate: the child is its parent to float rounding
-    let done = train_ok(
-        &app,
-        json!({"dataset_id": other, "responses": ["heave", "pitch"], "from_model": parent,
+    let done = app
+        .run_job(
+            json!({"dataset_id": other, "responses": ["heave", "pitch"], "from_model": parent,
                "preset": "small", "epochs": 1, "learning_rate": 1e-12}),
-    )
-    .await;
+        )
+        .await;
     let child = model_of(&done);
     let m = app.get_json(&format!("/v1/models/{child}")).await;
     assert_eq!(m["responses"], json!(["heave", "pitch"]));

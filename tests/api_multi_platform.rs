@@ -5,47 +5,35 @@
 //! with a 422 naming it. An extreme-tension assessment reads tension through the model's tension output.
 mod common;
 
-use std::time::Duration;
-
-use common::twin::{assert_close, floats, four_response_npz, model_predict, train, window};
-use common::{expect_error, spawn_app, wait_for_job, TestApp};
-use futures_util::{SinkExt, StreamExt};
+use common::twin::{
+    assert_close, connect, create_platform as create, floats, four_response_npz, model_predict,
+    next_json, output_names, train, train_multi, window,
+};
+use common::{expect_error, model_of, spawn_app, wait_for_job, TestApp};
+use futures_util::SinkExt;
 use serde_json::{json, Value};
 use tokio_tungstenite::tungstenite::Message;
 
 const NT: usize = 64;
 
-async fn train_multi(app: &TestApp, dataset_id: &str, responses: &[&str]) -> String {
+/// A multi-response model's own prediction of `body`, per response.
+async fn multi_predict(app: &TestApp, id: &str, body: Value) -> Value {
+    app.post_ok(&format!("/v1/models/{id}/predict"), &body)
+        .await["responses"]
+        .clone()
+}
+
+/// Runs an assessment of platform `pid`, which must be accepted and succeed (within 120 s); returns the
+/// finished job.
+async fn assess(app: &TestApp, pid: &str, body: Value) -> Value {
     let r = app
-        .post_json(
-            "/v1/jobs",
-            &json!({"dataset_id": dataset_id, "responses": responses, "model": "fno",
-                    "preset": "small", "epochs": 2, "seed": 3}),
-        )
+        .post_json(&format!("/v1/platforms/{pid}/assess"), &body)
         .await;
     assert_eq!(r.status(), 202, "{}", r.text().await.unwrap());
     let job: Value = r.json().await.unwrap();
-    let done = wait_for_job(app, job["id"].as_str().unwrap(), 300).await;
+    let done = wait_for_job(app, job["id"].as_str().unwrap(), 120).await;
     assert_eq!(done["state"], "succeeded", "{done}");
-    done["result"]["trials"][0]["model_id"]
-        .as_str()
-        .unwrap()
-        .to_string()
-}
-
-/// A multi-response model's own prediction of `body`, per response.
-async fn multi_predict(app: &TestApp, id: &str, body: Value) -> Value {
-    let r = app
-        .post_json(&format!("/v1/models/{id}/predict"), &body)
-        .await;
-    assert_eq!(r.status(), 200);
-    r.json::<Value>().await.unwrap()["responses"].clone()
-}
-
-async fn create(app: &TestApp, body: Value) -> Value {
-    let r = app.post_json("/v1/platforms", &body).await;
-    assert_eq!(r.status(), 201, "{}", r.text().await.unwrap());
-    r.json().await.unwrap()
+    done
 }
 
 fn rows(v: &Value) -> Vec<f32> {
@@ -58,7 +46,7 @@ async fn a_platform_of_one_multi_response_model_predicts_each_response_through_i
     let ds = app
         .upload(four_response_npz(20, NT, false, 7), "four")
         .await;
-    let multi = train_multi(&app, &ds, &["surge", "tension"]).await;
+    let multi = model_of(&train_multi(&app, &ds, &["surge", "tension"], 2).await);
     let heave = train(&app, &ds, "heave", "fno").await;
 
     let p = create(&app, json!({"name": "multi-twin", "model": multi})).await;
@@ -81,14 +69,12 @@ async fn a_platform_of_one_multi_response_model_predicts_each_response_through_i
         })
         .collect();
     let own = multi_predict(&app, &multi, json!({"eta": eta})).await;
-    let r = app
-        .post_json(
+    let v = app
+        .post_ok(
             &format!("/v1/platforms/{pid}/predict"),
             &json!({"eta": eta}),
         )
         .await;
-    assert_eq!(r.status(), 200);
-    let v: Value = r.json().await.unwrap();
     for r in ["surge", "tension"] {
         assert_eq!(v["responses"][r]["model_ids"], json!([multi]));
         assert_close(
@@ -101,22 +87,14 @@ async fn a_platform_of_one_multi_response_model_predicts_each_response_through_i
 
     // the Open Inference Protocol, by the platform's name: one output per response
     let meta = app.get_json("/v2/models/multi-twin").await;
-    let names: Vec<&str> = meta["outputs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|o| o["name"].as_str().unwrap())
-        .collect();
-    assert_eq!(names, ["surge", "tension"]);
+    assert_eq!(output_names(&meta), ["surge", "tension"]);
     let flat: Vec<f32> = eta.iter().flatten().copied().collect();
-    let r = app
-        .post_json(
+    let infer = app
+        .post_ok(
             "/v2/models/multi-twin/infer",
             &json!({"inputs": [{"name": "eta", "shape": [2, NT], "datatype": "FP32", "data": flat}]}),
         )
         .await;
-    assert_eq!(r.status(), 200);
-    let infer: Value = r.json().await.unwrap();
     for (k, r) in ["surge", "tension"].iter().enumerate() {
         assert_eq!(infer["outputs"][k]["name"], *r);
         assert_close(
@@ -133,13 +111,12 @@ async fn a_platform_of_one_multi_response_model_predicts_each_response_through_i
     assert!(mixed["responses"]["heave"]
         .get("multi_response_model_ids")
         .is_none());
-    let r = app
-        .post_json(
+    let v = app
+        .post_for_json(
             &format!("/v1/platforms/{}/predict", mixed["id"].as_str().unwrap()),
             &json!({"eta": eta[0]}),
         )
         .await;
-    let v: Value = r.json().await.unwrap();
     let heave_own = model_predict(&app, &heave, json!({"eta": eta[0]})).await;
     assert_close(
         &floats(&v["responses"]["heave"]["prediction"]),
@@ -156,13 +133,12 @@ async fn a_platform_of_one_multi_response_model_predicts_each_response_through_i
     let one = create(&app, json!({"models": {"tension": multi}})).await;
     let keys: Vec<&String> = one["responses"].as_object().unwrap().keys().collect();
     assert_eq!(keys, ["tension"]);
-    let r = app
-        .post_json(
+    let v = app
+        .post_for_json(
             &format!("/v1/platforms/{}/predict", one["id"].as_str().unwrap()),
             &json!({"eta": eta[1]}),
         )
         .await;
-    let v: Value = r.json().await.unwrap();
     assert_close(
         &floats(&v["responses"]["tension"]["prediction"]),
         &rows(&own["tension"]["prediction"])[NT..],
@@ -209,16 +185,12 @@ async fn a_platform_of_one_multi_response_model_predicts_each_response_through_i
     .await;
     let mut stats = Vec::new();
     for id in [pid.as_str(), tension_only["id"].as_str().unwrap()] {
-        let r = app
-            .post_json(
-                &format!("/v1/platforms/{id}/assess"),
-                &json!({"hs": 3.0, "tz": 8.0, "duration_s": 100.0, "seeds": [1, 2]}),
-            )
-            .await;
-        assert_eq!(r.status(), 202, "{}", r.text().await.unwrap());
-        let job: Value = r.json().await.unwrap();
-        let done = wait_for_job(&app, job["id"].as_str().unwrap(), 120).await;
-        assert_eq!(done["state"], "succeeded", "{done}");
+        let done = assess(
+            &app,
+            id,
+            json!({"hs": 3.0, "tz": 8.0, "duration_s": 100.0, "seeds": [1, 2]}),
+        )
+        .await;
         stats.push(done["result"]["statistics"].clone());
     }
     let mean = stats[0]["mean_kn"].as_f64().unwrap();
@@ -231,33 +203,16 @@ async fn a_platform_of_one_multi_response_model_predicts_each_response_through_i
     expect_error(r, 409, "conflict").await;
 }
 
-type Ws =
-    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
-
-async fn next_json(ws: &mut Ws) -> Value {
-    loop {
-        let m = tokio::time::timeout(Duration::from_secs(30), ws.next())
-            .await
-            .expect("an answer within 30 s")
-            .expect("stream open")
-            .expect("frame");
-        if let Message::Text(t) = m {
-            return serde_json::from_str(t.as_str()).expect("JSON frame");
-        }
-    }
-}
-
 #[tokio::test]
 async fn a_stream_of_a_multi_response_platform_answers_each_response_of_every_window() {
     let app = spawn_app().await;
     let ds = app
         .upload(four_response_npz(20, NT, false, 8), "four")
         .await;
-    let multi = train_multi(&app, &ds, &["heave", "pitch"]).await;
+    let multi = model_of(&train_multi(&app, &ds, &["heave", "pitch"], 2).await);
     let p = create(&app, json!({"model": multi})).await;
     let pid = p["id"].as_str().unwrap();
-    let url = format!("ws://{}/v1/platforms/{pid}/stream", app.addr);
-    let (mut ws, _) = tokio_tungstenite::connect_async(url).await.unwrap();
+    let mut ws = connect(&app, pid, "").await;
     let hello = next_json(&mut ws).await;
     assert_eq!(hello["type"], "ready");
     assert_eq!(hello["responses"], json!(["heave", "pitch"]));
@@ -294,18 +249,14 @@ async fn a_varying_ic_assessment_reads_every_response_of_one_multi_response_mode
     let ds = app
         .upload(four_response_npz(20, NT, true, 11), "four-varying")
         .await;
-    let multi = train_multi(&app, &ds, &["surge", "heave", "pitch", "tension"]).await;
+    let multi = model_of(&train_multi(&app, &ds, &["surge", "heave", "pitch", "tension"], 2).await);
     let p = create(&app, json!({"name": "varying-twin", "model": multi})).await;
-    let r = app
-        .post_json(
-            &format!("/v1/platforms/{}/assess", p["id"].as_str().unwrap()),
-            &json!({"hs": 3.0, "tz": 8.0, "duration_s": NT as f64 * 0.2, "seeds": [1]}),
-        )
-        .await;
-    assert_eq!(r.status(), 202, "{}", r.text().await.unwrap());
-    let job: Value = r.json().await.unwrap();
-    let done = wait_for_job(&app, job["id"].as_str().unwrap(), 120).await;
-    assert_eq!(done["state"], "succeeded", "{done}");
+    let done = assess(
+        &app,
+        p["id"].as_str().unwrap(),
+        json!({"hs": 3.0, "tz": 8.0, "duration_s": NT as f64 * 0.2, "seeds": [1]}),
+    )
+    .await;
     assert_eq!(done["result"]["window"]["nt"], NT);
     let stats = &done["result"]["statistics"];
     let mean = stats["mean_kn"].as_f64().unwrap();

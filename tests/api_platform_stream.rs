@@ -7,7 +7,8 @@ mod common;
 use std::time::Duration;
 
 use common::twin::{
-    assert_close, floats, four_response_npz, model_predict, platform_of, train, window,
+    assert_close, connect, create_platform_id, floats, four_response_npz, model_predict, next_json,
+    platform_of, train, window, Ws,
 };
 use common::{expect_error, spawn_app, TestApp};
 use futures_util::{SinkExt, StreamExt};
@@ -16,28 +17,11 @@ use tokio_tungstenite::tungstenite::Message;
 
 const NT: usize = 64;
 
-type Ws =
-    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
-
-async fn connect(app: &TestApp, pid: &str, query: &str) -> Ws {
-    let url = format!("ws://{}/v1/platforms/{pid}/stream{query}", app.addr);
-    let (ws, _) = tokio_tungstenite::connect_async(url)
-        .await
-        .expect("websocket");
-    ws
-}
-
-async fn next_json(ws: &mut Ws) -> Value {
-    loop {
-        let m = tokio::time::timeout(Duration::from_secs(30), ws.next())
-            .await
-            .expect("an answer within 30 s")
-            .expect("stream open")
-            .expect("frame");
-        if let Message::Text(t) = m {
-            return serde_json::from_str(t.as_str()).expect("JSON frame");
-        }
-    }
+/// The message of an error frame.
+fn error_message(e: &Value) -> &str {
+    e["error"]["message"]
+        .as_str()
+        .unwrap_or_else(|| panic!("not an error frame: {e}"))
 }
 
 async fn send(ws: &mut Ws, text: String) {
@@ -64,10 +48,7 @@ async fn each_chunk_is_answered_with_the_prediction_of_its_window_and_bad_frames
             send(&mut ws, r#"{"eta": [0.1, NaN, 0.2, 0.3, 0.4]}"#.into()).await;
             let e = next_json(&mut ws).await;
             assert_eq!(e["type"], "error");
-            assert!(
-                e["error"]["message"].as_str().unwrap().contains("NaN"),
-                "{e}"
-            );
+            assert!(error_message(&e).contains("NaN"), "{e}");
             send(
                 &mut ws,
                 json!({"eta": [0.1, null, 0.2, 0.3, 0.4], "seq": 99}).to_string(),
@@ -75,36 +56,21 @@ async fn each_chunk_is_answered_with_the_prediction_of_its_window_and_bad_frames
             .await;
             let e = next_json(&mut ws).await;
             assert_eq!(e["seq"], 99);
-            assert!(
-                e["error"]["message"].as_str().unwrap().contains("eta[1]"),
-                "{e}"
-            );
+            assert!(error_message(&e).contains("eta[1]"), "{e}");
             send(&mut ws, json!({"eta": [0.1, 0.2, 0.3]}).to_string()).await;
             let e = next_json(&mut ws).await;
-            let m = e["error"]["message"].as_str().unwrap();
+            let m = error_message(&e);
             assert!(m.contains("3 samples") && m.contains("chunks of 5"), "{e}");
             send(&mut ws, json!({"eta": vec![0.0; 5], "wind": 3}).to_string()).await;
             let e = next_json(&mut ws).await;
-            assert!(
-                e["error"]["message"]
-                    .as_str()
-                    .unwrap()
-                    .contains("unknown field `wind`"),
-                "{e}"
-            );
+            assert!(error_message(&e).contains("unknown field `wind`"), "{e}");
             send(
                 &mut ws,
                 json!({"eta": vec![0.0; 5], "measured": {"roll": vec![0.0; 5]}}).to_string(),
             )
             .await;
             let e = next_json(&mut ws).await;
-            assert!(
-                e["error"]["message"]
-                    .as_str()
-                    .unwrap()
-                    .contains("measured.roll"),
-                "{e}"
-            );
+            assert!(error_message(&e).contains("measured.roll"), "{e}");
         }
         let chunk = &record[sent..sent + 5];
         send(&mut ws, json!({"eta": chunk, "seq": k}).to_string()).await;
@@ -156,17 +122,7 @@ async fn a_varying_ic_window_starts_from_the_measured_motions() {
         .await;
     let surge = train(&app, &ds, "surge", "fno").await;
     let pitch = train(&app, &ds, "pitch", "fno").await;
-    let r = app
-        .post_json(
-            "/v1/platforms",
-            &json!({"models": {"surge": surge, "pitch": pitch}}),
-        )
-        .await;
-    assert_eq!(r.status(), 201);
-    let pid = r.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let pid = create_platform_id(&app, json!({"models": {"surge": surge, "pitch": pitch}})).await;
     let n = 160;
     let record: Vec<f32> = (0..n).map(|i| (i as f32 * 0.17).cos()).collect();
     let motion = |d: usize| -> Vec<f32> {
@@ -182,13 +138,7 @@ async fn a_varying_ic_window_starts_from_the_measured_motions() {
     // No heave model: heave must be measured.
     send(&mut ws, json!({"eta": vec![0.0; chunk]}).to_string()).await;
     let e = next_json(&mut ws).await;
-    assert!(
-        e["error"]["message"]
-            .as_str()
-            .unwrap()
-            .contains("measured.heave"),
-        "{e}"
-    );
+    assert!(error_message(&e).contains("measured.heave"), "{e}");
 
     let mut sent = 0;
     while sent + chunk <= n {
@@ -231,22 +181,10 @@ async fn a_varying_ic_window_starts_from_the_measured_motions() {
 /// A server whose accepted sockets have a small send buffer, so a client that stops reading fills
 /// it after a few frames rather than megabytes.
 async fn spawn_small_buffer_app() -> TestApp {
-    let dir = tempfile::tempdir().unwrap();
-    let config = seakeep::config::ServeConfig::for_data_dir(dir.path());
     let socket = tokio::net::TcpSocket::new_v4().unwrap();
     socket.set_send_buffer_size(4096).unwrap();
     socket.bind("127.0.0.1:0".parse().unwrap()).unwrap();
-    let listener = socket.listen(64).unwrap();
-    let app = seakeep::server::Application::build(config, listener)
-        .await
-        .unwrap();
-    let addr = app.local_addr().unwrap();
-    tokio::spawn(app.run_until(std::future::pending()));
-    TestApp {
-        addr,
-        client: reqwest::Client::new(),
-        dir,
-    }
+    common::spawn_app_on(socket.listen(64).unwrap()).await
 }
 
 #[tokio::test]

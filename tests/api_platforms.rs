@@ -3,7 +3,9 @@
 //! do not fit together, and keep models of a platform from being deleted under it.
 mod common;
 
-use common::twin::{assert_close, floats, four_response_npz, platform_of, train};
+use common::twin::{
+    assert_close, create_platform_id, floats, four_response_npz, output_names, platform_of, train,
+};
 use common::{expect_error, spawn_app};
 use serde_json::{json, Value};
 
@@ -37,27 +39,22 @@ async fn a_platform_predicts_every_response_as_its_models_do() {
 
     // One record: every response, each equal to its model's own prediction.
     let eta: Vec<f32> = (0..NT).map(|i| (i as f32 * 0.3).sin()).collect();
-    let r = app
-        .post_json(
+    let out = app
+        .post_ok(
             &format!("/v1/platforms/{pid}/predict"),
             &json!({"eta": eta}),
         )
         .await;
-    assert_eq!(r.status(), 200);
-    let out: Value = r.json().await.unwrap();
     assert_eq!(out["records"], 1);
     assert_eq!(out["t"].as_array().unwrap().len(), NT);
     assert!((out["t"][NT - 1].as_f64().unwrap() - 0.2 * (NT - 1) as f64).abs() < 1e-9);
     for r in all {
         let own: Value = app
-            .post_json(
+            .post_for_json(
                 &format!("/v1/models/{}/predict", models[r]),
                 &json!({"eta": eta}),
             )
-            .await
-            .json()
-            .await
-            .unwrap();
+            .await;
         assert_close(
             &floats(&out["responses"][r]["prediction"]),
             &floats(&own["prediction"]),
@@ -69,24 +66,18 @@ async fn a_platform_predicts_every_response_as_its_models_do() {
     // A batch of two: arrays of arrays, the second record's answer equal to its single prediction.
     let eta2: Vec<f32> = eta.iter().map(|v| -0.5 * v).collect();
     let batch: Value = app
-        .post_json(
+        .post_for_json(
             &format!("/v1/platforms/{pid}/predict"),
             &json!({"eta": [eta, eta2]}),
         )
-        .await
-        .json()
-        .await
-        .unwrap();
+        .await;
     assert_eq!(batch["records"], 2);
     let single: Value = app
-        .post_json(
+        .post_for_json(
             &format!("/v1/platforms/{pid}/predict"),
             &json!({"eta": eta2}),
         )
-        .await
-        .json()
-        .await
-        .unwrap();
+        .await;
     for r in all {
         assert_close(
             &floats(&batch["responses"][r]["prediction"][1]),
@@ -97,26 +88,12 @@ async fn a_platform_predicts_every_response_as_its_models_do() {
 
     // Open Inference Protocol: the platform is a model with one output per response.
     let meta = app.get_json("/v2/models/semisub-twin").await;
-    let outputs: Vec<&str> = meta["outputs"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|o| o["name"].as_str().unwrap())
-        .collect();
-    assert_eq!(outputs, ["surge", "heave", "pitch", "tension"]);
+    assert_eq!(output_names(&meta), ["surge", "heave", "pitch", "tension"]);
     assert_eq!(
         app.get_json("/v2/models/semisub-twin/ready").await["ready"],
         true
     );
-    let infer: Value = app
-        .post_json(
-            "/v2/models/semisub-twin/infer",
-            &json!({"inputs": [{"name": "eta", "shape": [1, NT], "datatype": "FP32", "data": eta}]}),
-        )
-        .await
-        .json()
-        .await
-        .unwrap();
+    let infer: Value = app.post_for_json("/v2/models/semisub-twin/infer", &json!({"inputs": [{"name": "eta", "shape": [1, NT], "datatype": "FP32", "data": eta}]})).await;
     assert_eq!(infer["model_version"], pid);
     for o in infer["outputs"].as_array().unwrap() {
         let name = o["name"].as_str().unwrap();
@@ -130,31 +107,24 @@ async fn a_platform_predicts_every_response_as_its_models_do() {
 
     // Bad input is named.
     let short = vec![0.0f32; NT - 1];
-    let m = expect_error(
-        app.post_json(
-            &format!("/v1/platforms/{pid}/predict"),
-            &json!({"eta": short}),
-        )
-        .await,
-        422,
-        "invalid_input",
-    )
-    .await;
-    assert!(
-        m.contains(&format!("{}", NT - 1)) && m.contains(&NT.to_string()),
-        "{m}"
-    );
-    let m = expect_error(
-        app.post_json(
-            &format!("/v1/platforms/{pid}/predict"),
-            &json!({"eta": eta, "x": 1}),
-        )
-        .await,
-        422,
-        "invalid_input",
-    )
-    .await;
-    assert!(m.contains("unknown field"), "{m}");
+    for (body, needles) in [
+        (
+            json!({"eta": short}),
+            vec![format!("{}", NT - 1), NT.to_string()],
+        ),
+        (
+            json!({"eta": eta, "x": 1}),
+            vec!["unknown field".to_string()],
+        ),
+    ] {
+        let r = app
+            .post_json(&format!("/v1/platforms/{pid}/predict"), &body)
+            .await;
+        let m = expect_error(r, 422, "invalid_input").await;
+        for needle in &needles {
+            assert!(m.contains(needle.as_str()), "{body}: {m}");
+        }
+    }
 
     // A model of a platform cannot be deleted; the platform can, and then the model.
     let m = expect_error(
@@ -192,61 +162,34 @@ async fn models_that_do_not_fit_together_are_refused_by_name() {
     let surge_short = train(&app, &short, "surge", "fno").await;
     let pitch_varying = train(&app, &varying, "pitch", "fno").await;
 
-    let create = |models: Value| {
-        let app = &app;
-        async move {
-            app.post_json("/v1/platforms", &json!({"models": models}))
-                .await
+    let cases: [(Value, Vec<&str>); 6] = [
+        (
+            json!({"heave": heave, "surge": surge_short}),
+            vec!["nt", surge_short.as_str(), "32", "64"],
+        ),
+        (
+            json!({"heave": heave, "pitch": pitch_varying}),
+            vec!["initial-condition", pitch_varying.as_str()],
+        ),
+        (json!({"surge": heave}), vec!["predicts heave, not surge"]),
+        (json!({"roll": heave}), vec!["models.roll"]),
+        (json!({"heave": "no-such-model"}), vec!["no-such-model"]),
+        (json!({}), vec!["at least one model"]),
+    ];
+    for (models, needles) in cases {
+        let r = app
+            .post_json("/v1/platforms", &json!({"models": models}))
+            .await;
+        let m = expect_error(r, 422, "invalid_input").await;
+        for needle in needles {
+            assert!(m.contains(needle), "{models}: {m}");
         }
-    };
-    let m = expect_error(
-        create(json!({"heave": heave, "surge": surge_short})).await,
-        422,
-        "invalid_input",
-    )
-    .await;
-    assert!(
-        m.contains("nt") && m.contains(&surge_short) && m.contains("32") && m.contains("64"),
-        "{m}"
-    );
-    let m = expect_error(
-        create(json!({"heave": heave, "pitch": pitch_varying})).await,
-        422,
-        "invalid_input",
-    )
-    .await;
-    assert!(
-        m.contains("initial-condition") && m.contains(&pitch_varying),
-        "{m}"
-    );
-    let m = expect_error(create(json!({"surge": heave})).await, 422, "invalid_input").await;
-    assert!(m.contains("predicts heave, not surge"), "{m}");
-    let m = expect_error(create(json!({"roll": heave})).await, 422, "invalid_input").await;
-    assert!(m.contains("models.roll"), "{m}");
-    let m = expect_error(
-        create(json!({"heave": "no-such-model"})).await,
-        422,
-        "invalid_input",
-    )
-    .await;
-    assert!(m.contains("no-such-model"), "{m}");
-    let m = expect_error(create(json!({})).await, 422, "invalid_input").await;
-    assert!(m.contains("at least one model"), "{m}");
+    }
     // Nothing half-made was kept.
     assert_eq!(app.get_json("/v1/platforms").await["items"], json!([]));
 
     // A varying-IC platform needs ic, as its models do.
-    let r = app
-        .post_json(
-            "/v1/platforms",
-            &json!({"models": {"pitch": pitch_varying}}),
-        )
-        .await;
-    assert_eq!(r.status(), 201);
-    let pid = r.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let pid = create_platform_id(&app, json!({"models": {"pitch": pitch_varying}})).await;
     let eta = vec![0.1f32; NT];
     let m = expect_error(
         app.post_json(

@@ -3,24 +3,20 @@
 //! downloaded checkpoint; cancel a training job; refuse bad jobs and bad prediction inputs.
 mod common;
 
-use std::io::Read;
-
-use common::{expect_error, spawn_app, wait_for_job, wait_until, TestApp};
+use common::{
+    expect_error, id_of, max_abs_diff, metric_steps, model_of, spawn_app, wait_for_job, wait_until,
+    TestApp,
+};
 use serde_json::{json, Value};
 
 async fn generated_dataset(app: &TestApp, count: usize) -> String {
-    let r = app
-        .client
-        .post(app.url("/v1/datasets/generate"))
-        .json(
+    let v = app
+        .post_accepted(
+            "/v1/datasets/generate",
             &json!({"sea_states": [{"hs": 3.5, "tz": 8.5, "count": count}], "seed": 5,
-                      "split": {"validation": 0.2, "test": 0.2}}),
+                    "split": {"validation": 0.2, "test": 0.2}}),
         )
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 202);
-    let v: Value = r.json().await.unwrap();
+        .await;
     let job = wait_for_job(app, v["job"]["id"].as_str().unwrap(), 120).await;
     assert_eq!(job["state"], "succeeded", "{job}");
     v["dataset_id"].as_str().unwrap().to_string()
@@ -32,25 +28,11 @@ async fn submit(app: &TestApp, body: Value) -> reqwest::Response {
 
 fn assert_same(a: &[f32], b: &[f32], what: &str) {
     assert_eq!(a.len(), b.len());
-    let worst = a
-        .iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0f32, f32::max);
+    let worst = max_abs_diff(a, b);
     assert!(
         worst == 0.0,
         "{what}: predictions differ by up to {worst:e}"
     );
-}
-
-fn unzip(bytes: &[u8], dir: &std::path::Path) {
-    let mut archive = zip::ZipArchive::new(std::io::Cursor::new(bytes)).unwrap();
-    for i in 0..archive.len() {
-        let mut f = archive.by_index(i).unwrap();
-        let mut out = Vec::new();
-        f.read_to_end(&mut out).unwrap();
-        std::fs::write(dir.join(f.name()), out).unwrap();
-    }
 }
 
 #[tokio::test]
@@ -75,13 +57,7 @@ async fn generate_train_two_kinds_list_and_predict() {
         let m: Value = app
             .get_json(&format!("/v1/runs/{run_id}/metrics?name=train_loss"))
             .await;
-        let steps: Vec<i64> = m["metrics"]
-            .as_array()
-            .unwrap()
-            .iter()
-            .map(|p| p["step"].as_i64().unwrap())
-            .collect();
-        assert_eq!(steps, vec![1, 2, 3], "{m}");
+        assert_eq!(metric_steps(&m), vec![1, 2, 3], "{m}");
         let run: Value = app.get_json(&format!("/v1/runs/{run_id}")).await;
         assert_eq!(run["state"], "succeeded");
         assert!(run["test_metrics"]["test_mse"]
@@ -145,14 +121,7 @@ async fn generate_train_two_kinds_list_and_predict() {
             .map(|x| x.as_f64().unwrap() as f32)
             .collect();
 
-        let zipped = app
-            .get(&format!("/v1/models/{model_id}/checkpoint"))
-            .await
-            .bytes()
-            .await
-            .unwrap();
-        let dir = tempfile::tempdir().unwrap();
-        unzip(&zipped, dir.path());
+        let dir = app.checkpoint_dir(model_id).await;
         let model = seakeep::operators::load_checkpoint(dir.path()).unwrap();
         // Same batch and thread count as the server's call, so the same kernels in the same order.
         tch::set_num_threads(1);
@@ -229,20 +198,12 @@ async fn cancelling_a_training_job_stops_it() {
     )
     .await;
     let job: Value = r.json().await.unwrap();
-    let id = job["id"].as_str().unwrap().to_string();
+    let id = id_of(&job);
     wait_until(&app, &id, 120, |j| {
         j["progress"].as_f64().unwrap_or(0.0) > 0.0
     })
     .await;
-    let r = app
-        .client
-        .post(app.url(&format!("/v1/jobs/{id}/cancel")))
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 200);
-    let done = wait_for_job(&app, &id, 60).await;
-    assert_eq!(done["state"], "cancelled", "{done}");
+    let done = app.cancel_job(&id).await;
     assert_eq!(done["runs"][0]["state"], "cancelled");
     let models: Value = app.get_json("/v1/models").await;
     assert!(models["items"].as_array().unwrap().is_empty());
@@ -347,10 +308,7 @@ async fn predictions_beyond_the_concurrency_bound_get_429_with_retry_after() {
     .await
     .unwrap();
     let done = wait_for_job(&app, job["id"].as_str().unwrap(), 120).await;
-    let model = done["result"]["trials"][0]["model_id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let model = model_of(&done);
     let body = json!({"eta": vec![vec![0.5f32; 1000]; 300]});
     let requests = (0..6).map(|_| {
         let req = app

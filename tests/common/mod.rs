@@ -63,6 +63,21 @@ pub async fn spawn_app_with(edit: impl FnOnce(&mut ServeConfig)) -> TestApp {
     let listener = tokio::net::TcpListener::bind(config.bind)
         .await
         .expect("bind");
+    serve(dir, config, listener).await
+}
+
+/// A server with the default configuration on a listener the caller made (e.g. with small buffers).
+pub async fn spawn_app_on(listener: tokio::net::TcpListener) -> TestApp {
+    let dir = tempfile::tempdir().expect("temp dir");
+    let config = ServeConfig::for_data_dir(dir.path());
+    serve(dir, config, listener).await
+}
+
+async fn serve(
+    dir: tempfile::TempDir,
+    config: ServeConfig,
+    listener: tokio::net::TcpListener,
+) -> TestApp {
     let app = Application::build(config, listener)
         .await
         .expect("build app");
@@ -137,6 +152,104 @@ impl TestApp {
             .await
             .expect("POST")
     }
+
+    /// POST `body` as JSON to `path` and parse the answer as JSON, whatever the status.
+    pub async fn post_for_json(&self, path: &str, body: &serde_json::Value) -> serde_json::Value {
+        self.post_json(path, body)
+            .await
+            .json()
+            .await
+            .expect("JSON body")
+    }
+
+    /// POST `body` as JSON to `path`, which must answer 200; the answer's JSON.
+    pub async fn post_ok(&self, path: &str, body: &serde_json::Value) -> serde_json::Value {
+        let r = self.post_json(path, body).await;
+        let status = r.status();
+        let text = r.text().await.expect("text body");
+        assert_eq!(status, 200, "POST {path}: {text}");
+        serde_json::from_str(&text).expect("JSON body")
+    }
+
+    /// POST `body` as JSON to `path`, which must accept it (202); the answer's JSON.
+    pub async fn post_accepted(&self, path: &str, body: &serde_json::Value) -> serde_json::Value {
+        let r = self.post_json(path, body).await;
+        let status = r.status();
+        let text = r.text().await.expect("text body");
+        assert_eq!(status, 202, "POST {path}: {text}");
+        serde_json::from_str(&text).expect("JSON body")
+    }
+
+    /// POST with no body to `path`: the response as it came.
+    pub async fn post_empty(&self, path: &str) -> reqwest::Response {
+        self.client.post(self.url(path)).send().await.expect("POST")
+    }
+
+    /// Submits `body` to `POST /v1/jobs`, which must accept it (202), and waits (up to 300 s) until the
+    /// job succeeded; returns the finished job.
+    pub async fn run_job(&self, body: serde_json::Value) -> serde_json::Value {
+        let job = self.post_accepted("/v1/jobs", &body).await;
+        let done = wait_for_job(self, &id_of(&job), 300).await;
+        assert_eq!(done["state"], "succeeded", "{done}");
+        done
+    }
+
+    /// Cancels job `id` (which must answer 200) and waits (up to 60 s) until it is cancelled.
+    pub async fn cancel_job(&self, id: &str) -> serde_json::Value {
+        let r = self.post_empty(&format!("/v1/jobs/{id}/cancel")).await;
+        assert_eq!(r.status(), 200);
+        let job = wait_for_job(self, id, 60).await;
+        assert_eq!(job["state"], "cancelled", "{job}");
+        job
+    }
+
+    /// How many jobs `GET /v1/jobs` lists (up to 200).
+    pub async fn job_count(&self) -> usize {
+        let v = self.get_json("/v1/jobs?limit=200").await;
+        v["items"].as_array().map(|a| a.len()).unwrap_or(0)
+    }
+
+    /// Downloads model `id`'s checkpoint (which must answer 200) and unpacks it into a temporary
+    /// directory, where `operators::load_checkpoint` can read it.
+    pub async fn checkpoint_dir(&self, id: &str) -> tempfile::TempDir {
+        use std::io::Read;
+        let r = self.get(&format!("/v1/models/{id}/checkpoint")).await;
+        assert_eq!(r.status(), 200, "checkpoint of {id}");
+        let bytes = r.bytes().await.unwrap();
+        let dir = tempfile::tempdir().unwrap();
+        let mut archive = zip::ZipArchive::new(std::io::Cursor::new(&bytes[..])).unwrap();
+        for i in 0..archive.len() {
+            let mut f = archive.by_index(i).unwrap();
+            let mut out = Vec::new();
+            f.read_to_end(&mut out).unwrap();
+            std::fs::write(dir.path().join(f.name()), out).unwrap();
+        }
+        dir
+    }
+}
+
+/// The `id` of a created or submitted thing as the server answered it.
+pub fn id_of(v: &serde_json::Value) -> String {
+    v["id"]
+        .as_str()
+        .unwrap_or_else(|| panic!("no id in {v}"))
+        .to_string()
+}
+
+/// The largest absolute difference between `a` and `b`, element by element.
+pub fn max_abs_diff(a: &[f32], b: &[f32]) -> f32 {
+    a.iter()
+        .zip(b)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max)
+}
+
+/// The model a finished training job registered first.
+pub fn model_of(done: &serde_json::Value) -> String {
+    done["result"]["trials"][0]["model_id"]
+        .as_str()
+        .expect("model id")
+        .to_string()
 }
 
 /// A valid NPZ dataset of `n` zero-IC records of `nt` steps at dt = 0.2 s holding heave, with a

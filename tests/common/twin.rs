@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use serde_json::{json, Value};
 
-use super::{wait_for_job, TestApp};
+use super::{max_abs_diff, model_of, TestApp};
 use seakeep::dataset::{Dataset, Format, Response};
 
 /// `n` records of `nt` points at dt = 0.2 s holding every response, 60/20/20 split. The responses are
@@ -55,26 +55,50 @@ pub async fn train_job(
     kind: &str,
     trials: usize,
 ) -> Value {
-    let r = app
-        .post_json(
-            "/v1/jobs",
-            &json!({"dataset_id": dataset_id, "response": response, "model": kind,
-                    "preset": "small", "epochs": 2, "seed": 3, "trials": trials}),
-        )
-        .await;
-    assert_eq!(r.status(), 202, "training job refused");
-    let job: Value = r.json().await.unwrap();
-    let done = wait_for_job(app, job["id"].as_str().unwrap(), 300).await;
-    assert_eq!(done["state"], "succeeded", "{done}");
-    done
+    app.run_job(
+        json!({"dataset_id": dataset_id, "response": response, "model": kind,
+               "preset": "small", "epochs": 2, "seed": 3, "trials": trials}),
+    )
+    .await
 }
 
 /// Trains one model and returns its id.
 pub async fn train(app: &TestApp, dataset_id: &str, response: &str, kind: &str) -> String {
-    let done = train_job(app, dataset_id, response, kind, 1).await;
-    done["result"]["trials"][0]["model_id"]
+    model_of(&train_job(app, dataset_id, response, kind, 1).await)
+}
+
+/// One multi-response FNO (small preset, `epochs`) for `responses`; returns the finished job.
+pub async fn train_multi(
+    app: &TestApp,
+    dataset_id: &str,
+    responses: &[&str],
+    epochs: usize,
+) -> Value {
+    app.run_job(
+        json!({"dataset_id": dataset_id, "responses": responses, "model": "fno",
+                       "preset": "small", "epochs": epochs, "seed": 3}),
+    )
+    .await
+}
+
+/// Creates a platform of `body` (`{"models": {...}}`, `{"model": M}`, a name); it must be created
+/// (201). Returns the platform as the server shows it.
+pub async fn create_platform(app: &TestApp, body: Value) -> Value {
+    let r = app.post_json("/v1/platforms", &body).await;
+    assert_eq!(
+        r.status(),
+        201,
+        "platform refused: {}",
+        r.text().await.unwrap()
+    );
+    r.json().await.unwrap()
+}
+
+/// `create_platform`, returning the new platform's id.
+pub async fn create_platform_id(app: &TestApp, body: Value) -> String {
+    create_platform(app, body).await["id"]
         .as_str()
-        .expect("model id")
+        .expect("platform id")
         .to_string()
 }
 
@@ -89,20 +113,8 @@ pub async fn platform_of(
     for r in responses {
         models.insert(r.to_string(), train(app, dataset_id, r, kind).await);
     }
-    let r = app
-        .post_json(
-            "/v1/platforms",
-            &json!({"name": "semisub-twin", "models": models}),
-        )
-        .await;
-    assert_eq!(
-        r.status(),
-        201,
-        "platform refused: {}",
-        r.text().await.unwrap()
-    );
-    let p: Value = r.json().await.unwrap();
-    (p["id"].as_str().unwrap().to_string(), models)
+    let pid = create_platform_id(app, json!({"name": "semisub-twin", "models": models})).await;
+    (pid, models)
 }
 
 /// The values of a JSON array of numbers.
@@ -118,11 +130,7 @@ pub fn floats(v: &Value) -> Vec<f32> {
 pub fn assert_close(a: &[f32], b: &[f32], what: &str) {
     assert_eq!(a.len(), b.len(), "{what}: lengths");
     let scale = b.iter().fold(0.0f32, |m, v| m.max(v.abs())).max(1e-3);
-    let worst = a
-        .iter()
-        .zip(b)
-        .map(|(x, y)| (x - y).abs())
-        .fold(0.0f32, f32::max);
+    let worst = max_abs_diff(a, b);
     assert!(
         worst <= 1e-5 * scale,
         "{what}: differ by up to {worst:e} (scale {scale})"
@@ -138,11 +146,46 @@ pub fn window(record: &[f32], end: usize, nt: usize) -> Vec<f32> {
 
 /// A model's own prediction over HTTP of `body` (`{"eta": [...], "ic"?: [...]}`).
 pub async fn model_predict(app: &TestApp, model: &str, body: Value) -> Vec<f32> {
-    let v: Value = app
-        .post_json(&format!("/v1/models/{model}/predict"), &body)
-        .await
-        .json()
-        .await
-        .unwrap();
+    let v = app
+        .post_for_json(&format!("/v1/models/{model}/predict"), &body)
+        .await;
     floats(&v["prediction"])
+}
+
+/// The names of the outputs an Open Inference Protocol model's metadata lists, in order.
+pub fn output_names(meta: &Value) -> Vec<&str> {
+    meta["outputs"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|o| o["name"].as_str().unwrap())
+        .collect()
+}
+
+/// A client's end of a platform's live stream.
+pub type Ws =
+    tokio_tungstenite::WebSocketStream<tokio_tungstenite::MaybeTlsStream<tokio::net::TcpStream>>;
+
+/// Opens platform `pid`'s live stream (`query`: "" or "?chunk=…").
+pub async fn connect(app: &TestApp, pid: &str, query: &str) -> Ws {
+    let url = format!("ws://{}/v1/platforms/{pid}/stream{query}", app.addr);
+    let (ws, _) = tokio_tungstenite::connect_async(url)
+        .await
+        .expect("websocket");
+    ws
+}
+
+/// The next text frame of the stream, as JSON (within 30 s).
+pub async fn next_json(ws: &mut Ws) -> Value {
+    use futures_util::StreamExt;
+    loop {
+        let m = tokio::time::timeout(std::time::Duration::from_secs(30), ws.next())
+            .await
+            .expect("an answer within 30 s")
+            .expect("stream open")
+            .expect("frame");
+        if let tokio_tungstenite::tungstenite::Message::Text(t) = m {
+            return serde_json::from_str(t.as_str()).expect("JSON frame");
+        }
+    }
 }
