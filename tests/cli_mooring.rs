@@ -32,6 +32,20 @@ fn harmonic_amplitude(t: &[f64], y: &[f64], period: f64, t0: f64) -> (f64, f64) 
     (m, 2.0 * s.hypot(c) / n)
 }
 
+/// `seakeep mooring <args>`, which must succeed (its stderr shown when it does not).
+fn mooring(args: &[&std::ffi::OsStr]) {
+    let run = Command::new(env!("CARGO_BIN_EXE_seakeep"))
+        .arg("mooring")
+        .args(args)
+        .output()
+        .unwrap();
+    assert!(
+        run.status.success(),
+        "{}",
+        String::from_utf8_lossy(&run.stderr)
+    );
+}
+
 fn read_two(path: &std::path::Path, col: usize) -> (Vec<f64>, Vec<f64>) {
     let text = std::fs::read_to_string(path).unwrap();
     let mut t = Vec::new();
@@ -62,18 +76,16 @@ fn line_one_moved_along_itself_matches_moordyn() {
     // the fixture's discretisation (40 uniform segments, BA 1e7 N s)
     let opts = r#"{"segments": 40, "refined_top_m": null, "internal_damping_ns": 1e7}"#;
     let out = dir.path().join("tension.csv");
-    let run = Command::new(env!("CARGO_BIN_EXE_seakeep"))
-        .args(["mooring", "--motion"])
-        .arg(&motion)
-        .args(["--line", "1", "--line-options", opts, "--out"])
-        .arg(&out)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    mooring(&[
+        "--motion".as_ref(),
+        motion.as_os_str(),
+        "--line".as_ref(),
+        "1".as_ref(),
+        "--line-options".as_ref(),
+        opts.as_ref(),
+        "--out".as_ref(),
+        out.as_os_str(),
+    ]);
     let (t, ours) = read_two(&out, 1);
     let (tm, theirs) = read_two(&std::path::Path::new(FIX).join("surge2m_10s.csv"), 4);
     let (m1, a1) = harmonic_amplitude(&t, &ours, period, 30.0);
@@ -88,18 +100,14 @@ fn line_one_moved_along_itself_matches_moordyn() {
 
     // quasi-static: the catenary's tension, whose amplitude is far below the dynamic one at 10 s
     let out_qs = dir.path().join("tension_qs.csv");
-    let run = Command::new(env!("CARGO_BIN_EXE_seakeep"))
-        .args(["mooring", "--model", "quasi-static", "--motion"])
-        .arg(&motion)
-        .arg("--out")
-        .arg(&out_qs)
-        .output()
-        .unwrap();
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
+    mooring(&[
+        "--model".as_ref(),
+        "quasi-static".as_ref(),
+        "--motion".as_ref(),
+        motion.as_os_str(),
+        "--out".as_ref(),
+        out_qs.as_os_str(),
+    ]);
     let (tq, qs) = read_two(&out_qs, 1);
     assert!((qs[0] - 1000.0).abs() < 1.0, "pretension {}", qs[0]);
     let (_, aq) = harmonic_amplitude(&tq, &qs, period, 30.0);

@@ -3,23 +3,8 @@
 //! a prediction that matches `seakeep predict`'s own numbers.
 mod common;
 
-use std::process::Command;
-
-use common::{spawn_app, wait_for_job};
+use common::{seakeep, seakeep_ok, spawn_app, wait_for_job};
 use serde_json::{json, Value};
-
-fn seakeep(args: &[&str]) -> std::process::Output {
-    let out = Command::new(env!("CARGO_BIN_EXE_seakeep"))
-        .args(args)
-        .output()
-        .expect("run seakeep");
-    assert!(
-        out.status.success(),
-        "seakeep {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    out
-}
 
 /// Point lists of the SVG's polylines, in document order.
 fn polylines(svg: &str) -> Vec<Vec<(f64, f64)>> {
@@ -79,7 +64,7 @@ async fn loss_curves_of_runs_in_a_live_store() {
     let dir = app.dir.path().to_str().unwrap().to_string();
     let out = app.dir.path().join("loss.svg");
     let out_s = out.to_str().unwrap();
-    seakeep(&[
+    seakeep_ok(&[
         "plot",
         "loss",
         "--data-dir",
@@ -102,19 +87,16 @@ async fn loss_curves_of_runs_in_a_live_store() {
     assert!(svg.contains("fno pitch") && svg.contains("gru pitch"));
 
     // An unknown run is a clear error, not an empty figure.
-    let bad = Command::new(env!("CARGO_BIN_EXE_seakeep"))
-        .args([
-            "plot",
-            "loss",
-            "--data-dir",
-            &dir,
-            "--run",
-            "nope",
-            "--out",
-            out_s,
-        ])
-        .output()
-        .unwrap();
+    let bad = seakeep(&[
+        "plot",
+        "loss",
+        "--data-dir",
+        &dir,
+        "--run",
+        "nope",
+        "--out",
+        out_s,
+    ]);
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("no run with id 'nope'"));
 }
@@ -125,7 +107,7 @@ fn checkpoint_history_and_prediction_against_truth() {
     let data = dir.path().join("d.npz");
     let ckpt = dir.path().join("ckpt");
     let p = |x: &std::path::Path| x.to_str().unwrap().to_string();
-    seakeep(&[
+    seakeep_ok(&[
         "simulate",
         "--hs",
         "3.5",
@@ -138,7 +120,7 @@ fn checkpoint_history_and_prediction_against_truth() {
         "--out",
         &p(&data),
     ]);
-    seakeep(&[
+    seakeep_ok(&[
         "train",
         "--data",
         &p(&data),
@@ -156,24 +138,32 @@ fn checkpoint_history_and_prediction_against_truth() {
         &p(&ckpt),
     ]);
     let loss = dir.path().join("loss.svg");
-    seakeep(&["plot", "loss", "--history", &p(&ckpt), "--out", &p(&loss)]);
+    seakeep_ok(&["plot", "loss", "--history", &p(&ckpt), "--out", &p(&loss)]);
     let lines = polylines(&std::fs::read_to_string(&loss).unwrap());
     assert_eq!(lines.len(), 2);
     assert!(lines.iter().all(|l| l.len() == 5));
 
     let fig = dir.path().join("pred.svg");
-    seakeep(&[
-        "plot",
-        "prediction",
-        "--model",
-        &p(&ckpt),
-        "--data",
-        &p(&data),
-        "--record",
-        "3",
-        "--out",
-        &p(&fig),
-    ]);
+    let plot_prediction = |record: &str| {
+        seakeep(&[
+            "plot",
+            "prediction",
+            "--model",
+            &p(&ckpt),
+            "--data",
+            &p(&data),
+            "--record",
+            record,
+            "--out",
+            &p(&fig),
+        ])
+    };
+    let ok = plot_prediction("3");
+    assert!(
+        ok.status.success(),
+        "plot prediction of record 3: {}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
     let svg = std::fs::read_to_string(&fig).unwrap();
     let lines = polylines(&svg);
     // truth, prediction, error; 1000 points each
@@ -196,21 +186,7 @@ fn checkpoint_history_and_prediction_against_truth() {
         "MSE {mse:.3e} not in the title"
     );
 
-    let bad = Command::new(env!("CARGO_BIN_EXE_seakeep"))
-        .args([
-            "plot",
-            "prediction",
-            "--model",
-            &p(&ckpt),
-            "--data",
-            &p(&data),
-            "--record",
-            "99",
-            "--out",
-            &p(&fig),
-        ])
-        .output()
-        .unwrap();
+    let bad = plot_prediction("99");
     assert!(!bad.status.success());
     assert!(String::from_utf8_lossy(&bad.stderr).contains("has 8 records; no record 99"));
 }

@@ -5,29 +5,17 @@
 mod common;
 
 use std::path::Path;
-use std::process::{Command, Output};
 
 use common::twin::four_response_npz;
+use common::{seakeep, seakeep_ok};
 use seakeep::operators::{self, TrainedModel};
 use serde_json::Value;
 
 const NT: usize = 64;
 
-fn seakeep(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_seakeep"))
-        .args(args)
-        .output()
-        .expect("run seakeep")
-}
-
 /// Runs `seakeep train` and returns its last stdout line, parsed.
 fn train(args: &[&str]) -> Value {
-    let out = seakeep(&[&["train", "--threads", "1"][..], args].concat());
-    assert!(
-        out.status.success(),
-        "seakeep train {args:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = seakeep_ok(&[&["train", "--threads", "1"][..], args].concat());
     let stdout = String::from_utf8_lossy(&out.stdout);
     serde_json::from_str(stdout.lines().last().expect("a JSON line")).expect("JSON")
 }
@@ -210,7 +198,7 @@ fn predict_writes_one_array_per_response_of_the_model() {
     save_checkpoint(&out.model, &ck).unwrap();
 
     let pred = dir.path().join("pred.npz");
-    let run = seakeep(&[
+    let run = seakeep_ok(&[
         "predict",
         "--model",
         path(&ck),
@@ -221,11 +209,6 @@ fn predict_writes_one_array_per_response_of_the_model() {
         "--threads",
         "1",
     ]);
-    assert!(
-        run.status.success(),
-        "{}",
-        String::from_utf8_lossy(&run.stderr)
-    );
     assert!(
         String::from_utf8_lossy(&run.stderr).contains("predicted heave, tension for 20 records")
     );

@@ -350,3 +350,22 @@ pub async fn train_loss_steps(store: &seakeep::store::Store, run: &str) -> Vec<(
         .map(|p| (p.step, p.wall_ms))
         .collect()
 }
+
+/// Runs the `seakeep` binary with `args`, whatever its exit status.
+pub fn seakeep(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_seakeep"))
+        .args(args)
+        .output()
+        .expect("run seakeep")
+}
+
+/// `seakeep`, which must exit 0 (the arguments and the stderr shown when it does not).
+pub fn seakeep_ok(args: &[&str]) -> std::process::Output {
+    let out = seakeep(args);
+    assert!(
+        out.status.success(),
+        "seakeep {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
