@@ -2,8 +2,11 @@
 //! matrix products) against an rfft + complex einsum + irfft written here, the whole time-major FNO
 //! against the reference layout `[batch, channels, time]` built from the same variables, and bf16
 //! predictions of a trained paper FNO against its f32 predictions (relative L2 error within 2 % of itself).
+mod common;
+
 use std::sync::atomic::AtomicBool;
 
+use common::ops::padded_small_fno;
 use seakeep::dataset::Response;
 use seakeep::operators::spectral_conv::SpectralConv1d;
 use seakeep::operators::synthetic::{driven_oscillator, OscillatorConfig};
@@ -119,13 +122,7 @@ fn time_major_fno_matches_the_reference_layout() {
     let paper = preset("fno", "paper", Response::Heave, 1000, false)
         .unwrap()
         .spec;
-    let mut padded = preset("fno", "small", Response::Heave, 120, false)
-        .unwrap()
-        .spec;
-    if let ModelSpec::Fno(f) = &mut padded {
-        f.padding_fraction = 0.1;
-        f.modes = 6;
-    }
+    let padded = padded_small_fno();
     let surge = preset("fno", "paper", Response::Surge, 1000, false)
         .unwrap()
         .spec;

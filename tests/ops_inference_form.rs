@@ -3,10 +3,13 @@
 //! the spectral convolution (the truncated DFT as matmuls at 50 modes, rfft/irfft at the surge preset's
 //! 501), with domain padding, with varying initial conditions, one record and a batch, f32 and bf16. And
 //! the contract that makes it safe: training's forward pass never reads the prepared form.
+mod common;
+
+use common::ops::padded_small_fno;
 use seakeep::dataset::Response;
 use seakeep::operators::normalizer::ChannelStats;
 use seakeep::operators::spectral_conv::SpectralConv1d;
-use seakeep::operators::{predict, preset, ModelSpec, Normalizer, Precision, TrainedModel};
+use seakeep::operators::{predict, preset, Normalizer, Precision, TrainedModel};
 use tch::{nn, Device, Kind, Tensor};
 
 fn normalizer() -> Normalizer {
@@ -44,13 +47,7 @@ fn record(n: usize, nt: usize, seed: f32) -> Vec<f32> {
 fn prepared_fno_predicts_what_the_unprepared_one_does() {
     tch::set_num_threads(1);
     let spec = |response, nt, ic| preset("fno", "paper", response, nt, ic).unwrap().spec;
-    let mut padded = preset("fno", "small", Response::Heave, 120, false)
-        .unwrap()
-        .spec;
-    if let ModelSpec::Fno(f) = &mut padded {
-        f.padding_fraction = 0.1;
-        f.modes = 6;
-    }
+    let padded = padded_small_fno();
     let cases = [
         (
             "paper heave, 50 modes (DFT path)",

@@ -94,6 +94,17 @@ fn every_kind_maps_batch_by_nt_to_batch_by_nt_in_both_ic_forms() {
     }
 }
 
+/// The trainable parameters of `kind`'s paper preset for `response` (1,000 points), built on the CPU.
+fn paper_parameter_count(kind: &str, response: Response) -> i64 {
+    let p = preset(kind, "paper", response, 1000, false).unwrap();
+    let vs = nn::VarStore::new(Device::Cpu);
+    build(&p.spec, &vs.root()).unwrap();
+    vs.trainable_variables()
+        .iter()
+        .map(|t| t.numel() as i64)
+        .sum()
+}
+
 #[test]
 fn paper_presets_build_at_full_size() {
     tch::set_num_threads(1);
@@ -105,14 +116,7 @@ fn paper_presets_build_at_full_size() {
         }
     }
     // FNO width 32, 4 layers, modes 50: the reference's estimated ~418k parameters.
-    let p = preset("fno", "paper", Response::Heave, 1000, false).unwrap();
-    let vs = nn::VarStore::new(Device::Cpu);
-    build(&p.spec, &vs.root()).unwrap();
-    let count: i64 = vs
-        .trainable_variables()
-        .iter()
-        .map(|t| t.numel() as i64)
-        .sum();
+    let count = paper_parameter_count("fno", Response::Heave);
     let spectral = 4 * 32 * 32 * 50 * 2;
     let pointwise = 4 * (32 * 32 + 32);
     let rest = (2 * 32 + 32) + (32 * 128 + 128) + (128 + 1);
@@ -195,14 +199,7 @@ fn spectral_convolution_matches_a_complex_einsum_reference() {
 fn sa_wno_paper_preset_is_the_authors_network() {
     // The SA-WNO code: 5 blocks, width 48, db24 level 6, weights on the approximation (61) and the
     // three coarsest details (61, 76, 106); the reference estimates ~3.52M parameters.
-    let p = preset("sa-wno", "paper", Response::Surge, 1000, false).unwrap();
-    let vs = nn::VarStore::new(Device::Cpu);
-    build(&p.spec, &vs.root()).unwrap();
-    let count: i64 = vs
-        .trainable_variables()
-        .iter()
-        .map(|t| t.numel() as i64)
-        .sum();
+    let count = paper_parameter_count("sa-wno", Response::Surge);
     let (w, blocks) = (48, 5);
     let wavelet = blocks * w * w * (61 + 61 + 76 + 106);
     let pointwise = blocks * (w * w + w);

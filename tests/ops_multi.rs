@@ -7,7 +7,7 @@ use std::sync::atomic::AtomicBool;
 use seakeep::dataset::{Dataset, Response};
 use seakeep::operators::synthetic::{driven_oscillator, OscillatorConfig};
 use seakeep::operators::{
-    load_checkpoint, preset, save_checkpoint, train, train_multi, Budget, ModelSpec, OperatorError,
+    load_checkpoint, preset, save_checkpoint, train, train_multi, Budget, ModelSpec,
 };
 
 /// The oscillator's heave, plus a "pitch" that is its rate times 1000 (another filter of the same
@@ -139,57 +139,40 @@ fn a_single_response_spec_is_written_as_before() {
 fn mismatched_multi_response_requests_are_refused_before_training() {
     let ds = three_responses(40);
     let cancel = AtomicBool::new(false);
-    let message = |r: Result<_, OperatorError>| match r {
-        Err(e) => e.to_string(),
-        Ok(_) => panic!("trained"),
-    };
+    // What training `responses` with `spec` and `options` is refused with (no epoch may run).
+    let refused =
+        |responses: &[Response], spec: &ModelSpec, options: &seakeep::operators::TrainOptions| {
+            match train_multi(
+                &ds,
+                responses,
+                spec,
+                options,
+                &mut |_| panic!("no epoch may run"),
+                &cancel,
+            ) {
+                Err(e) => e.to_string(),
+                Ok(_) => panic!("trained"),
+            }
+        };
     // a kind without the form
     let (spec, options) = multi_spec("deeponet", 2, ds.nt());
-    let e = message(train_multi(
-        &ds,
-        &[Response::Heave, Response::Pitch],
-        &spec,
-        &options,
-        &mut |_| panic!("no epoch may run"),
-        &cancel,
-    ));
+    let e = refused(&[Response::Heave, Response::Pitch], &spec, &options);
     assert!(
         e.contains("multi-response") && e.contains("deeponet"),
         "{e}"
     );
     // the spec's output count and the named responses disagree
     let (spec, options) = multi_spec("fno", 2, ds.nt());
-    let e = message(train_multi(
-        &ds,
-        &[Response::Heave],
-        &spec,
-        &options,
-        &mut |_| panic!("no epoch may run"),
-        &cancel,
-    ));
+    let e = refused(&[Response::Heave], &spec, &options);
     assert!(
         e.contains("2 response(s)") && e.contains("1 were named"),
         "{e}"
     );
     // a response the dataset lacks, named
-    let e = message(train_multi(
-        &ds,
-        &[Response::Heave, Response::Surge],
-        &spec,
-        &options,
-        &mut |_| panic!("no epoch may run"),
-        &cancel,
-    ));
+    let e = refused(&[Response::Heave, Response::Surge], &spec, &options);
     assert!(e.contains("no surge response"), "{e}");
     // the same response twice
-    let e = message(train_multi(
-        &ds,
-        &[Response::Pitch, Response::Pitch],
-        &spec,
-        &options,
-        &mut |_| panic!("no epoch may run"),
-        &cancel,
-    ));
+    let e = refused(&[Response::Pitch, Response::Pitch], &spec, &options);
     assert!(e.contains("named twice"), "{e}");
 }
 

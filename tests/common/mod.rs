@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod child;
+pub mod ops;
 pub mod twin;
 
 use std::net::SocketAddr;
