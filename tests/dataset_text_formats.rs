@@ -39,83 +39,93 @@ fn csv_from_pandas_with_index_and_per_record_columns() {
     );
 }
 
+/// Reads each case's text in `format`, which must fail with a message holding every one of the case's
+/// needles.
+fn assert_refused(format: Format, cases: &[(&str, &[&str])]) {
+    for (text, needles) in cases {
+        let e = read_bytes(text.as_bytes(), format).unwrap_err().to_string();
+        for needle in *needles {
+            assert!(e.contains(needle), "{text:?}: no `{needle}` in: {e}");
+        }
+    }
+}
+
 #[test]
 fn csv_errors_name_line_and_column() {
-    let e = csv("record,t,eta,heave\n0,0,1,x\n")
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("line 2, column `heave`") && e.contains("\"x\""),
-        "{e}"
+    assert_refused(
+        Format::Csv,
+        &[
+            (
+                "record,t,eta,heave\n0,0,1,x\n",
+                &["line 2, column `heave`", "\"x\""],
+            ),
+            (
+                "record,t,eta,heave\n0,0,1,1\n0,0.2,nan,1\n",
+                &["`eta`", "line 3", "non-finite"],
+            ),
+            (
+                "record,t,eta,heave\n0,0,1\n",
+                &["line 2 has 3 fields, the header has 4"],
+            ),
+            ("record,t,eta,hieve\n0,0,1,1\n", &["unknown column `hieve`"]),
+            ("record,t,eta\n0,0,1\n", &["no response column"]),
+            (
+                "record,eta,heave\n0,0,1\n",
+                &["`t (column `t` or `time`)` is missing"],
+            ),
+            // Records of different lengths.
+            (
+                "record,t,eta,heave\n0,0,1,1\n0,0.2,1,1\n1,0,1,1\n",
+                &["record 1", "1 time steps", "2 time steps"],
+            ),
+            // Conflicting per-record values.
+            (
+                "record,t,eta,heave,hs\n0,0,1,1,5\n0,0.2,1,1,6\n",
+                &["line 3, column `hs`", "differs"],
+            ),
+            // A split column needs a code for every record.
+            (
+                "record,t,eta,heave,split\n0,0,1,1,\n0,0.2,1,1,\n",
+                &["no split code"],
+            ),
+            ("record,t,eta,heave\n", &["no data lines"]),
+            ("", &["no header"]),
+        ],
     );
-    let e = csv("record,t,eta,heave\n0,0,1,1\n0,0.2,nan,1\n")
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("`eta`") && e.contains("line 3") && e.contains("non-finite"),
-        "{e}"
-    );
-    let e = csv("record,t,eta,heave\n0,0,1\n").unwrap_err().to_string();
-    assert!(e.contains("line 2 has 3 fields, the header has 4"), "{e}");
-    let e = csv("record,t,eta,hieve\n0,0,1,1\n")
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("unknown column `hieve`"), "{e}");
-    let e = csv("record,t,eta\n0,0,1\n").unwrap_err().to_string();
-    assert!(e.contains("no response column"), "{e}");
-    let e = csv("record,eta,heave\n0,0,1\n").unwrap_err().to_string();
-    assert!(e.contains("`t (column `t` or `time`)` is missing"), "{e}");
-    // Records of different lengths.
-    let e = csv("record,t,eta,heave\n0,0,1,1\n0,0.2,1,1\n1,0,1,1\n")
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("record 1") && e.contains("1 time steps") && e.contains("2 time steps"),
-        "{e}"
-    );
-    // Conflicting per-record values.
-    let e = csv("record,t,eta,heave,hs\n0,0,1,1,5\n0,0.2,1,1,6\n")
-        .unwrap_err()
-        .to_string();
-    assert!(
-        e.contains("line 3, column `hs`") && e.contains("differs"),
-        "{e}"
-    );
-    // A split column needs a code for every record.
-    let e = csv("record,t,eta,heave,split\n0,0,1,1,\n0,0.2,1,1,\n")
-        .unwrap_err()
-        .to_string();
-    assert!(e.contains("no split code"), "{e}");
-    let e = csv("record,t,eta,heave\n").unwrap_err().to_string();
-    assert!(e.contains("no data lines"), "{e}");
-    let e = csv("").unwrap_err().to_string();
-    assert!(e.contains("no header"), "{e}");
 }
 
 #[test]
 fn json_errors_are_specific() {
-    let j = |s: &str| {
-        read_bytes(s.as_bytes(), Format::Json)
-            .unwrap_err()
-            .to_string()
-    };
-    let e = j(r#"{"t": [0, 0.2], "eta": [[1, 2]], "hieve": [[1, 2]]}"#);
-    assert!(e.contains("unknown field `hieve`"), "{e}");
-    let e = j(r#"{"t": [0, 0.2], "eta": [[1, 2], [3]], "heave": [[1, 2], [3, 4]]}"#);
-    assert!(
-        e.contains("`eta`") && e.contains("row 1 with 1 values"),
-        "{e}"
+    assert_refused(
+        Format::Json,
+        &[
+            (
+                r#"{"t": [0, 0.2], "eta": [[1, 2]], "hieve": [[1, 2]]}"#,
+                &["unknown field `hieve`"],
+            ),
+            (
+                r#"{"t": [0, 0.2], "eta": [[1, 2], [3]], "heave": [[1, 2], [3, 4]]}"#,
+                &["`eta`", "row 1 with 1 values"],
+            ),
+            (
+                r#"{"t": [0, 0.2], "eta": [[1, null]], "heave": [[1, 2]]}"#,
+                &["null", "line 1"],
+            ),
+            (
+                r#"{"t": [0, 0.2], "eta": [[1, 2]], "heave": [[1, 2]], "split": [5]}"#,
+                &["split code 5"],
+            ),
+            (r#"{"t": [0, 0.2], "eta": [[1, 2]]"#, &["malformed json"]),
+            (
+                r#"{"eta": [[1, 2]], "heave": [[1, 2]]}"#,
+                &["missing field `t`"],
+            ),
+            (
+                r#"{"t": [0, 0.2], "eta": [[1, 2]], "heave": [[1, 2]], "ic": [[0, 0, 0]]}"#,
+                &["`ic`", "rows of 6 values"],
+            ),
+        ],
     );
-    let e = j(r#"{"t": [0, 0.2], "eta": [[1, null]], "heave": [[1, 2]]}"#);
-    assert!(e.contains("null") && e.contains("line 1"), "{e}");
-    let e = j(r#"{"t": [0, 0.2], "eta": [[1, 2]], "heave": [[1, 2]], "split": [5]}"#);
-    assert!(e.contains("split code 5"), "{e}");
-    let e = j(r#"{"t": [0, 0.2], "eta": [[1, 2]]"#);
-    assert!(e.contains("malformed json"), "{e}");
-    let e = j(r#"{"eta": [[1, 2]], "heave": [[1, 2]]}"#);
-    assert!(e.contains("missing field `t`"), "{e}");
-    let e = j(r#"{"t": [0, 0.2], "eta": [[1, 2]], "heave": [[1, 2]], "ic": [[0, 0, 0]]}"#);
-    assert!(e.contains("`ic`") && e.contains("rows of 6 values"), "{e}");
     let ok = read_bytes(
         br#" {"t": [0, 0.2], "eta": [[1, 2]], "pitch": [[1e-3, 2]], "hs": [5.5]}"#,
         Format::Json,

@@ -44,58 +44,51 @@ fn defaults_for_absent_optional_arrays() {
 #[test]
 fn missing_and_misshapen_arrays_are_named() {
     let ds = sample(3, 8, &[Response::Heave], true, 2);
-    let mut a = arrays(&ds);
-    a.remove("t");
-    let e = msg(dataset_from_arrays(a).unwrap_err());
-    assert!(
-        e.contains("`t` is missing") && e.contains("eta (3, 8)"),
-        "{e}"
-    );
-
-    let mut a = arrays(&ds);
-    a.remove("heave");
-    let e = msg(dataset_from_arrays(a).unwrap_err());
-    assert!(e.contains("no response array"), "{e}");
-
-    let mut a = arrays(&ds);
-    a.insert(
-        "heave".into(),
-        NdArray::f32(vec![3, 7], vec![0.0; 21]).unwrap(),
-    );
-    let e = msg(dataset_from_arrays(a).unwrap_err());
-    assert!(
-        e.contains("`heave` has shape (3, 7), expected (3, 8)"),
-        "{e}"
-    );
-
-    let mut a = arrays(&ds);
-    a.insert(
-        "ic".into(),
-        NdArray::f32(vec![3, 5], vec![0.0; 15]).unwrap(),
-    );
-    let e = msg(dataset_from_arrays(a).unwrap_err());
-    assert!(e.contains("`ic` has shape (3, 5), expected (3, 6)"), "{e}");
-
-    let mut a = arrays(&ds);
-    a.insert("hs".into(), NdArray::f64(vec![2], vec![1.0; 2]).unwrap());
-    let e = msg(dataset_from_arrays(a).unwrap_err());
-    assert!(e.contains("`hs` has shape (2,), expected (3,)"), "{e}");
-
-    let mut a = arrays(&ds);
-    a.insert(
-        "eta".into(),
-        NdArray::f32(vec![3, 9], vec![0.0; 27]).unwrap(),
-    );
-    let e = msg(dataset_from_arrays(a).unwrap_err());
-    assert!(e.contains("`eta` has shape (3, 9)"), "{e}");
-
-    let mut a = arrays(&ds);
-    a.insert(
-        "eta".into(),
-        NdArray::new(vec![3, 8], ArrayData::Bool(vec![true; 24])).unwrap(),
-    );
-    let e = msg(dataset_from_arrays(a).unwrap_err());
-    assert!(e.contains("`eta` has dtype bool"), "{e}");
+    // Each case: one array removed (None) or replaced, and what the message must say.
+    let cases: Vec<(&str, Option<NdArray>, &[&str])> = vec![
+        ("t", None, &["`t` is missing", "eta (3, 8)"]),
+        ("heave", None, &["no response array"]),
+        (
+            "heave",
+            Some(NdArray::f32(vec![3, 7], vec![0.0; 21]).unwrap()),
+            &["`heave` has shape (3, 7), expected (3, 8)"],
+        ),
+        (
+            "ic",
+            Some(NdArray::f32(vec![3, 5], vec![0.0; 15]).unwrap()),
+            &["`ic` has shape (3, 5), expected (3, 6)"],
+        ),
+        (
+            "hs",
+            Some(NdArray::f64(vec![2], vec![1.0; 2]).unwrap()),
+            &["`hs` has shape (2,), expected (3,)"],
+        ),
+        (
+            "eta",
+            Some(NdArray::f32(vec![3, 9], vec![0.0; 27]).unwrap()),
+            &["`eta` has shape (3, 9)"],
+        ),
+        (
+            "eta",
+            Some(NdArray::new(vec![3, 8], ArrayData::Bool(vec![true; 24])).unwrap()),
+            &["`eta` has dtype bool"],
+        ),
+    ];
+    for (name, replacement, needles) in cases {
+        let mut a = arrays(&ds);
+        match replacement {
+            Some(x) => {
+                a.insert(name.into(), x);
+            }
+            None => {
+                a.remove(name);
+            }
+        }
+        let e = msg(dataset_from_arrays(a).unwrap_err());
+        for needle in needles {
+            assert!(e.contains(needle), "{name}: no `{needle}` in: {e}");
+        }
+    }
 }
 
 #[test]

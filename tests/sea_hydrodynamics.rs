@@ -17,6 +17,19 @@ fn linear_config() -> SimConfig {
     }
 }
 
+/// No drag or drift, moored by quasi-static catenaries.
+fn quasi_static_config() -> SimConfig {
+    SimConfig {
+        drag: false,
+        drift: false,
+        mooring: Some(MooringConfig {
+            model: MooringModel::QuasiStatic,
+            ..MooringConfig::default()
+        }),
+        ..SimConfig::default()
+    }
+}
+
 #[test]
 fn database_dimensional_values_match_published_facts() {
     let d = db();
@@ -164,20 +177,21 @@ fn decay(sim: &Simulator, init: InitialState, seconds: f64) -> MotionHistory {
         .unwrap()
 }
 
+/// The period (from up-crossings at 0.2 s sampling) of a free decay over `seconds` from rest with
+/// degree of freedom `dof` (0 surge, 1 heave, 2 pitch) displaced by `x0`.
+fn decay_period(sim: &Simulator, dof: usize, x0: f64, seconds: f64) -> f64 {
+    let mut x = [0.0; 3];
+    x[dof] = x0;
+    let h = decay(sim, InitialState { x, v: [0.0; 3] }, seconds);
+    period_from_crossings(&h.x[dof], 0.2)
+}
+
 #[test]
 fn free_decay_gives_heave_and_pitch_natural_periods() {
     let d = db();
     let sim = Simulator::new(d.clone(), linear_config()).unwrap();
     let t3 = natural_period(|w| d.mass[2][2] + a_at(&d, 2, 2, w), d.hydrostatic[2][2]);
-    let h = decay(
-        &sim,
-        InitialState {
-            x: [0.0, 1.0, 0.0],
-            v: [0.0; 3],
-        },
-        240.0,
-    );
-    let t3_sim = period_from_crossings(&h.x[1], 0.2);
+    let t3_sim = decay_period(&sim, 1, 1.0, 240.0);
     println!("heave: frequency domain {t3:.2} s, free decay {t3_sim:.2} s (published 22.0 s)");
     assert!((t3_sim / t3 - 1.0).abs() < 0.02);
     assert!((t3_sim / 22.0 - 1.0).abs() < 0.03);
@@ -188,15 +202,7 @@ fn free_decay_gives_heave_and_pitch_natural_periods() {
         d.mass[4][4] + a_at(&d, 4, 4, w) - m15 * m15 / (d.mass[0][0] + a_at(&d, 0, 0, w))
     };
     let t5 = natural_period(m_eff, d.hydrostatic[4][4]);
-    let p = decay(
-        &sim,
-        InitialState {
-            x: [0.0, 0.0, 2f64.to_radians()],
-            v: [0.0; 3],
-        },
-        250.0,
-    );
-    let t5_sim = period_from_crossings(&p.x[2], 0.2);
+    let t5_sim = decay_period(&sim, 2, 2f64.to_radians(), 250.0);
     println!("pitch: frequency domain {t5:.2} s, free decay {t5_sim:.2} s (published 40.5 s)");
     assert!((t5_sim / t5 - 1.0).abs() < 0.03);
     assert!((t5_sim / 40.5 - 1.0).abs() < 0.04);
@@ -205,16 +211,7 @@ fn free_decay_gives_heave_and_pitch_natural_periods() {
 #[test]
 fn moored_surge_decay_gives_period_of_mooring_stiffness() {
     let d = db();
-    let cfg = SimConfig {
-        drag: false,
-        drift: false,
-        mooring: Some(MooringConfig {
-            model: MooringModel::QuasiStatic,
-            ..MooringConfig::default()
-        }),
-        ..SimConfig::default()
-    };
-    let sim = Simulator::new(d.clone(), cfg).unwrap();
+    let sim = Simulator::new(d.clone(), quasi_static_config()).unwrap();
     let m = sim.mooring.as_ref().unwrap();
     let k11 = {
         let a = m.load_direct([-0.05, 0.0, 0.0]).unwrap().force[0];
@@ -222,15 +219,7 @@ fn moored_surge_decay_gives_period_of_mooring_stiffness() {
         -(b - a) / 0.1
     };
     let t1 = natural_period(|w| d.mass[0][0] + a_at(&d, 0, 0, w), k11);
-    let h = decay(
-        &sim,
-        InitialState {
-            x: [2.0, 0.0, 0.0],
-            v: [0.0; 3],
-        },
-        700.0,
-    );
-    let t1_sim = period_from_crossings(&h.x[0], 0.2);
+    let t1_sim = decay_period(&sim, 0, 2.0, 700.0);
     println!(
         "surge: K11 {:.1} kN/m, implied {t1:.1} s, free decay {t1_sim:.1} s",
         k11 / 1e3
@@ -402,19 +391,7 @@ fn quadratic_drag_bounds_heave_at_resonance() {
 #[test]
 fn dynamic_lines_give_surge_period_and_line_damping() {
     let d = db();
-    let quasi = Simulator::new(
-        d.clone(),
-        SimConfig {
-            drag: false,
-            drift: false,
-            mooring: Some(MooringConfig {
-                model: MooringModel::QuasiStatic,
-                ..MooringConfig::default()
-            }),
-            ..SimConfig::default()
-        },
-    )
-    .unwrap();
+    let quasi = Simulator::new(d.clone(), quasi_static_config()).unwrap();
     let dynamic = Simulator::new(
         d.clone(),
         SimConfig {

@@ -15,17 +15,34 @@ fn created(e: Enqueued) -> seakeep::store::jobs::JobRow {
     }
 }
 
+/// A new training job with `params` and `max_attempts`: no idempotency key, dataset or generation.
+async fn new_job(
+    s: &Store,
+    params: serde_json::Value,
+    max_attempts: i64,
+) -> seakeep::store::jobs::JobRow {
+    created(
+        s.enqueue_job(JobKind::Train, &params, None, max_attempts, None, None)
+            .await
+            .unwrap(),
+    )
+}
+
+/// Trial 0 of job `job_id`: an FNO for heave on dataset "d".
+fn heave_run<'a>(job_id: &'a str, params: &'a serde_json::Value) -> NewRun<'a> {
+    NewRun {
+        job_id,
+        trial: 0,
+        kind: "fno",
+        response: "heave",
+        dataset_id: "d",
+        params,
+    }
+}
+
 async fn jobs_are_claimed_oldest_first_and_once(s: Store) {
-    let a = created(
-        s.enqueue_job(JobKind::Train, &json!({"n": 1}), None, 3, None, None)
-            .await
-            .unwrap(),
-    );
-    let b = created(
-        s.enqueue_job(JobKind::Train, &json!({"n": 2}), None, 3, None, None)
-            .await
-            .unwrap(),
-    );
+    let a = new_job(&s, json!({"n": 1}), 3).await;
+    let b = new_job(&s, json!({"n": 2}), 3).await;
     let first = s.claim_job("w1", 30_000).await.unwrap().unwrap();
     assert_eq!(first.id, a.id);
     assert_eq!(first.state, JobState::Running);
@@ -36,11 +53,7 @@ async fn jobs_are_claimed_oldest_first_and_once(s: Store) {
 }
 
 async fn a_worker_that_lost_its_lease_cannot_write(s: Store) {
-    let job = created(
-        s.enqueue_job(JobKind::Train, &json!({}), None, 3, None, None)
-            .await
-            .unwrap(),
-    );
+    let job = new_job(&s, json!({}), 3).await;
     s.claim_job("dead-worker", -1).await.unwrap().unwrap(); // lease already expired
     let reaped = s.reap_expired_leases().await.unwrap();
     assert_eq!(reaped.requeued, 1);
@@ -75,11 +88,7 @@ async fn a_worker_that_lost_its_lease_cannot_write(s: Store) {
 }
 
 async fn out_of_attempts_jobs_fail_with_a_reason(s: Store) {
-    let job = created(
-        s.enqueue_job(JobKind::Train, &json!({}), None, 2, None, None)
-            .await
-            .unwrap(),
-    );
+    let job = new_job(&s, json!({}), 2).await;
     for expected_requeued in [1, 0] {
         s.claim_job("w", -1).await.unwrap().unwrap();
         let reaped = s.reap_expired_leases().await.unwrap();
@@ -91,16 +100,8 @@ async fn out_of_attempts_jobs_fail_with_a_reason(s: Store) {
 }
 
 async fn cancelling_queued_running_and_finished_jobs(s: Store) {
-    let queued = created(
-        s.enqueue_job(JobKind::Train, &json!({"a": 1}), None, 3, None, None)
-            .await
-            .unwrap(),
-    );
-    let running = created(
-        s.enqueue_job(JobKind::Train, &json!({"a": 2}), None, 3, None, None)
-            .await
-            .unwrap(),
-    );
+    let queued = new_job(&s, json!({"a": 1}), 3).await;
+    let running = new_job(&s, json!({"a": 2}), 3).await;
     // Claim order is oldest first: cancel the first before claiming so the second is claimed.
     assert!(
         matches!(s.cancel_job(&queued.id).await.unwrap(), CancelOutcome::Cancelled(j) if j.state == JobState::Cancelled)
@@ -140,63 +141,31 @@ async fn cancelling_queued_running_and_finished_jobs(s: Store) {
 }
 
 async fn idempotency_key_returns_the_first_job(s: Store) {
-    let first = created(
-        s.enqueue_job(
-            JobKind::Train,
-            &json!({"x": 1}),
-            Some(("k1", "digest-a")),
-            3,
-            None,
-            None,
-        )
-        .await
-        .unwrap(),
-    );
-    match s
-        .enqueue_job(
-            JobKind::Train,
-            &json!({"x": 1}),
-            Some(("k1", "digest-a")),
-            3,
-            None,
-            None,
-        )
-        .await
-        .unwrap()
-    {
+    // Training jobs of `params` under key k1 with the request's `digest`.
+    let keyed = |params: serde_json::Value, digest: &'static str| {
+        let s = &s;
+        async move {
+            s.enqueue_job(JobKind::Train, &params, Some(("k1", digest)), 3, None, None)
+                .await
+                .unwrap()
+        }
+    };
+    let first = created(keyed(json!({"x": 1}), "digest-a").await);
+    match keyed(json!({"x": 1}), "digest-a").await {
         Enqueued::Existing(j) => assert_eq!(j.id, first.id),
         other => panic!("{other:?}"),
     }
     assert!(matches!(
-        s.enqueue_job(
-            JobKind::Train,
-            &json!({"x": 2}),
-            Some(("k1", "digest-b")),
-            3,
-            None,
-            None
-        )
-        .await
-        .unwrap(),
+        keyed(json!({"x": 2}), "digest-b").await,
         Enqueued::KeyReused(_)
     ));
     assert_eq!(s.jobs(None, 10, None).await.unwrap().len(), 1);
 }
 
 async fn metric_steps_are_replaced_not_duplicated(s: Store) {
-    let job = created(
-        s.enqueue_job(JobKind::Train, &json!({}), None, 3, None, None)
-            .await
-            .unwrap(),
-    );
-    let new = NewRun {
-        job_id: &job.id,
-        trial: 0,
-        kind: "fno",
-        response: "heave",
-        dataset_id: "d",
-        params: &json!({}),
-    };
+    let job = new_job(&s, json!({}), 3).await;
+    let params = json!({});
+    let new = heave_run(&job.id, &params);
     let run = s.open_run(&new).await.unwrap();
     s.log_metrics(&run.id, &[("train_loss", 1, 0.5), ("train_loss", 2, 0.4)])
         .await
@@ -222,11 +191,7 @@ async fn metric_steps_are_replaced_not_duplicated(s: Store) {
 async fn concurrent_claims_take_each_job_once(s: Store) {
     let mut ids = Vec::new();
     for n in 0..24 {
-        let job = created(
-            s.enqueue_job(JobKind::Train, &json!({ "n": n }), None, 3, None, None)
-                .await
-                .unwrap(),
-        );
+        let job = new_job(&s, json!({ "n": n }), 3).await;
         ids.push(job.id);
     }
     let mut tasks = Vec::new();
@@ -262,21 +227,11 @@ async fn concurrent_claims_take_each_job_once(s: Store) {
 /// A job's own writes go through a fenced handle: once the lease passed to another worker, a run, a
 /// metric or a progress report from the old holder is refused and leaves nothing behind.
 async fn fenced_writes_stop_when_the_lease_is_lost(s: Store) {
-    let job = created(
-        s.enqueue_job(JobKind::Train, &json!({}), None, 3, None, None)
-            .await
-            .unwrap(),
-    );
+    let job = new_job(&s, json!({}), 3).await;
     let first = s.claim_job("old", -1).await.unwrap().unwrap();
     let old = s.fenced(&job.id, "old", first.attempts);
-    let new_run = NewRun {
-        job_id: &job.id,
-        trial: 0,
-        kind: "fno",
-        response: "heave",
-        dataset_id: "d",
-        params: &json!({}),
-    };
+    let params = json!({});
+    let new_run = heave_run(&job.id, &params);
     let run = old.open_run(&new_run).await.unwrap();
     old.log_metrics(&run.id, &[("train_loss", 1, 0.5)])
         .await
