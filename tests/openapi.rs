@@ -281,6 +281,16 @@ fn check(schema: &Value, value: &Value, doc: &Value, at: &str) -> Result<(), Str
     Ok(())
 }
 
+/// The schema `doc` gives the JSON answer of `method path` with `status`.
+fn response_schema<'a>(doc: &'a Value, path: &str, method: &str, status: &str) -> &'a Value {
+    &doc["paths"][path][method]["responses"][status]["content"]["application/json"]["schema"]
+}
+
+/// Asserts `value`, the answer of `method path` with `status`, fits its schema in `doc`.
+fn assert_fits(doc: &Value, path: &str, method: &str, status: &str, value: &Value, at: &str) {
+    check(response_schema(doc, path, method, status), value, doc, at).unwrap();
+}
+
 #[tokio::test]
 async fn live_responses_fit_their_schemas() {
     let app = spawn_app().await;
@@ -321,8 +331,7 @@ async fn live_responses_fit_their_schemas() {
         let status = r.status().as_u16();
         assert_eq!(status, expected, "{url}");
         let body: Value = r.json().await.unwrap();
-        let schema = &doc["paths"][&template]["get"]["responses"][status.to_string()]["content"]
-            ["application/json"]["schema"];
+        let schema = response_schema(&doc, &template, "get", &status.to_string());
         assert!(!schema.is_null(), "no schema for GET {template} {status}");
         check(schema, &body, &doc, &url).unwrap();
     }
@@ -339,56 +348,38 @@ async fn platform_responses_fit_their_schemas() {
         .upload(common::twin::four_response_npz(20, 32, false, 1), "twin")
         .await;
     let (pid, _) = common::twin::platform_of(&app, &ds, &["heave", "tension"], "fno").await;
-    let schema = |path: &str, method: &str, status: &str| -> Value {
-        doc["paths"][path][method]["responses"][status]["content"]["application/json"]["schema"]
-            .clone()
-    };
     let v = app.get_json(&format!("/v1/platforms/{pid}")).await;
-    check(
-        &schema("/v1/platforms/{id}", "get", "200"),
-        &v,
-        &doc,
-        "platform",
-    )
-    .unwrap();
+    assert_fits(&doc, "/v1/platforms/{id}", "get", "200", &v, "platform");
     let v = app.get_json("/v1/platforms").await;
-    check(
-        &schema("/v1/platforms", "get", "200"),
-        &v,
-        &doc,
-        "platforms",
-    )
-    .unwrap();
-    let r = app
-        .post_json(
+    assert_fits(&doc, "/v1/platforms", "get", "200", &v, "platforms");
+    let v = app
+        .post_ok(
             &format!("/v1/platforms/{pid}/predict"),
             &json!({"eta": [vec![0.1f32; 32], vec![0.2f32; 32]]}),
         )
         .await;
-    assert_eq!(r.status(), 200);
-    let v: Value = r.json().await.unwrap();
-    check(
-        &schema("/v1/platforms/{id}/predict", "post", "200"),
-        &v,
+    assert_fits(
         &doc,
+        "/v1/platforms/{id}/predict",
+        "post",
+        "200",
+        &v,
         "prediction",
-    )
-    .unwrap();
-    let r = app
-        .post_json(
+    );
+    let v = app
+        .post_accepted(
             &format!("/v1/platforms/{pid}/assess"),
             &json!({"hs": 3.0, "tz": 8.0, "duration_s": 100.0}),
         )
         .await;
-    assert_eq!(r.status(), 202);
-    let v: Value = r.json().await.unwrap();
-    check(
-        &schema("/v1/platforms/{id}/assess", "post", "202"),
-        &v,
+    assert_fits(
         &doc,
+        "/v1/platforms/{id}/assess",
+        "post",
+        "202",
+        &v,
         "assess",
-    )
-    .unwrap();
+    );
     let done = common::wait_for_job(&app, v["id"].as_str().unwrap(), 120).await;
     assert_eq!(done["state"], "succeeded", "{done}");
 }
@@ -400,41 +391,30 @@ async fn multi_response_answers_fit_their_schemas() {
     let ds = app
         .upload(common::twin::four_response_npz(20, 32, false, 2), "multi")
         .await;
-    let r = app
-        .post_json(
-            "/v1/jobs",
-            &json!({"dataset_id": ds, "responses": ["heave", "tension"], "model": "gru",
-                    "preset": "small", "epochs": 1}),
+    let done = app
+        .run_job(
+            json!({"dataset_id": ds, "responses": ["heave", "tension"], "model": "gru",
+                   "preset": "small", "epochs": 1}),
         )
         .await;
-    assert_eq!(r.status(), 202);
-    let job: Value = r.json().await.unwrap();
-    let done = common::wait_for_job(&app, job["id"].as_str().unwrap(), 300).await;
-    assert_eq!(done["state"], "succeeded", "{done}");
-    let id = done["result"]["trials"][0]["model_id"].as_str().unwrap();
-    let schema = |path: &str, method: &str, status: &str| -> Value {
-        doc["paths"][path][method]["responses"][status]["content"]["application/json"]["schema"]
-            .clone()
-    };
+    let id = &common::model_of(&done);
     let model = app.get_json(&format!("/v1/models/{id}")).await;
-    check(
-        &schema("/v1/models/{id}", "get", "200"),
-        &model,
-        &doc,
-        "model",
-    )
-    .unwrap();
+    assert_fits(&doc, "/v1/models/{id}", "get", "200", &model, "model");
     for body in [
         json!({"eta": vec![0.1f32; 32]}),
         json!({"eta": vec![vec![0.1f32; 32]; 2]}),
     ] {
-        let r = app
-            .post_json(&format!("/v1/models/{id}/predict"), &body)
+        let v = app
+            .post_ok(&format!("/v1/models/{id}/predict"), &body)
             .await;
-        assert_eq!(r.status(), 200);
-        let v: Value = r.json().await.unwrap();
-        let s = schema("/v1/models/{id}/predict", "post", "200");
-        check(&s, &v, &doc, "multi prediction").unwrap();
+        assert_fits(
+            &doc,
+            "/v1/models/{id}/predict",
+            "post",
+            "200",
+            &v,
+            "multi prediction",
+        );
         // it is the multi-response form, not the single one
         check(
             &doc["components"]["schemas"]["MultiPrediction"],
@@ -451,24 +431,10 @@ async fn multi_response_answers_fit_their_schemas() {
         )
         .is_err());
     }
-    let r = app.post_json("/v1/platforms", &json!({"model": id})).await;
-    assert_eq!(r.status(), 201);
-    let v: Value = r.json().await.unwrap();
-    check(
-        &schema("/v1/platforms", "post", "201"),
-        &v,
-        &doc,
-        "platform",
-    )
-    .unwrap();
+    let v = common::twin::create_platform(&app, json!({"model": id})).await;
+    assert_fits(&doc, "/v1/platforms", "post", "201", &v, "platform");
     let v = app.get_json(&format!("/v2/models/{id}")).await;
-    check(
-        &schema("/v2/models/{name}", "get", "200"),
-        &v,
-        &doc,
-        "oip model",
-    )
-    .unwrap();
+    assert_fits(&doc, "/v2/models/{name}", "get", "200", &v, "oip model");
 }
 
 /// The field names serde reads for the struct `T`: what its derived `Deserialize` hands
