@@ -103,12 +103,8 @@ async fn csv_and_json_uploads_are_stored_as_the_same_dataset() {
     for format in [dataset::Format::Csv, dataset::Format::Json] {
         let bytes = dataset::to_bytes(&ds, format).unwrap();
         let r = app
-            .client
-            .post(app.url(&format!("/v1/datasets?format={}", format.name())))
-            .body(bytes)
-            .send()
-            .await
-            .unwrap();
+            .post_bytes(&format!("/v1/datasets?format={}", format.name()), bytes)
+            .await;
         assert_eq!(r.status(), 201, "{format:?}");
         let v: Value = r.json().await.unwrap();
         assert_eq!(v["format"], format.name());
@@ -183,13 +179,7 @@ async fn bad_uploads_get_4xx_and_leave_nothing_behind() {
         ),
     ];
     for (what, body, query, status, code) in cases {
-        let r = app
-            .client
-            .post(app.url(&format!("/v1/datasets?{query}")))
-            .body(body)
-            .send()
-            .await
-            .unwrap();
+        let r = app.post_bytes(&format!("/v1/datasets?{query}"), body).await;
         let msg = expect_error(r, status, code).await;
         assert!(!msg.is_empty(), "{what}");
         assert_eq!(dataset_count(&app).await, 0, "{what}: no row");
@@ -221,12 +211,11 @@ async fn bad_uploads_get_4xx_and_leave_nothing_behind() {
     assert_eq!(r.status(), 201, "{}", r.text().await.unwrap());
     assert_eq!(dataset_count(&app).await, 1);
     let r = app
-        .client
-        .post(app.url("/v1/datasets?name=%07bell"))
-        .body(dataset::npz_bytes(&tiny_dataset(1, 10), Compression::Stored).unwrap())
-        .send()
-        .await
-        .unwrap();
+        .post_bytes(
+            "/v1/datasets?name=%07bell",
+            dataset::npz_bytes(&tiny_dataset(1, 10), Compression::Stored).unwrap(),
+        )
+        .await;
     expect_error(r, 400, "bad_request").await;
     assert_eq!(dataset_count(&app).await, 1, "only the curl-default upload");
 }
@@ -247,18 +236,12 @@ async fn records_of_a_dataset_list_by_split_and_return_their_arrays() {
     let app = spawn_app().await;
     let mut ds = tiny_dataset(6, 20);
     ds.split = Some(vec![0, 0, 0, 1, 2, 2]);
-    let r = app
-        .client
-        .post(app.url("/v1/datasets?name=split"))
-        .body(dataset::npz_bytes(&ds, dataset::Compression::Stored).unwrap())
-        .send()
-        .await
-        .unwrap();
-    assert_eq!(r.status(), 201);
-    let id = r.json::<Value>().await.unwrap()["id"]
-        .as_str()
-        .unwrap()
-        .to_string();
+    let id = app
+        .upload(
+            dataset::npz_bytes(&ds, dataset::Compression::Stored).unwrap(),
+            "split",
+        )
+        .await;
     let test: Value = app
         .get_json(&format!("/v1/datasets/{id}/records?split=test"))
         .await;

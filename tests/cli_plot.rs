@@ -3,7 +3,7 @@
 //! a prediction that matches `seakeep predict`'s own numbers.
 mod common;
 
-use common::{seakeep, seakeep_ok, spawn_app, wait_for_job};
+use common::{seakeep, seakeep_ok, spawn_app, train_small_heave_fno, wait_for_job};
 use serde_json::{json, Value};
 
 /// Point lists of the SVG's polylines, in document order.
@@ -120,23 +120,7 @@ fn checkpoint_history_and_prediction_against_truth() {
         "--out",
         &p(&data),
     ]);
-    seakeep_ok(&[
-        "train",
-        "--data",
-        &p(&data),
-        "--response",
-        "heave",
-        "--model",
-        "fno",
-        "--preset",
-        "small",
-        "--epochs",
-        "5",
-        "--threads",
-        "1",
-        "--out",
-        &p(&ckpt),
-    ]);
+    train_small_heave_fno(&p(&data), "5", &[], &p(&ckpt));
     let loss = dir.path().join("loss.svg");
     seakeep_ok(&["plot", "loss", "--history", &p(&ckpt), "--out", &p(&loss)]);
     let lines = polylines(&std::fs::read_to_string(&loss).unwrap());

@@ -5,9 +5,10 @@
 mod common;
 
 use std::path::Path;
+use std::process::Output;
 
 use common::twin::four_response_npz;
-use common::{seakeep, seakeep_ok};
+use common::{seakeep, seakeep_ok, train_small_heave_fno};
 use seakeep::operators::{self, TrainedModel};
 use serde_json::Value;
 
@@ -15,7 +16,13 @@ const NT: usize = 64;
 
 /// Runs `seakeep train` and returns its last stdout line, parsed.
 fn train(args: &[&str]) -> Value {
-    let out = seakeep_ok(&[&["train", "--threads", "1"][..], args].concat());
+    last_line(&seakeep_ok(
+        &[&["train", "--threads", "1"][..], args].concat(),
+    ))
+}
+
+/// The last stdout line of a run, parsed as JSON.
+fn last_line(out: &Output) -> Value {
     let stdout = String::from_utf8_lossy(&out.stdout);
     serde_json::from_str(stdout.lines().last().expect("a JSON line")).expect("JSON")
 }
@@ -49,22 +56,12 @@ fn train_from_model_keeps_or_refits_the_normaliser_and_starts_from_the_parents_w
     // another draw: other records, other normaliser statistics
     std::fs::write(&other_data, four_response_npz(20, NT, false, 9)).unwrap();
     let base = dir.path().join("base");
-    let line = train(&[
-        "--data",
+    let line = last_line(&train_small_heave_fno(
         path(&base_data),
-        "--response",
-        "heave",
-        "--model",
-        "fno",
-        "--preset",
-        "small",
-        "--epochs",
         "2",
-        "--seed",
-        "1",
-        "--out",
+        &["--seed", "1"],
         path(&base),
-    ]);
+    ));
     assert_eq!(line["from_model"], Value::Null);
     let parent = operators::load_checkpoint(&base).unwrap();
 

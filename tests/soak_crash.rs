@@ -198,19 +198,14 @@ async fn the_server_survives_repeated_sigkill_with_every_job_and_file_accounted_
                 format!("{}/v1/runs/{run_id}/metrics?name=train_loss", server.base),
             )
             .await;
-            let steps: Vec<u64> = m["metrics"]
-                .as_array()
-                .unwrap()
-                .iter()
-                .map(|p| p["step"].as_u64().unwrap())
-                .collect();
-            let distinct: BTreeSet<u64> = steps.iter().copied().collect();
+            let steps = common::metric_steps(&m);
+            let distinct: BTreeSet<i64> = steps.iter().copied().collect();
             if distinct.len() != steps.len() {
                 failures.push(format!("run {run_id}: a step twice: {steps:?}"));
             }
             if run["state"] == "succeeded" {
                 let trained = run["test_metrics"]["epochs"].as_u64().unwrap_or(*asked);
-                if steps != (1..=trained).collect::<Vec<_>>() || trained > *asked {
+                if steps != (1..=trained as i64).collect::<Vec<_>>() || trained > *asked {
                     failures.push(format!(
                         "run {run_id}: steps {steps:?}, expected 1..={trained} (asked {asked})"
                     ));

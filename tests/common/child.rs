@@ -54,19 +54,23 @@ pub fn start_worker(
     extra: &[&OsStr],
     env: &[(&str, String)],
 ) -> Worker {
-    let child = Command::new(env!("CARGO_BIN_EXE_seakeep"))
-        .args(["worker", "--store", store, "--artifacts"])
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_seakeep"));
+    cmd.args(["worker", "--store", store, "--artifacts"])
         .arg(artifacts)
         .args(extra)
         .args(["--workers", "1", "--threads", "1", "--lease-s", "3"])
-        .args(["--checkpoint-interval-s", "0"])
-        .envs(env.iter().map(|(k, v)| (*k, v.as_str())))
+        .args(["--checkpoint-interval-s", "0"]);
+    Worker(spawn_quiet(cmd, env, "spawn seakeep worker"))
+}
+
+/// Spawns `cmd` with `env` added, logging errors only, its output discarded.
+fn spawn_quiet(mut cmd: Command, env: &[(&str, String)], what: &str) -> Child {
+    cmd.envs(env.iter().map(|(k, v)| (*k, v.as_str())))
         .env("RUST_LOG", "error")
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
-        .expect("spawn seakeep worker");
-    Worker(child)
+        .expect(what)
 }
 
 pub fn free_port() -> u16 {
@@ -97,22 +101,17 @@ pub async fn start_child_with_env(
     env: &[(&str, String)],
 ) -> ChildServer {
     let port = free_port();
-    let child = Command::new(env!("CARGO_BIN_EXE_seakeep"))
-        .args([
-            "serve",
-            "--bind",
-            &format!("127.0.0.1:{port}"),
-            "--data-dir",
-        ])
-        .arg(dir)
-        .args(["--threads", "1"])
-        .args(extra)
-        .envs(env.iter().map(|(k, v)| (*k, v.as_str())))
-        .env("RUST_LOG", "error")
-        .stdout(Stdio::null())
-        .stderr(Stdio::null())
-        .spawn()
-        .expect("spawn seakeep serve");
+    let mut cmd = Command::new(env!("CARGO_BIN_EXE_seakeep"));
+    cmd.args([
+        "serve",
+        "--bind",
+        &format!("127.0.0.1:{port}"),
+        "--data-dir",
+    ])
+    .arg(dir)
+    .args(["--threads", "1"])
+    .args(extra);
+    let child = spawn_quiet(cmd, env, "spawn seakeep serve");
     let base = format!("http://127.0.0.1:{port}");
     let deadline = Instant::now() + Duration::from_secs(60);
     while reqwest::get(format!("{base}/readyz"))

@@ -42,14 +42,21 @@ impl TestApp {
 
     /// GET `path` and parse the body as JSON, whatever the status.
     pub async fn get_json(&self, path: &str) -> serde_json::Value {
+        self.get(path).await.json().await.expect("JSON body")
+    }
+
+    /// POST `body` as it is (no content type set) to `path`: the response as it came.
+    pub async fn post_bytes(
+        &self,
+        path: &str,
+        body: impl Into<reqwest::Body>,
+    ) -> reqwest::Response {
         self.client
-            .get(self.url(path))
+            .post(self.url(path))
+            .body(body)
             .send()
             .await
-            .expect("GET")
-            .json()
-            .await
-            .expect("JSON body")
+            .expect("POST")
     }
 }
 
@@ -281,12 +288,8 @@ impl TestApp {
     /// Uploads `bytes` as a dataset named `name`; returns its id.
     pub async fn upload(&self, bytes: Vec<u8>, name: &str) -> String {
         let r = self
-            .client
-            .post(self.url(&format!("/v1/datasets?name={name}")))
-            .body(bytes)
-            .send()
-            .await
-            .expect("upload");
+            .post_bytes(&format!("/v1/datasets?name={name}"), bytes)
+            .await;
         assert_eq!(r.status(), 201, "upload refused");
         let v: serde_json::Value = r.json().await.expect("dataset");
         v["id"].as_str().expect("dataset id").to_string()
@@ -369,4 +372,32 @@ pub fn seakeep_ok(args: &[&str]) -> std::process::Output {
         String::from_utf8_lossy(&out.stderr)
     );
     out
+}
+
+/// `seakeep train --threads 1` of a small FNO for heave on `data` for `epochs`, with `extra`
+/// arguments, written to `out`; it must succeed.
+pub fn train_small_heave_fno(
+    data: &str,
+    epochs: &str,
+    extra: &[&str],
+    out: &str,
+) -> std::process::Output {
+    let args = [
+        "train",
+        "--threads",
+        "1",
+        "--data",
+        data,
+        "--response",
+        "heave",
+        "--model",
+        "fno",
+        "--preset",
+        "small",
+        "--epochs",
+        epochs,
+        "--out",
+        out,
+    ];
+    seakeep_ok(&[&args[..], extra].concat())
 }

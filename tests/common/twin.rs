@@ -76,7 +76,7 @@ pub async fn train_multi(
 ) -> Value {
     app.run_job(
         json!({"dataset_id": dataset_id, "responses": responses, "model": "fno",
-                       "preset": "small", "epochs": epochs, "seed": 3}),
+               "preset": "small", "epochs": epochs, "seed": 3}),
     )
     .await
 }
