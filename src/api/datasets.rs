@@ -404,10 +404,8 @@ pub struct GenerateAccepted {
     responses(
         (status = 200, description = "The job first submitted with this Idempotency-Key", body = inline(GenerateAccepted)),
         (status = 202, description = "Queued", body = inline(GenerateAccepted)),
-        answers::JsonBody,
-        answers::Unauthorized,
+        answers::Enqueueing,
         (status = 409, description = "State conflict", body = ErrorBody),
-        answers::QueueFull,
     ))]
 pub(super) async fn generate_dataset(
     State(state): State<AppState>,

@@ -231,6 +231,9 @@ impl From<crate::jobs::inference::InferenceError> for ApiError {
 /// `ErrorBody` under its status; nothing constructs them (the handlers answer `ApiError`s).
 #[allow(dead_code)]
 pub mod answers {
+    use std::collections::BTreeMap;
+
+    use utoipa::openapi::{RefOr, Response};
     use utoipa::IntoResponses;
 
     use super::ErrorBody;
@@ -274,23 +277,54 @@ pub mod answers {
     )]
     pub struct QueueFull(ErrorBody);
 
+    /// The answers of a group: the union of its members' (each status written once, above).
+    fn union<const N: usize>(groups: [Answers; N]) -> Answers {
+        groups.into_iter().flatten().collect()
+    }
+
+    type Answers = BTreeMap<String, RefOr<Response>>;
+
     /// What any operation that reads a JSON body can answer besides its own: 400, 413, 415, 422.
-    #[derive(IntoResponses)]
-    pub enum JsonBody {
-        #[response(
-            status = 400,
-            description = "Malformed request (unparsable JSON, bad query parameter)"
-        )]
-        BadRequest(ErrorBody),
-        #[response(status = 413, description = "Body larger than the configured limit")]
-        PayloadTooLarge(ErrorBody),
-        #[response(
-            status = 415,
-            description = "Wrong content type or unrecognised file format"
-        )]
-        UnsupportedMediaType(ErrorBody),
-        #[response(status = 422, description = "Well-formed but invalid content")]
-        Unprocessable(ErrorBody),
+    pub struct JsonBody;
+
+    impl IntoResponses for JsonBody {
+        fn responses() -> Answers {
+            union([
+                BadRequest::responses(),
+                PayloadTooLarge::responses(),
+                UnsupportedMediaType::responses(),
+                Unprocessable::responses(),
+            ])
+        }
+    }
+
+    /// What a prediction (of a model or a platform) can answer besides its 200: a JSON body's answers,
+    /// 401, 404 for an unknown id, and 429 while every prediction slot stays busy.
+    pub struct Predicting;
+
+    impl IntoResponses for Predicting {
+        fn responses() -> Answers {
+            union([
+                JsonBody::responses(),
+                Unauthorized::responses(),
+                NotFound::responses(),
+                Overloaded::responses(),
+            ])
+        }
+    }
+
+    /// What an operation that enqueues a job from a JSON body can answer besides its own: a JSON body's
+    /// answers, 401, and 429 when the queue is full.
+    pub struct Enqueueing;
+
+    impl IntoResponses for Enqueueing {
+        fn responses() -> Answers {
+            union([
+                JsonBody::responses(),
+                Unauthorized::responses(),
+                QueueFull::responses(),
+            ])
+        }
     }
 
     #[derive(IntoResponses)]

@@ -416,10 +416,8 @@ async fn parent_model(state: &AppState, id: &str) -> Result<Parent, ApiError> {
     responses(
         (status = 200, description = "The job first submitted with this Idempotency-Key", body = JobView),
         (status = 202, description = "Queued", body = JobView),
-        answers::JsonBody,
-        answers::Unauthorized,
+        answers::Enqueueing,
         (status = 409, description = "State conflict", body = ErrorBody),
-        answers::QueueFull,
     ))]
 pub(super) async fn create_job(
     State(state): State<AppState>,

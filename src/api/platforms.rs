@@ -554,10 +554,7 @@ pub fn responses_view(
     security(("bearer" = [])),
     responses(
         (status = 200, description = "Every response with its unit, on the time grid t", body = PlatformPredictionView),
-        answers::JsonBody,
-        answers::Unauthorized,
-        answers::NotFound,
-        answers::Overloaded,
+        answers::Predicting,
     ))]
 pub(super) async fn predict(
     State(state): State<AppState>,

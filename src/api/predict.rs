@@ -153,10 +153,7 @@ pub(super) fn prediction_request<T: serde::de::DeserializeOwned>(
     security(("bearer" = [])),
     responses(
         (status = 200, description = "Prediction", body = Prediction),
-        answers::JsonBody,
-        answers::Unauthorized,
-        answers::NotFound,
-        answers::Overloaded,
+        answers::Predicting,
     ))]
 pub(super) async fn predict(
     State(state): State<AppState>,

@@ -42,10 +42,8 @@ pub fn router() -> Router<AppState> {
     security(("bearer" = [])),
     responses(
         (status = 202, description = "Queued", body = StudyView),
-        answers::JsonBody,
-        answers::Unauthorized,
+        answers::Enqueueing,
         (status = 409, description = "State conflict", body = ErrorBody),
-        answers::QueueFull,
     ))]
 pub(super) async fn create_study(
     State(state): State<AppState>,

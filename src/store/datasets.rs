@@ -135,11 +135,6 @@ impl Store {
     }
 
     pub async fn delete_dataset(&self, id: &str) -> Result<Option<DatasetRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
-            "DELETE FROM datasets WHERE id = $1 RETURNING {DATASET_COLUMNS}"
-        ))
-        .bind(id)
-        .fetch_optional(p)
-        .await?))
+        self.delete_by_id(id).await
     }
 }

@@ -321,6 +321,46 @@ impl Store {
             .await?))
     }
 
+    /// The row with this id or, failing that, the newest with this name (OIP clients address models
+    /// and platforms by name).
+    pub(crate) async fn by_id_or_name<R: Table>(&self, key: &str) -> Result<Option<R>, StoreError> {
+        let sql = format!(
+            "SELECT {} FROM {} WHERE id = $1 OR name = $1 ORDER BY (id = $1) DESC, id DESC LIMIT 1",
+            R::COLUMNS,
+            R::TABLE
+        );
+        Ok(on_pool!(self, |p| sqlx::query_as(&sql)
+            .bind(key)
+            .fetch_optional(p)
+            .await?))
+    }
+
+    /// The rows for which `condition` (SQL on the one parameter $1, with its ORDER BY) holds of `value`.
+    pub(crate) async fn rows_where<R: Table>(
+        &self,
+        condition: &str,
+        value: &str,
+    ) -> Result<Vec<R>, StoreError> {
+        let sql = format!("SELECT {} FROM {} WHERE {condition}", R::COLUMNS, R::TABLE);
+        Ok(on_pool!(self, |p| sqlx::query_as(&sql)
+            .bind(value)
+            .fetch_all(p)
+            .await?))
+    }
+
+    /// Deletes the row with this id and returns it (none: nothing was deleted).
+    pub(crate) async fn delete_by_id<R: Table>(&self, id: &str) -> Result<Option<R>, StoreError> {
+        let sql = format!(
+            "DELETE FROM {} WHERE id = $1 RETURNING {}",
+            R::TABLE,
+            R::COLUMNS
+        );
+        Ok(on_pool!(self, |p| sqlx::query_as(&sql)
+            .bind(id)
+            .fetch_optional(p)
+            .await?))
+    }
+
     /// A page of the table newest first: at most `limit` rows, with ids below the cursor `before`.
     pub(crate) async fn page<R: Table>(
         &self,

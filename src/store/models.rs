@@ -107,13 +107,7 @@ impl Store {
 
     /// A model by id or, failing that, by name (the newest of that name): OIP clients address models by name.
     pub async fn model_by_id_or_name(&self, key: &str) -> Result<Option<ModelRow>, StoreError> {
-        Ok(on_pool!(self, |p| {
-            sqlx::query_as(&format!(
-            "SELECT {MODEL_COLUMNS} FROM models WHERE id = $1 OR name = $1 ORDER BY (id = $1) DESC, id DESC LIMIT 1"
-        ))
-        .bind(key)
-        .fetch_optional(p).await?
-        }))
+        self.by_id_or_name(key).await
     }
 
     /// Models, newest first; `response` lists every model that answers for it, multi-response ones
@@ -162,21 +156,11 @@ impl Store {
     }
 
     pub async fn models_of_run(&self, run_id: &str) -> Result<Vec<ModelRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
-            "SELECT {MODEL_COLUMNS} FROM models WHERE run_id = $1"
-        ))
-        .bind(run_id)
-        .fetch_all(p)
-        .await?))
+        self.rows_where("run_id = $1", run_id).await
     }
 
     /// Deletes the row; returns it so the caller can remove its checkpoint directory.
     pub async fn delete_model(&self, id: &str) -> Result<Option<ModelRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
-            "DELETE FROM models WHERE id = $1 RETURNING {MODEL_COLUMNS}"
-        ))
-        .bind(id)
-        .fetch_optional(p)
-        .await?))
+        self.delete_by_id(id).await
     }
 }

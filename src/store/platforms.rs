@@ -85,12 +85,7 @@ impl Store {
     }
 
     pub async fn platform(&self, id: &str) -> Result<Option<PlatformRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
-            "SELECT {PLATFORM_COLUMNS} FROM platforms WHERE id = $1"
-        ))
-        .bind(id)
-        .fetch_optional(p)
-        .await?))
+        self.by_id(id).await
     }
 
     /// A platform by id or, failing that, by name (the newest of that name): OIP clients use names.
@@ -98,13 +93,7 @@ impl Store {
         &self,
         key: &str,
     ) -> Result<Option<PlatformRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
-            "SELECT {PLATFORM_COLUMNS} FROM platforms WHERE id = $1 OR name = $1 \
-             ORDER BY (id = $1) DESC, id DESC LIMIT 1"
-        ))
-        .bind(key)
-        .fetch_optional(p)
-        .await?))
+        self.by_id_or_name(key).await
     }
 
     pub async fn platforms(

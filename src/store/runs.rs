@@ -124,12 +124,7 @@ impl Store {
     }
 
     pub async fn runs_of_job(&self, job_id: &str) -> Result<Vec<RunRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
-            "SELECT {RUN_COLUMNS} FROM runs WHERE job_id = $1 ORDER BY trial"
-        ))
-        .bind(job_id)
-        .fetch_all(p)
-        .await?))
+        self.rows_where("job_id = $1 ORDER BY trial", job_id).await
     }
 
     /// Writes metric values (name, step, value) in one transaction.

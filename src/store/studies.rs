@@ -96,11 +96,7 @@ impl Store {
     }
 
     pub async fn jobs_of_study(&self, study_id: &str) -> Result<Vec<JobRow>, StoreError> {
-        Ok(on_pool!(self, |p| sqlx::query_as(&format!(
-            "SELECT {JOB_COLUMNS} FROM jobs WHERE study_id = $1 ORDER BY created_at, id"
-        ))
-        .bind(study_id)
-        .fetch_all(p)
-        .await?))
+        self.rows_where("study_id = $1 ORDER BY created_at, id", study_id)
+            .await
     }
 }
