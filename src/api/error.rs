@@ -197,8 +197,6 @@ impl From<crate::jobs::ingest::IngestError> for ApiError {
     }
 }
 
-/// A prediction's failure: a full queue is a 429 with Retry-After, a request the model cannot take a
-/// 422, anything else a 500.
 /// A looked-up resource, or `ApiError::no` when it is not there.
 pub trait OrNotFound<T> {
     fn or_not_found(self, what: &str, id: &str) -> Result<T, ApiError>;
@@ -210,6 +208,8 @@ impl<T> OrNotFound<T> for Option<T> {
     }
 }
 
+/// A prediction's failure: a full queue is a 429 with Retry-After, a request the model cannot take a
+/// 422, anything else a 500.
 impl From<crate::jobs::inference::InferenceError> for ApiError {
     fn from(e: crate::jobs::inference::InferenceError) -> ApiError {
         use crate::jobs::inference::InferenceError as E;

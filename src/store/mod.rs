@@ -312,13 +312,22 @@ pub(crate) trait Table:
 }
 
 impl Store {
+    /// The row `sql` (one parameter, $1 = `value`) returns, if any.
+    async fn optional_row<R: Table>(
+        &self,
+        sql: &str,
+        value: &str,
+    ) -> Result<Option<R>, StoreError> {
+        Ok(on_pool!(self, |p| sqlx::query_as(sql)
+            .bind(value)
+            .fetch_optional(p)
+            .await?))
+    }
+
     /// The row with this id, if any.
     pub(crate) async fn by_id<R: Table>(&self, id: &str) -> Result<Option<R>, StoreError> {
         let sql = format!("SELECT {} FROM {} WHERE id = $1", R::COLUMNS, R::TABLE);
-        Ok(on_pool!(self, |p| sqlx::query_as(&sql)
-            .bind(id)
-            .fetch_optional(p)
-            .await?))
+        self.optional_row(&sql, id).await
     }
 
     /// The row with this id or, failing that, the newest with this name (OIP clients address models
@@ -329,10 +338,7 @@ impl Store {
             R::COLUMNS,
             R::TABLE
         );
-        Ok(on_pool!(self, |p| sqlx::query_as(&sql)
-            .bind(key)
-            .fetch_optional(p)
-            .await?))
+        self.optional_row(&sql, key).await
     }
 
     /// The rows for which `condition` (SQL on the one parameter $1, with its ORDER BY) holds of `value`.
@@ -355,10 +361,7 @@ impl Store {
             R::TABLE,
             R::COLUMNS
         );
-        Ok(on_pool!(self, |p| sqlx::query_as(&sql)
-            .bind(id)
-            .fetch_optional(p)
-            .await?))
+        self.optional_row(&sql, id).await
     }
 
     /// A page of the table newest first: at most `limit` rows, with ids below the cursor `before`.

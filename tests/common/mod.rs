@@ -170,22 +170,28 @@ impl TestApp {
             .expect("JSON body")
     }
 
+    /// POST `body` as JSON to `path`, which must answer `status`; the answer's JSON.
+    pub async fn post_expecting(
+        &self,
+        path: &str,
+        body: &serde_json::Value,
+        status: u16,
+    ) -> serde_json::Value {
+        let r = self.post_json(path, body).await;
+        let got = r.status();
+        let text = r.text().await.expect("text body");
+        assert_eq!(got, status, "POST {path}: {text}");
+        serde_json::from_str(&text).expect("JSON body")
+    }
+
     /// POST `body` as JSON to `path`, which must answer 200; the answer's JSON.
     pub async fn post_ok(&self, path: &str, body: &serde_json::Value) -> serde_json::Value {
-        let r = self.post_json(path, body).await;
-        let status = r.status();
-        let text = r.text().await.expect("text body");
-        assert_eq!(status, 200, "POST {path}: {text}");
-        serde_json::from_str(&text).expect("JSON body")
+        self.post_expecting(path, body, 200).await
     }
 
     /// POST `body` as JSON to `path`, which must accept it (202); the answer's JSON.
     pub async fn post_accepted(&self, path: &str, body: &serde_json::Value) -> serde_json::Value {
-        let r = self.post_json(path, body).await;
-        let status = r.status();
-        let text = r.text().await.expect("text body");
-        assert_eq!(status, 202, "POST {path}: {text}");
-        serde_json::from_str(&text).expect("JSON body")
+        self.post_expecting(path, body, 202).await
     }
 
     /// POST with no body to `path`: the response as it came.
