@@ -150,3 +150,65 @@ fn training_never_reads_the_prepared_form() {
         assert!(e < 1e-6, "modes {m}: re-prepared form differs by {e}");
     }
 }
+
+/// A prediction of many records on two threads splits them into two blocks, each on a thread of its own
+/// with one libtorch thread (`operators::parallel`, the default): every record's prediction equals the
+/// one-thread pass, its initial conditions and response prefix going with it. 37 records: blocks of 18
+/// and 19, each more than one FNO pass of 16.
+#[test]
+fn records_split_across_threads_predict_what_one_thread_does() {
+    assert!(seakeep::operators::split_records(), "the default");
+    let (n, nt) = (37usize, 200usize);
+    let cases = [
+        ("fno, varying initial conditions", "fno", true),
+        (
+            "deeponet-history, response prefixes",
+            "deeponet-history",
+            false,
+        ),
+        ("gru", "gru", false),
+    ];
+    for (label, kind, with_ic) in cases {
+        let spec = preset(kind, "paper", Response::Heave, nt, with_ic)
+            .unwrap()
+            .spec;
+        let mut model =
+            TrainedModel::new(&spec, Response::Heave, normalizer(), String::new()).unwrap();
+        model.prepare_for_inference();
+        let eta = Tensor::from_slice(&record(n, nt, 0.3)).view([n as i64, nt as i64]);
+        // Per-record values, so that a block paired with another block's rows would show.
+        let ic = with_ic.then(|| {
+            Tensor::arange(n as i64 * 6, (Kind::Float, Device::Cpu)).view([n as i64, 6]) * 0.01
+        });
+        let k = model.prefix_len() as i64;
+        let prefix = (k > 0).then(|| {
+            Tensor::arange(n as i64 * k, (Kind::Float, Device::Cpu)).view([n as i64, k]) * 0.02
+        });
+        let run = |threads: i32| {
+            tch::set_num_threads(threads);
+            let out = model
+                .predict_tensor(&eta, ic.as_ref(), prefix.as_ref())
+                .unwrap();
+            assert_eq!(out.size(), [n as i64, nt as i64], "{label}");
+            Vec::<f32>::try_from(out.flatten(0, -1)).unwrap()
+        };
+        let one = run(1);
+        let two = run(2);
+        assert_eq!(
+            tch::get_num_threads(),
+            2,
+            "{label}: the caller's thread count is kept"
+        );
+        let (rel, worst) = differ(&two, &one);
+        assert!(
+            rel < 1e-5,
+            "{label}: relative difference {rel:e} (largest {worst:e})"
+        );
+        // The records differ from each other, so the comparison above has something to catch.
+        let (first, second) = (&one[..nt], &one[nt..2 * nt]);
+        assert!(
+            differ(first, second).0 > 1e-3,
+            "{label}: records should differ"
+        );
+    }
+}

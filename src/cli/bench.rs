@@ -12,7 +12,7 @@ use std::time::Instant;
 
 use seakeep::dataset::Response;
 use seakeep::operators::synthetic::{driven_oscillator, OscillatorConfig};
-use seakeep::operators::{predict, preset, train, Budget, Precision, KINDS};
+use seakeep::operators::{self, predict, preset, train, Budget, Precision, KINDS};
 use seakeep::sea::*;
 
 #[derive(Debug, clap::Args)]
@@ -37,6 +37,11 @@ pub enum Bench {
         kinds: Option<String>,
         #[arg(long, default_value_t = 2)]
         threads: usize,
+        /// Predict with each operation on all the threads (libtorch's intra-op parallelism, as a plain
+        /// PyTorch loop does) instead of splitting the records across them (the default). Training
+        /// always runs the intra-op way.
+        #[arg(long)]
+        intra_op: bool,
     },
     /// The paper's study: every kind on the paper's cases, accuracy, time, figures and a report.
     Paper(Box<super::paper::PaperArgs>),
@@ -48,8 +53,13 @@ pub enum Bench {
 pub fn run(args: BenchArgs) -> anyhow::Result<()> {
     match args.what {
         Bench::Simulate { records, threads } => simulate(records, threads),
-        Bench::Operators { kinds, threads } => {
-            operators(kinds, threads as i32);
+        Bench::Operators {
+            kinds,
+            threads,
+            intra_op,
+        } => {
+            operators::set_split_records(!intra_op);
+            self::operators(kinds, threads as i32);
             Ok(())
         }
         Bench::Paper(args) => super::paper::run(*args),
@@ -156,7 +166,12 @@ fn operators(kinds: Option<String>, threads: i32) {
     // The FNO surge preset (modes 501) trains on the same records labelled as surge.
     let heave = pool.responses[&Response::Heave].clone();
     pool.responses.insert(Response::Surge, heave);
-    println!("threads={threads} nt={nt} CPU");
+    let mode = if operators::split_records() {
+        "predictions split records across threads"
+    } else {
+        "intra-op threads throughout"
+    };
+    println!("threads={threads} ({mode}) nt={nt} CPU");
     println!(
         "{:<18} {:>10} {:>8} {:>14} {:>16}",
         "kind", "params", "batch", "train rec/s", "predict 1000 s"
@@ -262,7 +277,12 @@ fn operators(kinds: Option<String>, threads: i32) {
         let eta = &pool.eta[..n_pred * nt];
         if label == "fno-bf16" {
             out.model.set_precision(Precision::Bf16);
+            if !operators::native_bf16() {
+                eprintln!("fno-bf16: {}", operators::NO_NATIVE_BF16);
+            }
         }
+        // As `seakeep predict` and the server predict: with the inference form built once.
+        out.model.prepare_for_inference();
         let mut times = vec![];
         let mut y = vec![];
         for _ in 0..3 {

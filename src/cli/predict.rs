@@ -20,6 +20,7 @@ pub struct PredictArgs {
     pub threads: Option<usize>,
     /// Arithmetic: f32, or bf16 (the FNO's matrix products in bfloat16: faster on CPUs with AMX or
     /// AVX-512 BF16, relative L2 error within 1 % of f32's on a trained paper FNO; other kinds use f32).
+    /// Without either, bf16 is emulated and far slower, and a warning says so.
     #[arg(long, default_value = "f32")]
     pub precision: operators::Precision,
     /// Output NPZ with `t` and the predicted response array.
@@ -33,6 +34,9 @@ pub fn run(args: PredictArgs) -> anyhow::Result<()> {
     }
     let mut model = operators::load_checkpoint(&args.model)?;
     model.set_precision(args.precision);
+    if args.precision == operators::Precision::Bf16 && !operators::native_bf16() {
+        eprintln!("warning: --precision bf16: {}", operators::NO_NATIVE_BF16);
+    }
     // Only predicted with from here: what every call would rebuild from the weights is built once.
     model.prepare_for_inference();
     let input = dataset::read_inputs_path(&args.input, &Limits::default())

@@ -8,6 +8,7 @@ use serde::{Deserialize, Serialize};
 use tch::{nn, Device, Kind, Tensor};
 
 use super::normalizer::Normalizer;
+use super::parallel::{self, Shared};
 use super::spec::ModelSpec;
 use super::{build, check_shape, Inputs, NeuralOperator, OperatorError, Precision, Result};
 use crate::dataset::Response;
@@ -16,6 +17,39 @@ pub const FORMAT: &str = "seakeep-operator";
 pub const FORMAT_VERSION: u32 = 1;
 const WEIGHTS: &str = "weights.safetensors";
 const META: &str = "model.json";
+
+/// Fewest records worth a thread of their own at prediction time: one FNO pass (`predict_chunk`).
+const MIN_RECORDS_PER_THREAD: i64 = 16;
+
+/// `TrainedModel::forward_chunked` for any network, `chunk` records a pass: `[n, outputs * nt]`
+/// normalised, or `None` for n = 0.
+fn forward_chunked(
+    net: &dyn NeuralOperator,
+    inputs: &Inputs,
+    precision: Precision,
+    chunk: i64,
+) -> Option<Tensor> {
+    let n = inputs.eta.size()[0];
+    tch::no_grad(|| {
+        let mut parts = Vec::new();
+        let mut start = 0;
+        while start < n {
+            let len = chunk.min(n - start);
+            let take = |t: &Tensor| t.narrow(0, start, len);
+            let e = take(inputs.eta);
+            let c = inputs.ic.map(take);
+            let p = inputs.prefix.map(take);
+            let chunk_inputs = Inputs {
+                eta: &e,
+                ic: c.as_ref(),
+                prefix: p.as_ref(),
+            };
+            parts.push(net.forward_inference(&chunk_inputs, precision));
+            start += len;
+        }
+        (!parts.is_empty()).then(|| Tensor::cat(&parts, 0))
+    })
+}
 
 /// Everything but the weights: the content of `model.json`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -203,31 +237,50 @@ impl TrainedModel {
             None
         };
         let prefix_n = prefix.map(|p| norm.response.encode(&p.unsqueeze(2)).squeeze_dim(2));
-        // Each libtorch thread gets a chunk's worth of records per pass (see `predict_chunk`).
-        let chunk = self.net.predict_chunk() * i64::from(tch::get_num_threads().max(1));
-        let out = tch::no_grad(|| {
-            let mut parts = Vec::new();
-            let mut start = 0;
-            while start < n {
-                let len = chunk.min(n - start);
-                let e = eta_n.narrow(0, start, len);
-                let c = ic_n.as_ref().map(|c| c.narrow(0, start, len));
-                let p = prefix_n.as_ref().map(|p| p.narrow(0, start, len));
-                let inputs = Inputs {
-                    eta: &e,
-                    ic: c.as_ref(),
-                    prefix: p.as_ref(),
-                };
-                parts.push(self.net.forward_inference(&inputs, self.precision));
-                start += len;
-            }
-            if parts.is_empty() {
-                Tensor::zeros([0, (io.outputs * io.nt) as i64], (Kind::Float, Device::Cpu))
-            } else {
-                Tensor::cat(&parts, 0)
-            }
+        let inputs = Inputs {
+            eta: &eta_n,
+            ic: ic_n.as_ref(),
+            prefix: prefix_n.as_ref(),
+        };
+        let parts = parallel::parts(n, MIN_RECORDS_PER_THREAD);
+        let out = if parts > 1 {
+            self.forward_split(&inputs, parts)
+        } else {
+            self.forward_chunked(&inputs, tch::get_num_threads().max(1))
+        };
+        let out = out.unwrap_or_else(|| {
+            Tensor::zeros([0, (io.outputs * io.nt) as i64], (Kind::Float, Device::Cpu))
         });
         Ok(norm.decode_response(&out))
+    }
+
+    /// The forward passes of `inputs` (normalised) on this thread under no-grad, a `predict_chunk` of
+    /// records per libtorch thread a pass; `None` for no records.
+    fn forward_chunked(&self, inputs: &Inputs, threads: i32) -> Option<Tensor> {
+        let chunk = self.net.predict_chunk() * i64::from(threads);
+        forward_chunked(self.net.as_ref(), inputs, self.precision, chunk)
+    }
+
+    /// `forward_chunked` with the records split into `parts` contiguous blocks, each on a thread of its
+    /// own running one libtorch thread (`parallel::blocks`): the same arithmetic per record.
+    fn forward_split(&self, inputs: &Inputs, parts: i64) -> Option<Tensor> {
+        let n = inputs.eta.size()[0];
+        let shared = Shared((self.net.as_ref(), inputs));
+        let precision = self.precision;
+        let outs = parallel::blocks(n, parts, |start, len| {
+            let &(net, inputs) = shared.get();
+            let eta = inputs.eta.narrow(0, start, len);
+            let ic = parallel::rows(inputs.ic, start, len);
+            let prefix = parallel::rows(inputs.prefix, start, len);
+            let block = Inputs {
+                eta: &eta,
+                ic: ic.as_ref(),
+                prefix: prefix.as_ref(),
+            };
+            forward_chunked(net, &block, precision, net.predict_chunk())
+        });
+        let outs: Vec<Tensor> = outs.into_iter().flatten().collect();
+        (!outs.is_empty()).then(|| Tensor::cat(&outs, 0))
     }
 
     fn default_prefix(&self, n: i64, k: i64, ic: Option<&Tensor>) -> Tensor {

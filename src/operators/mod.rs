@@ -9,6 +9,7 @@ pub mod gru;
 pub mod linear;
 pub mod metrics;
 pub mod normalizer;
+mod parallel;
 pub mod presets;
 pub mod resume;
 pub mod spec;
@@ -26,6 +27,7 @@ pub use checkpoint::{
 pub use linear::{predictability, Predictability};
 pub use metrics::{skill, Metrics, SampleMetrics};
 pub use normalizer::Normalizer;
+pub use parallel::{set_split_records, split_records};
 pub use presets::{preset, Preset};
 pub use spec::*;
 pub use split::dataset_fingerprint;
@@ -98,6 +100,25 @@ impl Precision {
             Precision::F32 => tch::Kind::Float,
             Precision::Bf16 => tch::Kind::BFloat16,
         }
+    }
+}
+
+/// Why bf16 is slow on this CPU, for a warning where it is asked for (see `native_bf16`).
+/// Measured with examples/par_predict.rs (paper FNO, 64 records, one thread) on an AMD EPYC (Zen 3):
+/// 3.6 s in bf16 against 0.13-0.17 s in f32.
+pub const NO_NATIVE_BF16: &str =
+    "this CPU has neither AMX-BF16 nor AVX512-BF16, so libtorch emulates \
+    bfloat16 products: measured 25 times slower than f32 on such a CPU; use f32";
+
+/// Whether this CPU multiplies bfloat16 natively (AMX-BF16 or AVX512-BF16 among /proc/cpuinfo's flags),
+/// the only case where `Precision::Bf16` is faster than f32. Off Linux, unknown, taken as yes.
+pub fn native_bf16() -> bool {
+    match std::fs::read_to_string("/proc/cpuinfo") {
+        Ok(info) => info.lines().filter(|l| l.starts_with("flags")).any(|l| {
+            l.split_whitespace()
+                .any(|f| f == "amx_bf16" || f == "avx512_bf16")
+        }),
+        Err(_) => true,
     }
 }
 

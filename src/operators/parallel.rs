@@ -1,0 +1,95 @@
+//! Records split across threads. A batch's records are independent through every kind's forward pass,
+//! so several cores can each take a contiguous block of them, one libtorch thread apiece, instead of
+//! sharing every operation (libtorch's intra-op parallelism, what a plain PyTorch loop gets): at the
+//! sizes of these networks each split product waits at a barrier and each elementwise op forks and
+//! joins, so two blocks on two cores beat one pass on two threads (bench/results/peers.md, "The
+//! lever: a big prediction's records split across threads"). Predictions
+//! (`TrainedModel::predict_tensor`) go through here. Training steps do not: split the same way (each
+//! block's backward pass accumulating into the shared parameters) they were no faster, and slower for
+//! FNO and DeepONet (same page).
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use tch::Tensor;
+
+static SPLIT_RECORDS: AtomicBool = AtomicBool::new(true);
+
+/// How predictions use several libtorch threads, process-wide: `true` (the default) splits the records
+/// into blocks, one thread each; `false` runs every operation on all the threads (libtorch's intra-op
+/// parallelism), as a plain PyTorch loop does. For side-by-side benchmarks (`seakeep bench operators
+/// --intra-op`, examples/par_predict.rs).
+pub fn set_split_records(split: bool) {
+    SPLIT_RECORDS.store(split, Ordering::Relaxed);
+}
+
+/// Values several threads of one `blocks` call read at once: a network, its parameters and the
+/// batch's tensors. tch's `Tensor` is `Send` but not `Sync`; sharing is sound for what the block
+/// closures do with it: they only read tensors, under no-grad (libtorch tensors may be read from
+/// several threads at once; their reference counts and version counters are atomic). The only lazily
+/// built state of a network (`SpectralConv`'s DFT bases) sits behind a `OnceLock`.
+pub(crate) struct Shared<T>(pub T);
+
+// SAFETY: see the type's documentation: only read.
+unsafe impl<T> Sync for Shared<T> {}
+
+impl<T> Shared<T> {
+    /// The shared values (through a method, so that a closure captures the whole `Shared`, which is
+    /// `Sync`, rather than its field, which is not).
+    pub(crate) fn get(&self) -> &T {
+        &self.0
+    }
+}
+
+/// The setting of `set_split_records`.
+pub fn split_records() -> bool {
+    SPLIT_RECORDS.load(Ordering::Relaxed)
+}
+
+/// Blocks to split `n` records into: one per libtorch thread of the caller, each of at least `min`
+/// records; 1 means "do not split".
+pub(crate) fn parts(n: i64, min: i64) -> i64 {
+    if !split_records() {
+        return 1;
+    }
+    i64::from(tch::get_num_threads().max(1))
+        .min(n / min.max(1))
+        .max(1)
+}
+
+/// `f(start, len)` for `parts` contiguous blocks of `n` records, each on a thread running one libtorch
+/// thread: the first on the calling thread (warm: its allocator arena and caches already hold a
+/// pass's buffers), the others on threads of their own; the results in block order. A panic in a
+/// block is raised again here. The caller's libtorch thread count is set again at the end (a new
+/// thread's first parallel op also starts from the count set last by any thread).
+pub(crate) fn blocks<R: Send>(n: i64, parts: i64, f: impl Fn(i64, i64) -> R + Sync) -> Vec<R> {
+    let threads = tch::get_num_threads();
+    let range = |i: i64| (n * i / parts, n * (i + 1) / parts - n * i / parts);
+    let f = &f;
+    let out = std::thread::scope(|scope| {
+        let others: Vec<_> = (1..parts)
+            .map(|i| {
+                let (start, len) = range(i);
+                scope.spawn(move || {
+                    tch::set_num_threads(1);
+                    f(start, len)
+                })
+            })
+            .collect();
+        tch::set_num_threads(1);
+        let (start, len) = range(0);
+        let mut out = vec![f(start, len)];
+        out.extend(
+            others
+                .into_iter()
+                .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))),
+        );
+        out
+    });
+    tch::set_num_threads(threads);
+    out
+}
+
+/// Rows `start..start + len` of an optional tensor.
+pub(crate) fn rows(t: Option<&Tensor>, start: i64, len: i64) -> Option<Tensor> {
+    t.map(|t| t.narrow(0, start, len))
+}
