@@ -3,7 +3,8 @@
 //! (`seq`: the sequential one-record phase only).
 //! Starts the server in-process on a temporary data directory, generates a small dataset, trains one
 //! epoch of the kind's paper preset (the network's size is what matters for latency, not its accuracy),
-//! then measures: sequential single-record predictions (p50/p99), a batch of 1,000 records, and
+//! then measures: sequential single-record predictions (p50/p99), a batch of 1,000 records (records
+//! split across the prediction's threads, and every op on all of them, interleaved), and
 //! 8 concurrent clients.
 use std::time::{Duration, Instant};
 
@@ -128,24 +129,37 @@ async fn main() {
         return;
     }
     let batch = serde_json::to_vec(&json!({"eta": vec![eta.clone(); 1000]})).unwrap();
-    let mut times = Vec::new();
+    // The batch both ways a prediction can use its threads (the server is in-process, so the
+    // process-wide setting reaches it), interleaved: records split across threads (the default), and
+    // every op on all the threads.
+    let mut times = [Vec::new(), Vec::new()];
     for _ in 0..3 {
-        let s = Instant::now();
-        let r = client
-            .post(&url)
-            .header("content-type", "application/json")
-            .body(batch.clone())
-            .send()
-            .await
-            .unwrap();
-        assert_eq!(r.status(), 200);
-        let v: Value = r.json().await.unwrap();
-        times.push((s.elapsed().as_secs_f64(), v["compute_ms"].as_f64().unwrap()));
+        for (way, split) in [true, false].into_iter().enumerate() {
+            seakeep::operators::set_split_records(split);
+            let s = Instant::now();
+            let r = client
+                .post(&url)
+                .header("content-type", "application/json")
+                .body(batch.clone())
+                .send()
+                .await
+                .unwrap();
+            assert_eq!(r.status(), 200);
+            let v: Value = r.json().await.unwrap();
+            times[way].push((s.elapsed().as_secs_f64(), v["compute_ms"].as_f64().unwrap()));
+        }
     }
-    times.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let (wall, compute) = times[1];
-    println!("batch of 1000 records: {:.2} s end to end ({:.0} records/s), of which model compute {:.2} s",
-        wall, 1000.0 / wall, compute / 1e3);
+    seakeep::operators::set_split_records(true);
+    for (way, label) in ["records split across threads", "every op on all threads"]
+        .iter()
+        .enumerate()
+    {
+        let t = &mut times[way];
+        t.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (wall, compute) = t[1];
+        println!("batch of 1000 records ({label}): {:.2} s end to end ({:.0} records/s), of which model compute {:.2} s (median of 3)",
+            wall, 1000.0 / wall, compute / 1e3);
+    }
 
     let clients = 8;
     let per = requests / clients;

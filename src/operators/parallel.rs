@@ -9,6 +9,7 @@
 //! FNO and DeepONet (same page).
 
 use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::OnceLock;
 
 use tch::Tensor;
 
@@ -58,35 +59,53 @@ pub(crate) fn parts(n: i64, min: i64) -> i64 {
 
 /// `f(start, len)` for `parts` contiguous blocks of `n` records, each on a thread running one libtorch
 /// thread: the first on the calling thread (warm: its allocator arena and caches already hold a
-/// pass's buffers), the others on threads of their own; the results in block order. A panic in a
-/// block is raised again here. The caller's libtorch thread count is set again at the end (a new
+/// pass's buffers), the others on the long-lived threads of `pool`; the results in block order. A panic
+/// in a block is raised again here. The caller's libtorch thread count is set again at the end (a new
 /// thread's first parallel op also starts from the count set last by any thread).
 pub(crate) fn blocks<R: Send>(n: i64, parts: i64, f: impl Fn(i64, i64) -> R + Sync) -> Vec<R> {
     let threads = tch::get_num_threads();
     let range = |i: i64| (n * i / parts, n * (i + 1) / parts - n * i / parts);
+    let others: Vec<std::sync::Mutex<Option<R>>> =
+        (1..parts).map(|_| std::sync::Mutex::new(None)).collect();
     let f = &f;
-    let out = std::thread::scope(|scope| {
-        let others: Vec<_> = (1..parts)
-            .map(|i| {
-                let (start, len) = range(i);
-                scope.spawn(move || {
-                    tch::set_num_threads(1);
-                    f(start, len)
-                })
-            })
-            .collect();
+    let first = pool().in_place_scope(|scope| {
+        for (i, slot) in (1..parts).zip(&others) {
+            let (start, len) = range(i);
+            scope.spawn(move |_| {
+                tch::set_num_threads(1);
+                let out = f(start, len);
+                *slot.lock().unwrap_or_else(|e| e.into_inner()) = Some(out);
+            });
+        }
         tch::set_num_threads(1);
         let (start, len) = range(0);
-        let mut out = vec![f(start, len)];
-        out.extend(
-            others
-                .into_iter()
-                .map(|h| h.join().unwrap_or_else(|e| std::panic::resume_unwind(e))),
-        );
-        out
+        f(start, len)
     });
     tch::set_num_threads(threads);
+    let mut out = vec![first];
+    out.extend(others.into_iter().map(|slot| {
+        slot.into_inner()
+            .unwrap_or_else(|e| e.into_inner())
+            .expect("every block ran (a panic would have been raised)")
+    }));
     out
+}
+
+/// The threads that run the blocks after the first: one per core but the caller's, started on first
+/// use and kept. With a thread spawned per call instead, a 1,000-record batch over HTTP was no faster
+/// than one pass on two libtorch threads (1.24 against 1.03 s, 1.36 against 1.28 s of compute), while
+/// in a process of few threads it was (bench/results/peers.md); a new thread starts with cold caches,
+/// and in the server, a process of many threads, probably shares a malloc arena with another.
+fn pool() -> &'static rayon::ThreadPool {
+    static POOL: OnceLock<rayon::ThreadPool> = OnceLock::new();
+    POOL.get_or_init(|| {
+        let cores = std::thread::available_parallelism().map_or(2, |c| c.get());
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(cores.max(2) - 1)
+            .thread_name(|i| format!("seakeep-blocks-{i}"))
+            .build()
+            .expect("starting the prediction block threads")
+    })
 }
 
 /// Rows `start..start + len` of an optional tensor.
