@@ -25,6 +25,17 @@ fn percentile(sorted: &[f64], p: f64) -> f64 {
     sorted[((sorted.len() - 1) as f64 * p).round() as usize]
 }
 
+/// POSTs `body` (JSON bytes) to `url`.
+async fn post(client: &reqwest::Client, url: &str, body: &[u8]) -> reqwest::Response {
+    client
+        .post(url)
+        .header("content-type", "application/json")
+        .body(body.to_vec())
+        .send()
+        .await
+        .unwrap()
+}
+
 async fn wait(client: &reqwest::Client, base: &str, job: &str) -> Value {
     loop {
         let j: Value = client
@@ -83,13 +94,7 @@ async fn main() {
     let one = serde_json::to_vec(&json!({"eta": eta})).unwrap();
 
     for _ in 0..20 {
-        client
-            .post(&url)
-            .header("content-type", "application/json")
-            .body(one.clone())
-            .send()
-            .await
-            .unwrap();
+        post(&client, &url, &one).await;
     }
     eprintln!(
         "sequential phase: {requests} requests (pid {})",
@@ -100,13 +105,7 @@ async fn main() {
     let mut bodies = Vec::with_capacity(requests);
     for _ in 0..requests {
         let s = Instant::now();
-        let r = client
-            .post(&url)
-            .header("content-type", "application/json")
-            .body(one.clone())
-            .send()
-            .await
-            .unwrap();
+        let r = post(&client, &url, &one).await;
         assert_eq!(r.status(), 200);
         bodies.push(r.bytes().await.unwrap());
         lat.push(s.elapsed().as_secs_f64() * 1e3);
@@ -137,13 +136,7 @@ async fn main() {
         for (way, split) in [true, false].into_iter().enumerate() {
             seakeep::operators::set_split_records(split);
             let s = Instant::now();
-            let r = client
-                .post(&url)
-                .header("content-type", "application/json")
-                .body(batch.clone())
-                .send()
-                .await
-                .unwrap();
+            let r = post(&client, &url, &batch).await;
             assert_eq!(r.status(), 200);
             let v: Value = r.json().await.unwrap();
             times[way].push((s.elapsed().as_secs_f64(), v["compute_ms"].as_f64().unwrap()));
@@ -172,13 +165,7 @@ async fn main() {
             let mut overloaded = 0;
             for _ in 0..per {
                 let s = Instant::now();
-                let r = client
-                    .post(&url)
-                    .header("content-type", "application/json")
-                    .body(one.clone())
-                    .send()
-                    .await
-                    .unwrap();
+                let r = post(&client, &url, &one).await;
                 match r.status().as_u16() {
                     200 => out.push(s.elapsed().as_secs_f64() * 1e3),
                     429 => overloaded += 1,

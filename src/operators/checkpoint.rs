@@ -22,32 +22,24 @@ const META: &str = "model.json";
 const MIN_RECORDS_PER_THREAD: i64 = 16;
 
 /// `TrainedModel::forward_chunked` for any network, `chunk` records a pass: `[n, outputs * nt]`
-/// normalised, or `None` for n = 0.
+/// normalised, for n > 0.
 fn forward_chunked(
     net: &dyn NeuralOperator,
     inputs: &Inputs,
     precision: Precision,
     chunk: i64,
-) -> Option<Tensor> {
+) -> Tensor {
     let n = inputs.eta.size()[0];
     tch::no_grad(|| {
-        let mut parts = Vec::new();
-        let mut start = 0;
-        while start < n {
-            let len = chunk.min(n - start);
-            let take = |t: &Tensor| t.narrow(0, start, len);
-            let e = take(inputs.eta);
-            let c = inputs.ic.map(take);
-            let p = inputs.prefix.map(take);
-            let chunk_inputs = Inputs {
-                eta: &e,
-                ic: c.as_ref(),
-                prefix: p.as_ref(),
-            };
-            parts.push(net.forward_inference(&chunk_inputs, precision));
-            start += len;
-        }
-        (!parts.is_empty()).then(|| Tensor::cat(&parts, 0))
+        let passes: Vec<Tensor> = (0..n)
+            .step_by(chunk as usize)
+            .map(|start| {
+                inputs.with_rows(start, chunk.min(n - start), |pass| {
+                    net.forward_inference(pass, precision)
+                })
+            })
+            .collect();
+        Tensor::cat(&passes, 0)
     })
 }
 
@@ -242,45 +234,37 @@ impl TrainedModel {
             ic: ic_n.as_ref(),
             prefix: prefix_n.as_ref(),
         };
-        let parts = parallel::parts(n, MIN_RECORDS_PER_THREAD);
-        let out = if parts > 1 {
-            self.forward_split(&inputs, parts)
-        } else {
-            self.forward_chunked(&inputs, tch::get_num_threads().max(1))
-        };
-        let out = out.unwrap_or_else(|| {
+        let out = if n == 0 {
             Tensor::zeros([0, (io.outputs * io.nt) as i64], (Kind::Float, Device::Cpu))
-        });
+        } else {
+            match parallel::parts(n, MIN_RECORDS_PER_THREAD) {
+                1 => self.forward_chunked(&inputs, tch::get_num_threads().max(1)),
+                parts => self.forward_split(&inputs, parts),
+            }
+        };
         Ok(norm.decode_response(&out))
     }
 
-    /// The forward passes of `inputs` (normalised) on this thread under no-grad, a `predict_chunk` of
-    /// records per libtorch thread a pass; `None` for no records.
-    fn forward_chunked(&self, inputs: &Inputs, threads: i32) -> Option<Tensor> {
+    /// The forward passes of `inputs` (normalised, n > 0) on this thread under no-grad, a
+    /// `predict_chunk` of records per libtorch thread a pass.
+    fn forward_chunked(&self, inputs: &Inputs, threads: i32) -> Tensor {
         let chunk = self.net.predict_chunk() * i64::from(threads);
         forward_chunked(self.net.as_ref(), inputs, self.precision, chunk)
     }
 
     /// `forward_chunked` with the records split into `parts` contiguous blocks, each on a thread of its
     /// own running one libtorch thread (`parallel::blocks`): the same arithmetic per record.
-    fn forward_split(&self, inputs: &Inputs, parts: i64) -> Option<Tensor> {
+    fn forward_split(&self, inputs: &Inputs, parts: i64) -> Tensor {
         let n = inputs.eta.size()[0];
         let shared = Shared((self.net.as_ref(), inputs));
         let precision = self.precision;
-        let outs = parallel::blocks(n, parts, |start, len| {
+        let blocks = parallel::blocks(n, parts, |start, len| {
             let &(net, inputs) = shared.get();
-            let eta = inputs.eta.narrow(0, start, len);
-            let ic = parallel::rows(inputs.ic, start, len);
-            let prefix = parallel::rows(inputs.prefix, start, len);
-            let block = Inputs {
-                eta: &eta,
-                ic: ic.as_ref(),
-                prefix: prefix.as_ref(),
-            };
-            forward_chunked(net, &block, precision, net.predict_chunk())
+            inputs.with_rows(start, len, |block| {
+                forward_chunked(net, block, precision, net.predict_chunk())
+            })
         });
-        let outs: Vec<Tensor> = outs.into_iter().flatten().collect();
-        (!outs.is_empty()).then(|| Tensor::cat(&outs, 0))
+        Tensor::cat(&blocks, 0)
     }
 
     fn default_prefix(&self, n: i64, k: i64, ic: Option<&Tensor>) -> Tensor {

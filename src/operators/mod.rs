@@ -83,6 +83,19 @@ pub struct Inputs<'a> {
     pub prefix: Option<&'a Tensor>,
 }
 
+impl Inputs<'_> {
+    /// `f` of rows `start..start + len` of every input (views, no copy).
+    pub(crate) fn with_rows<R>(&self, start: i64, len: i64, f: impl FnOnce(&Inputs) -> R) -> R {
+        let take = |t: &Tensor| t.narrow(0, start, len);
+        let (eta, ic, prefix) = (take(self.eta), self.ic.map(take), self.prefix.map(take));
+        f(&Inputs {
+            eta: &eta,
+            ic: ic.as_ref(),
+            prefix: prefix.as_ref(),
+        })
+    }
+}
+
 /// Arithmetic of predictions. `Bf16` runs the FNO's matrix products in bfloat16 (oneDNN uses AMX or
 /// AVX-512 BF16 where the CPU has them) with f32 accumulation; its effect on accuracy is checked in
 /// tests/ops_fast_paths.rs. Training is always f32; other kinds predict in f32 whatever is asked.

@@ -11,8 +11,6 @@
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::OnceLock;
 
-use tch::Tensor;
-
 static SPLIT_RECORDS: AtomicBool = AtomicBool::new(true);
 
 /// How predictions use several libtorch threads, process-wide: `true` (the default) splits the records
@@ -106,9 +104,4 @@ fn pool() -> &'static rayon::ThreadPool {
             .build()
             .expect("starting the prediction block threads")
     })
-}
-
-/// Rows `start..start + len` of an optional tensor.
-pub(crate) fn rows(t: Option<&Tensor>, start: i64, len: i64) -> Option<Tensor> {
-    t.map(|t| t.narrow(0, start, len))
 }
