@@ -36,11 +36,9 @@ pub struct ServeConfig {
     #[arg(long, env = "SEAKEEP_STORE", hide_env_values = true)]
     pub store: Option<String>,
 
-    /// Seconds a claimed job stays a worker's without a heartbeat (renewed every sixth of it). 30 s
-    /// rides out a busy database or a pause of a few seconds; on a shared store a dead worker's job
-    /// waits about this long before another worker resumes it.
-    #[arg(long, env = "SEAKEEP_LEASE_S", default_value_t = 30.0)]
-    pub lease_s: f64,
+    /// How jobs run: leases, resumable state, time limit (the same flags as `seakeep worker`'s).
+    #[command(flatten)]
+    pub jobs: JobRunConfig,
 
     /// Training / generation worker threads. One by default: a neural-operator training run already uses
     /// every libtorch thread it is given, and two runs fighting for two cores are slower than one after another.
@@ -83,12 +81,6 @@ pub struct ServeConfig {
     #[arg(long, env = "SEAKEEP_PREDICT_QUEUE_WAIT_MS", default_value_t = 2000)]
     pub predict_queue_wait_ms: u64,
 
-    /// A running training job saves its resumable state (weights, best weights, epoch) at the first epoch
-    /// boundary after this many seconds, so a crash costs at most about this much training. Saving the
-    /// paper's FNO takes a few milliseconds; 30 s keeps that well under 1 % of the time.
-    #[arg(long, env = "SEAKEEP_CHECKPOINT_INTERVAL_S", default_value_t = 30)]
-    pub checkpoint_interval_s: u64,
-
     /// Seconds given to in-flight requests after SIGINT/SIGTERM before the server exits anyway.
     #[arg(long, env = "SEAKEEP_SHUTDOWN_GRACE_S", default_value_t = 10)]
     pub shutdown_grace_s: u64,
@@ -99,13 +91,6 @@ pub struct ServeConfig {
     /// database with work the single worker would need months for.
     #[arg(long, env = "SEAKEEP_MAX_QUEUED_JOBS", default_value_t = 1000)]
     pub max_queued_jobs: u64,
-
-    /// A job running longer than this many seconds, counted from its first start (restarts included),
-    /// is stopped and failed with the reason, and its partial files are removed. 0 (the default) means
-    /// no limit: the paper's presets legitimately train for days on a 2-core CPU (GRU 2x200, 500
-    /// epochs of 10,000 records at ~21 records/s), so any fixed default would kill real work.
-    #[arg(long, env = "SEAKEEP_JOB_TIMEOUT_S", default_value_t = 0)]
-    pub job_timeout_s: u64,
 
     /// Finished jobs (succeeded, failed, cancelled) older than this many days are deleted by a sweep that
     /// runs at start-up and hourly, with their events, runs, metric history, resume state and the files
@@ -150,17 +135,65 @@ pub struct WorkerConfig {
     #[arg(long, env = "SEAKEEP_THREADS")]
     pub threads: Option<usize>,
 
-    /// See `serve --checkpoint-interval-s`.
+    #[command(flatten)]
+    pub jobs: JobRunConfig,
+}
+
+/// How a node runs the jobs it claims: the flags `seakeep serve` and `seakeep worker` share.
+#[derive(Debug, Clone, clap::Args)]
+pub struct JobRunConfig {
+    /// Seconds a claimed job stays a worker's without a heartbeat (renewed every sixth of it). 30 s
+    /// rides out a busy database or a pause of a few seconds; on a shared store a dead worker's job
+    /// waits about this long before another worker resumes it.
+    #[arg(long, env = "SEAKEEP_LEASE_S", default_value_t = 30.0)]
+    pub lease_s: f64,
+
+    /// A running training job saves its resumable state (weights, best weights, epoch) at the first epoch
+    /// boundary after this many seconds, so a crash costs at most about this much training. Saving the
+    /// paper's FNO takes a few milliseconds; 30 s keeps that well under 1 % of the time.
     #[arg(long, env = "SEAKEEP_CHECKPOINT_INTERVAL_S", default_value_t = 30)]
     pub checkpoint_interval_s: u64,
 
-    /// See `serve --job-timeout-s`.
+    /// A job running longer than this many seconds, counted from its first start (restarts included),
+    /// is stopped and failed with the reason, and its partial files are removed. 0 (the default) means
+    /// no limit: the paper's presets legitimately train for days on a 2-core CPU (GRU 2x200, 500
+    /// epochs of 10,000 records at ~21 records/s), so any fixed default would kill real work.
     #[arg(long, env = "SEAKEEP_JOB_TIMEOUT_S", default_value_t = 0)]
     pub job_timeout_s: u64,
+}
 
-    /// See `serve --lease-s`.
-    #[arg(long, env = "SEAKEEP_LEASE_S", default_value_t = 30.0)]
-    pub lease_s: f64,
+impl Default for JobRunConfig {
+    /// The flags' defaults.
+    fn default() -> Self {
+        JobRunConfig {
+            lease_s: 30.0,
+            checkpoint_interval_s: 30,
+            job_timeout_s: 0,
+        }
+    }
+}
+
+impl JobRunConfig {
+    /// The lease in milliseconds, refused when it cannot work (heartbeats every sixth).
+    pub fn lease_ms(&self) -> anyhow::Result<i64> {
+        let lease_s = self.lease_s;
+        if !(lease_s.is_finite() && (0.6..=86_400.0).contains(&lease_s)) {
+            anyhow::bail!("--lease-s must be between 0.6 and 86400 seconds, got {lease_s}");
+        }
+        Ok((lease_s * 1000.0).round() as i64)
+    }
+
+    /// The workers' settings, with `threads` libtorch threads each: a training saves its resumable
+    /// state every `checkpoint_interval_s`; a job may run `job_timeout_s` (0: no limit).
+    pub fn worker_settings(&self, threads: usize) -> anyhow::Result<crate::jobs::WorkerSettings> {
+        Ok(crate::jobs::WorkerSettings {
+            threads,
+            resume_interval: std::time::Duration::from_secs(self.checkpoint_interval_s),
+            job_timeout: (self.job_timeout_s > 0)
+                .then(|| std::time::Duration::from_secs(self.job_timeout_s)),
+            lease_ms: self.lease_ms()?,
+        })
+    }
 }
 
 impl WorkerConfig {
@@ -177,14 +210,6 @@ impl WorkerConfig {
     }
 }
 
-/// A lease in milliseconds from `--lease-s`, refused when it cannot work (heartbeats every sixth).
-pub fn lease_ms(lease_s: f64) -> anyhow::Result<i64> {
-    if !(lease_s.is_finite() && (0.6..=86_400.0).contains(&lease_s)) {
-        anyhow::bail!("--lease-s must be between 0.6 and 86400 seconds, got {lease_s}");
-    }
-    Ok((lease_s * 1000.0).round() as i64)
-}
-
 impl ServeConfig {
     /// A configuration for tests and embedding: loopback on a free port, the given data directory.
     pub fn for_data_dir(data_dir: impl Into<PathBuf>) -> ServeConfig {
@@ -194,7 +219,7 @@ impl ServeConfig {
             artifacts: None,
             artifacts_cache: None,
             store: None,
-            lease_s: 30.0,
+            jobs: JobRunConfig::default(),
             workers: 1,
             threads: Some(1),
             api_token: None,
@@ -204,9 +229,7 @@ impl ServeConfig {
             predict_threads: 1,
             predict_queue_wait_ms: 2000,
             shutdown_grace_s: 10,
-            checkpoint_interval_s: 30,
             max_queued_jobs: 1000,
-            job_timeout_s: 0,
             retention_days: 30.0,
             max_generate_records: 100_000,
         }

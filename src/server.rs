@@ -90,7 +90,8 @@ impl Application {
         keep_freed_memory();
         crate::api::telemetry::handle();
         let location = crate::store::Location::parse(config.store.as_deref())?;
-        let lease_ms = crate::config::lease_ms(config.lease_s)?;
+        let settings = config.jobs.worker_settings(config.torch_threads())?;
+        let lease_ms = settings.lease_ms;
         let artifacts_at = config.artifacts_location()?;
         // One server per data directory on SQLite (and per artifacts directory, which its start-up
         // sweep cleans); on a shared store the artifacts are every node's.
@@ -139,16 +140,10 @@ impl Application {
         if let Some(keep) = crate::jobs::retention::retention(config.retention_days) {
             crate::jobs::retention::sweep(&store, keep).await?;
         }
-        let threads = config.torch_threads();
-        tch::set_num_threads(threads as i32);
+        tch::set_num_threads(settings.threads as i32);
         let workers = Workers::start(
             config.workers,
-            crate::jobs::WorkerSettings::from_seconds(
-                threads,
-                config.checkpoint_interval_s,
-                config.job_timeout_s,
-                lease_ms,
-            ),
+            settings,
             store.clone(),
             tokio::runtime::Handle::current(),
             Arc::new(crate::jobs::execute),

@@ -114,8 +114,8 @@ async fn a_full_queue_refuses_jobs_generations_and_whole_studies() {
 async fn a_job_past_its_time_out_fails_with_the_reason_and_leaves_no_partial_files() {
     let (app, ds) = app_with_dataset(
         |c| {
-            c.job_timeout_s = 1;
-            c.checkpoint_interval_s = 0;
+            c.jobs.job_timeout_s = 1;
+            c.jobs.checkpoint_interval_s = 0;
         },
         2,
         "timeout",

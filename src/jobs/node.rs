@@ -12,7 +12,7 @@ use crate::config::WorkerConfig;
 use crate::store::artifacts::{Artifacts, Location as ArtifactsAt};
 use crate::store::Location;
 
-use super::{WorkerSettings, Workers};
+use super::Workers;
 
 /// Runs worker threads against `config.store` until `shutdown` resolves; running jobs then go back to
 /// the queue (their resumable state kept) for another worker to resume.
@@ -30,7 +30,8 @@ pub async fn run(
     if config.workers == 0 {
         anyhow::bail!("--workers must be at least 1 for a worker node");
     }
-    let lease_ms = crate::config::lease_ms(config.lease_s)?;
+    let settings = config.jobs.worker_settings(config.torch_threads())?;
+    let lease_ms = settings.lease_ms;
     let artifacts_at = ArtifactsAt::parse(&config.artifacts)?;
     let cache = config.artifacts_cache();
     let local = match &artifacts_at {
@@ -44,17 +45,12 @@ pub async fn run(
         .artifacts()
         .ensure_layout()
         .with_context(|| format!("preparing {}", store.artifacts().describe()))?;
-    let threads = config.torch_threads();
+    let threads = settings.threads;
     tch::set_num_threads(threads as i32);
     let reaper = super::worker::spawn_reaper(store.clone(), lease_ms);
     let workers = Workers::start(
         config.workers,
-        WorkerSettings::from_seconds(
-            threads,
-            config.checkpoint_interval_s,
-            config.job_timeout_s,
-            lease_ms,
-        ),
+        settings,
         store.clone(),
         tokio::runtime::Handle::current(),
         Arc::new(super::execute),

@@ -70,22 +70,6 @@ pub struct WorkerSettings {
 }
 
 impl WorkerSettings {
-    /// From the configured seconds (`seakeep serve` and `seakeep worker` take the same flags): a training
-    /// saves its resumable state every `checkpoint_interval_s`; a job may run `job_timeout_s` (0: no limit).
-    pub fn from_seconds(
-        threads: usize,
-        checkpoint_interval_s: u64,
-        job_timeout_s: u64,
-        lease_ms: i64,
-    ) -> WorkerSettings {
-        WorkerSettings {
-            threads,
-            resume_interval: Duration::from_secs(checkpoint_interval_s),
-            job_timeout: (job_timeout_s > 0).then(|| Duration::from_secs(job_timeout_s)),
-            lease_ms,
-        }
-    }
-
     fn heartbeat(&self) -> Duration {
         Duration::from_millis((self.lease_ms / HEARTBEATS_PER_LEASE).max(100) as u64)
     }
