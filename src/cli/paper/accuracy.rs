@@ -28,8 +28,8 @@ use seakeep::sea;
 
 use super::accuracy_state::{write_rows, State};
 use super::{
-    case_data, list, parse_cases, parse_kinds, parse_response, predict_1000, setup, CaseAt,
-    CaseData, Setup,
+    cached_records_digest, case_data, list, parse_cases, parse_kinds, parse_response, predict_1000,
+    records_digest, setup, CaseAt, CaseData, Setup,
 };
 pub use seakeep::bench::accuracy::Row;
 use seakeep::bench::accuracy::{multi_reading, reading, summarise, Cell, LEVELS};
@@ -159,17 +159,16 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
     for &case in &cases {
         // Every case dataset holds all four responses; its record counts are heave's (the same for
         // all responses outside cases 1 and 6).
-        let d = pool.install(|| {
-            case_data(
-                &cache,
-                CaseAt {
-                    case,
-                    response: responses[0],
-                    scale: args.scale,
-                    min_eval: args.min_eval,
-                    seed: args.seed,
-                },
-            )
+        let at = CaseAt {
+            case,
+            response: responses[0],
+            scale: args.scale,
+            min_eval: args.min_eval,
+            seed: args.seed,
+        };
+        let d = pool.install(|| case_data(&cache, at))?;
+        state.check_records(case, &records_digest(&d.ds)?, |source| {
+            cached_records_digest(&cache, at, source)
         })?;
         eprintln!(
             "case {case}: {} / {} / {} records ({} sea states), simulated in {:.1} s{}",
@@ -306,9 +305,16 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
             },
         resumed: (run.runs > 1).then(|| {
             format!(
-                "over {} runs, each resuming the last (`--resume`); revisions {}",
+                "over {} runs, each resuming the last (`--resume`); revisions {}; simulator sources {}, \
+                 on the same records (sha256 {})",
                 run.runs,
-                run.revisions.join(", ")
+                run.revisions.join(", "),
+                run.simulator_sources.join(", "),
+                run.records
+                    .iter()
+                    .map(|(case, d)| format!("case {case} {}", &d[..16.min(d.len())]))
+                    .collect::<Vec<_>>()
+                    .join(", ")
             )
         }),
         load_before,

@@ -1,12 +1,15 @@
 //! What `seakeep bench accuracy` keeps in its output directory while it runs, so that `--resume` can
 //! carry on an interrupted or unfinished run where it stopped: `results.csv` (one row per response of
 //! every training so far), `curves.csv` (trial 0's validation curves, for the figures) and `run.json`
-//! (the settings every row was measured under, the revisions that measured them, the seconds spent and
-//! each case's ceiling). All three are rewritten atomically after every training.
+//! (the settings every row was measured under, the digest of each case's records, the revisions and
+//! simulator sources that measured them, the seconds spent and each case's ceiling). All three are
+//! rewritten atomically after every training.
 //!
 //! A run resumes only under the settings it started with (scale, budget, clock, threads, seeds, ceiling
-//! records, and the simulator's source digest, so the records are the same): anything else is refused
-//! with the setting named. Failed trainings are not kept as done: a resumed run trains them again.
+//! records): anything else is refused with the setting named. It carries on a case only on the records
+//! its rows were measured on, compared by digest (`records_digest`), so a change to the simulator's
+//! sources that leaves its numbers alone (a refactor) keeps the run, and one that changes them is
+//! refused. Failed trainings are not kept as done: a resumed run trains them again.
 use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
@@ -33,8 +36,6 @@ pub(super) struct Settings {
     pub threads: usize,
     pub seed: u64,
     pub ceiling_records: usize,
-    /// `build_info::SIMULATOR_SOURCE`: the same digest simulates the same records.
-    pub simulator_source: String,
 }
 
 impl Settings {
@@ -50,7 +51,6 @@ impl Settings {
             threads: args.threads,
             seed: args.seed,
             ceiling_records: args.ceiling_records,
-            simulator_source: seakeep::build_info::SIMULATOR_SOURCE.into(),
         }
     }
 
@@ -69,8 +69,14 @@ impl Settings {
 #[derive(Debug, Clone, serde::Serialize, serde::Deserialize)]
 pub(super) struct RunFile {
     pub settings: Settings,
+    /// Each case's records (`records_digest`): the rows of a case were measured on these.
+    #[serde(default)]
+    pub records: BTreeMap<u8, String>,
     /// The revisions whose runs measured the rows, oldest first.
     pub revisions: Vec<String>,
+    /// The simulator source digests (`build_info::SIMULATOR_SOURCE`) of those runs, oldest first.
+    #[serde(default)]
+    pub simulator_sources: Vec<String>,
     /// Seconds spent by the runs before this one.
     pub seconds: f64,
     /// How many runs (this one included) the rows come from.
@@ -84,6 +90,9 @@ pub(super) struct State {
     pub run: RunFile,
     pub rows: Vec<Row>,
     pub curves: Curves,
+    /// A run.json written before the records digests named only the simulator's source digest (among
+    /// its settings): that digest, for `check_records` to find the records it simulated.
+    legacy_source: Option<String>,
 }
 
 impl State {
@@ -91,6 +100,7 @@ impl State {
     pub fn start(args: &AccuracyArgs) -> anyhow::Result<State> {
         let settings = Settings::of(args);
         let revision = seakeep::build_info::GIT_REVISION.to_string();
+        let source = seakeep::build_info::SIMULATOR_SOURCE.to_string();
         let path = args.out.join("run.json");
         if args.report_only && !path.exists() {
             anyhow::bail!(
@@ -102,19 +112,31 @@ impl State {
             return Ok(State {
                 run: RunFile {
                     settings,
+                    records: BTreeMap::new(),
                     revisions: vec![revision],
+                    simulator_sources: vec![source],
                     seconds: 0.0,
                     runs: 1,
                     ceilings: BTreeMap::new(),
                 },
                 rows: vec![],
                 curves: Curves::new(),
+                legacy_source: None,
             });
         }
         let text = std::fs::read_to_string(&path)
             .with_context(|| format!("reading {}", path.display()))?;
-        let mut run: RunFile = serde_json::from_str(&text)
-            .with_context(|| format!("{} is not a saved accuracy run", path.display()))?;
+        let not_a_run = || format!("{} is not a saved accuracy run", path.display());
+        let mut value: serde_json::Value = serde_json::from_str(&text).with_context(not_a_run)?;
+        let legacy_source = value
+            .pointer_mut("/settings")
+            .and_then(|s| s.as_object_mut())
+            .and_then(|s| s.remove("simulator_source"))
+            .and_then(|v| v.as_str().map(String::from));
+        let mut run: RunFile = serde_json::from_value(value).with_context(not_a_run)?;
+        if let (Some(s), true) = (&legacy_source, run.simulator_sources.is_empty()) {
+            run.simulator_sources.push(s.clone());
+        }
         if let Some(d) = run.settings.difference(&settings) {
             anyhow::bail!(
                 "--resume: {} was measured under other settings ({d}); rerun with the saved \
@@ -125,6 +147,9 @@ impl State {
         if run.revisions.last() != Some(&revision) {
             run.revisions.push(revision);
         }
+        if run.simulator_sources.last() != Some(&source) {
+            run.simulator_sources.push(source);
+        }
         if !args.report_only {
             run.runs += 1;
         }
@@ -133,7 +158,54 @@ impl State {
             .filter(|r| r.result.error.is_none())
             .collect();
         let curves = read_curves(&args.out.join("curves.csv"))?;
-        Ok(State { run, rows, curves })
+        Ok(State {
+            run,
+            rows,
+            curves,
+            legacy_source,
+        })
+    }
+
+    /// Refuses to carry on `case` unless `now` (the `records_digest` of its records as this build
+    /// simulates them) is the digest of the records its saved rows were measured on; then keeps `now`.
+    /// A legacy run saved no digest, only the sources that simulated its records: `cached` gives the
+    /// digest of the records those sources left in the cache, if it still holds them.
+    pub fn check_records(
+        &mut self,
+        case: u8,
+        now: &str,
+        cached: impl FnOnce(&str) -> Option<anyhow::Result<String>>,
+    ) -> anyhow::Result<()> {
+        let measured = self.rows.iter().any(|r| r.result.case == case);
+        let saved = match (self.run.records.get(&case), &self.legacy_source) {
+            (Some(saved), _) => Some(saved.clone()),
+            (None, _) if !measured => None,
+            (None, Some(source)) if source == seakeep::build_info::SIMULATOR_SOURCE => None,
+            (None, Some(source)) => match cached(source) {
+                Some(digest) => Some(digest.with_context(|| {
+                    format!("reading the case {case} records simulated by sources {source}")
+                })?),
+                None => anyhow::bail!(
+                    "--resume: the rows of case {case} were measured on records simulated by sources \
+                     {source}, and the cache no longer holds them to compare with this build's \
+                     ({}); run without --resume (or another --out) to start afresh",
+                    seakeep::build_info::SIMULATOR_SOURCE
+                ),
+            },
+            (None, None) => anyhow::bail!(
+                "--resume: run.json names no records for case {case}, whose rows it holds"
+            ),
+        };
+        if let Some(saved) = saved {
+            anyhow::ensure!(
+                saved == now,
+                "--resume: the rows of case {case} were measured on other records (sha256 {saved}) \
+                 than this build simulates ({now}): the simulator makes other numbers now; run \
+                 without --resume (or another --out) to start afresh"
+            );
+        }
+        self.run.records.insert(case, now.to_string());
+        Ok(())
     }
 
     /// Whether the training of `model` (trial `trial`, case `case`) has a row for each of `responses`.
@@ -425,5 +497,64 @@ mod tests {
         // without --resume the saved run is not read
         other.resume = false;
         assert!(State::start(&other).unwrap().rows.is_empty());
+    }
+
+    #[test]
+    fn a_resumed_run_carries_on_a_case_only_on_the_same_records() {
+        let dir = tempfile::tempdir().unwrap();
+        let a = args(dir.path().to_path_buf());
+        let mut s = State::start(&a).unwrap();
+        let never = |_: &str| -> Option<anyhow::Result<String>> { panic!("not a legacy run") };
+        s.check_records(2, "d2", never).unwrap();
+        s.rows = vec![row(2, "heave", "fno", 0, None)];
+        s.save(dir.path(), 1.0).unwrap();
+
+        let mut back = State::start(&a).unwrap();
+        assert_eq!(back.run.records.get(&2).map(String::as_str), Some("d2"));
+        back.check_records(2, "d2", never).unwrap();
+        let e = back
+            .check_records(2, "other", never)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("case 2 were measured on other records (sha256 d2)"),
+            "{e}"
+        );
+        // a case without rows takes whatever records it has
+        back.check_records(7, "d7", never).unwrap();
+
+        // run.json of a version that saved only the simulator's sources, among the settings
+        let path = dir.path().join("run.json");
+        let mut v: serde_json::Value =
+            serde_json::from_str(&std::fs::read_to_string(&path).unwrap()).unwrap();
+        v.as_object_mut().unwrap().remove("records");
+        v.as_object_mut().unwrap().remove("simulator_sources");
+        v["settings"]["simulator_source"] = "0123456789abcdef".into();
+        std::fs::write(&path, v.to_string()).unwrap();
+        let legacy = || State::start(&a).unwrap();
+        let mut l = legacy();
+        assert_eq!(l.run.simulator_sources[0], "0123456789abcdef");
+        let asked = std::cell::Cell::new(false);
+        l.check_records(2, "d2", |source| {
+            assert_eq!(source, "0123456789abcdef");
+            asked.set(true);
+            Some(Ok("d2".into()))
+        })
+        .unwrap();
+        assert!(
+            asked.get(),
+            "the legacy run's records are looked up by its sources"
+        );
+        assert_eq!(l.run.records.get(&2).map(String::as_str), Some("d2"));
+        let e = legacy()
+            .check_records(2, "d2", |_| Some(Ok("changed".into())))
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("other records (sha256 changed)"), "{e}");
+        let e = legacy()
+            .check_records(2, "d2", |_| None)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("the cache no longer holds them"), "{e}");
     }
 }

@@ -306,8 +306,12 @@ pub struct CaseAt {
     pub seed: u64,
 }
 
-/// The case's dataset, from the cache when the same request was simulated by the same simulator sources.
-fn case_data(cache: &Path, at: CaseAt) -> anyhow::Result<CaseData> {
+/// What `case_data` simulates for `at`, and the stem of its cache files when the simulator's sources
+/// digest to `source` (`build_info::SIMULATOR_SOURCE` for this build's).
+fn cache_request(
+    at: CaseAt,
+    source: &str,
+) -> anyhow::Result<(SimulateRequest, serde_json::Value, String)> {
     let CaseAt { case, response, .. } = at;
     let req = SimulateRequest {
         case: Some(CaseRequest {
@@ -334,10 +338,40 @@ fn case_data(cache: &Path, at: CaseAt) -> anyhow::Result<CaseData> {
         "sizes": recipe.sizes,
         "seed": req.seed,
         "simulator": req.options.provenance(),
-        "simulator_source": seakeep::build_info::SIMULATOR_SOURCE,
+        "simulator_source": source,
     });
     let digest = dataset::summary::sha256_hex(key.to_string().as_bytes());
     let stem = format!("case{case}-{}", &digest[..12]);
+    Ok((req, key, stem))
+}
+
+/// The sha256 of a dataset's records: of its arrays as an uncompressed `.npz` without attributes, so two
+/// simulations that made the same numbers have the same digest whatever sources or revision made them.
+pub(crate) fn records_digest(ds: &Dataset) -> anyhow::Result<String> {
+    let bytes = dataset::npz_bytes(ds, dataset::Compression::Stored)?;
+    Ok(dataset::summary::sha256_hex(&bytes))
+}
+
+/// `records_digest` of the dataset simulators with sources `source` cached for `at`, if `cache` still
+/// holds it.
+pub(crate) fn cached_records_digest(
+    cache: &Path,
+    at: CaseAt,
+    source: &str,
+) -> Option<anyhow::Result<String>> {
+    let (.., stem) = cache_request(at, source).ok()?;
+    let path = cache.join(format!("{stem}.npz"));
+    path.exists().then(|| {
+        let ds =
+            dataset::read_path(&path).with_context(|| format!("reading {}", path.display()))?;
+        records_digest(&ds)
+    })
+}
+
+/// The case's dataset, from the cache when the same request was simulated by the same simulator sources.
+fn case_data(cache: &Path, at: CaseAt) -> anyhow::Result<CaseData> {
+    let CaseAt { case, response, .. } = at;
+    let (req, key, stem) = cache_request(at, seakeep::build_info::SIMULATOR_SOURCE)?;
     let path = cache.join(format!("{stem}.npz"));
     let info = cache.join(format!("{stem}.json"));
     let (ds, sim_seconds, cached) =
