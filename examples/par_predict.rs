@@ -4,7 +4,8 @@
 //! untrained weights (the cost does not depend on them), 1,000 records of 1,000 points.
 //! `cargo run --release --example par_predict -- [threads] [--bf16]` (env REPS: repetitions, 5; N: records;
 //! NPZ: a dataset whose wave records to predict instead of random numbers; MODEL: a checkpoint directory
-//! to predict with instead of the untrained paper FNO).
+//! to predict with instead of the untrained paper FNO; CHUNKS: records per pass to compare instead, as
+//! "4,16", each on 1 thread and split over the threads, `operators::set_predict_chunk`).
 use std::time::Instant;
 
 use seakeep::dataset::Response;
@@ -72,6 +73,32 @@ fn main() -> anyhow::Result<()> {
         Ok((median(times), out.expect("at least one repetition")))
     };
     println!("paper FNO, {n} records, median of {reps}; threads={threads}");
+    if let Ok(chunks) = std::env::var("CHUNKS") {
+        let chunks: Vec<i64> = chunks
+            .split(',')
+            .filter_map(|c| c.trim().parse().ok())
+            .collect();
+        println!(
+            "records per pass the network picks on this CPU: {} (L2 {:?} bytes)",
+            model.predict_chunk(),
+            operators::l2_cache_bytes()
+        );
+        for round in 1..=3 {
+            let mut line = format!("round {round}:");
+            let mut first = None;
+            for &c in &chunks {
+                operators::set_predict_chunk(c);
+                let (one, a) = time(&model, 1)?;
+                let (split, b) = time(&model, threads)?;
+                let base = first.get_or_insert(a);
+                let diff = (&*base - &b).abs().max().double_value(&[]);
+                line += &format!(" | {c} a pass: 1 thread {one:.3} s, {threads} threads {split:.3} s (max |difference| {diff:.1e})");
+            }
+            println!("{line}");
+        }
+        operators::set_predict_chunk(0);
+        return Ok(());
+    }
     for round in 1..=3 {
         operators::set_split_records(false);
         let (one, _) = time(&model, 1)?;

@@ -88,7 +88,9 @@ for round in $(seq 1 "$ROUNDS"); do
     done
     echo "== round $round, $label: pytorch torch_peer.py $NPZ --threads $THREADS --kinds $pt"
     step_start
-    "$PY" "$HERE/torch_peer.py" "$NPZ" --threads "$THREADS" --kinds "$pt" | tee -a "$R/pytorch.jsonl"
+    # PyTorch predicts in passes of as many records as seakeep's network picked on this CPU
+    chunk=$(sed -n "s/^$label: \([0-9]*\) records per prediction pass$/\1/p" "$R/seakeep.txt" | tail -1)
+    "$PY" "$HERE/torch_peer.py" "$NPZ" --threads "$THREADS" --kinds "$pt" ${chunk:+--chunk "$chunk"} | tee -a "$R/pytorch.jsonl"
     step_end "pytorch:$pt"
   done
 done

@@ -31,8 +31,9 @@ Measurement (torch.set_num_threads(--threads), default 2), mirroring `seakeep be
              drawn from the training records (split == 0 when the NPZ has `split`, else all), shuffled, MSE
              on normalised data, Adam; one warm-up epoch, then the median of --epochs timed epochs.
   predict    1,000 records (records are reused cyclically if the NPZ has fewer) under torch.no_grad(), in
-             chunks of --chunk records (default as seakeep's predict: 16 for the FNO, 256 for the GRU; see
-             predict_chunk in src/operators), including
+             chunks of --chunk records (run.sh passes the count `seakeep bench operators` reports for the
+             kind on this CPU, predict_chunk in src/operators; without it 16 for the FNO, 256 for the
+             GRU), including
              the normalise/denormalise; median of 3.
   one        one-record latency under torch.no_grad(): median of 50 calls after 3 warm-up calls.
   The *_best fields give the fastest epoch / prediction / call as well (seakeep bench operators keeps the faster of 2).

@@ -300,5 +300,10 @@ fn operators(kinds: Option<String>, threads: i32) {
             rate,
             pred_s
         );
+        // bench/peers/run.sh gives PyTorch the same records per pass
+        println!(
+            "{label}: {} records per prediction pass",
+            out.model.predict_chunk()
+        );
     }
 }

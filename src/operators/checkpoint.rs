@@ -18,7 +18,7 @@ pub const FORMAT_VERSION: u32 = 1;
 const WEIGHTS: &str = "weights.safetensors";
 const META: &str = "model.json";
 
-/// Fewest records worth a thread of their own at prediction time: one FNO pass (`predict_chunk`).
+/// Fewest records worth a thread of their own at prediction time: a few FNO passes (`predict_chunk`).
 const MIN_RECORDS_PER_THREAD: i64 = 16;
 
 /// `TrainedModel::forward_chunked` for any network, `chunk` records a pass: `[n, outputs * nt]`
@@ -245,10 +245,16 @@ impl TrainedModel {
         Ok(norm.decode_response(&out))
     }
 
+    /// Records a forward pass takes at prediction time, per libtorch thread (the network's
+    /// `predict_chunk`, or `set_predict_chunk`'s override).
+    pub fn predict_chunk(&self) -> i64 {
+        parallel::predict_chunk(self.net.as_ref())
+    }
+
     /// The forward passes of `inputs` (normalised, n > 0) on this thread under no-grad, a
     /// `predict_chunk` of records per libtorch thread a pass.
     fn forward_chunked(&self, inputs: &Inputs, threads: i32) -> Tensor {
-        let chunk = self.net.predict_chunk() * i64::from(threads);
+        let chunk = parallel::predict_chunk(self.net.as_ref()) * i64::from(threads);
         forward_chunked(self.net.as_ref(), inputs, self.precision, chunk)
     }
 
@@ -261,7 +267,7 @@ impl TrainedModel {
         let blocks = parallel::blocks(n, parts, |start, len| {
             let &(net, inputs) = shared.get();
             inputs.with_rows(start, len, |block| {
-                forward_chunked(net, block, precision, net.predict_chunk())
+                forward_chunked(net, block, precision, parallel::predict_chunk(net))
             })
         });
         Tensor::cat(&blocks, 0)

@@ -169,9 +169,15 @@ impl NeuralOperator for Fno {
         }
     }
 
-    /// A `[1000, 16, 32]` f32 activation is 2 MB, one core's L2 here. Measured (libtorch 2.13, 1 thread,
-    /// CPU time of 1,000 paper-FNO predictions): 256 records per pass cost 1.4 to 1.8 times 16.
+    /// As many records as make a `[time, records, width]` f32 activation twice the size of one core's
+    /// L2 cache (`parallel::l2_cache_bytes`, 1 MiB where unknown), from 1 to 16. Measured (libtorch
+    /// 2.13, 1 thread, 1,000 paper-FNO predictions, `[1000, 32]` f32 = 128 KiB a record): on the
+    /// Intel machine (2 MiB L2) 16 records a pass, where 256 cost 1.4 to 1.8 times more; on the AMD
+    /// EPYC (512 KiB L2), interleaved in one process beside another busy process, 8 records 1.05 to
+    /// 1.16 s, 4 records 1.14 to 1.29 s, 16 records 1.10 to 1.95 s (bench/results/peers.md).
     fn predict_chunk(&self) -> i64 {
-        16
+        let l2 = super::parallel::l2_cache_bytes().unwrap_or(1 << 20);
+        let record = (self.nt + 2 * self.pad) * self.lift.ws.size()[0] * 4;
+        (2 * l2 / record.max(1)).clamp(1, 16)
     }
 }

@@ -27,7 +27,7 @@ pub use checkpoint::{
 pub use linear::{predictability, Predictability};
 pub use metrics::{skill, Metrics, SampleMetrics};
 pub use normalizer::Normalizer;
-pub use parallel::{set_split_records, split_records};
+pub use parallel::{l2_cache_bytes, set_predict_chunk, set_split_records, split_records};
 pub use presets::{preset, Preset};
 pub use spec::*;
 pub use split::dataset_fingerprint;

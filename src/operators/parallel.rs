@@ -8,7 +8,7 @@
 //! block's backward pass accumulating into the shared parameters) they were no faster, and slower for
 //! FNO and DeepONet (same page).
 
-use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::atomic::{AtomicBool, AtomicI64, Ordering};
 use std::sync::OnceLock;
 
 static SPLIT_RECORDS: AtomicBool = AtomicBool::new(true);
@@ -42,6 +42,54 @@ impl<T> Shared<T> {
 /// The setting of `set_split_records`.
 pub fn split_records() -> bool {
     SPLIT_RECORDS.load(Ordering::Relaxed)
+}
+
+static PREDICT_CHUNK: AtomicI64 = AtomicI64::new(0);
+
+/// Records per forward pass (per libtorch thread) at prediction time, process-wide: 0 (the default)
+/// leaves it to each network (`NeuralOperator::predict_chunk`); a positive count overrides every
+/// network's. For side-by-side benchmarks (examples/par_predict.rs, env CHUNKS).
+pub fn set_predict_chunk(records: i64) {
+    PREDICT_CHUNK.store(records.max(0), Ordering::Relaxed);
+}
+
+/// `net`'s records per pass, or the count `set_predict_chunk` set.
+pub(crate) fn predict_chunk(net: &dyn super::NeuralOperator) -> i64 {
+    match PREDICT_CHUNK.load(Ordering::Relaxed) {
+        0 => net.predict_chunk().max(1),
+        n => n,
+    }
+}
+
+/// One core's level-2 cache in bytes: the level-2 data or unified cache of cpu0 in Linux's sysfs
+/// (`/sys/devices/system/cpu/cpu0/cache/index*/`), read once; `None` where that is not to be read.
+pub fn l2_cache_bytes() -> Option<i64> {
+    static L2: OnceLock<Option<i64>> = OnceLock::new();
+    *L2.get_or_init(|| {
+        let dir = std::fs::read_dir("/sys/devices/system/cpu/cpu0/cache").ok()?;
+        let read = |p: &std::path::Path, f: &str| std::fs::read_to_string(p.join(f)).ok();
+        dir.flatten().map(|e| e.path()).find_map(|p| {
+            let level = read(&p, "level")?;
+            let kind = read(&p, "type")?;
+            (level.trim() == "2" && matches!(kind.trim(), "Data" | "Unified"))
+                .then(|| cache_size_bytes(&read(&p, "size")?))?
+        })
+    })
+}
+
+/// sysfs's cache size ("512K", "2048K", "1M") in bytes.
+fn cache_size_bytes(text: &str) -> Option<i64> {
+    let t = text.trim();
+    let (digits, unit) = t.split_at(t.find(|c: char| !c.is_ascii_digit()).unwrap_or(t.len()));
+    let n: i64 = digits.parse().ok()?;
+    let scale = match unit {
+        "" => 1,
+        "K" => 1 << 10,
+        "M" => 1 << 20,
+        "G" => 1 << 30,
+        _ => return None,
+    };
+    Some(n * scale).filter(|&b| b > 0)
 }
 
 /// Blocks to split `n` records into: one per libtorch thread of the caller, each of at least `min`
@@ -104,4 +152,18 @@ fn pool() -> &'static rayon::ThreadPool {
             .build()
             .expect("starting the prediction block threads")
     })
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn cache_sizes_read_as_sysfs_writes_them() {
+        assert_eq!(super::cache_size_bytes("512K\n"), Some(512 << 10));
+        assert_eq!(super::cache_size_bytes("2048K"), Some(2 << 20));
+        assert_eq!(super::cache_size_bytes("1M"), Some(1 << 20));
+        assert_eq!(super::cache_size_bytes("32768"), Some(32768));
+        assert_eq!(super::cache_size_bytes("0K"), None);
+        assert_eq!(super::cache_size_bytes("12X"), None);
+        assert_eq!(super::cache_size_bytes(""), None);
+    }
 }
