@@ -352,8 +352,8 @@ pub(crate) fn records_digest(ds: &Dataset) -> anyhow::Result<String> {
     Ok(dataset::summary::sha256_hex(&bytes))
 }
 
-/// `records_digest` of the dataset simulators with sources `source` cached for `at`, if `cache` still
-/// holds it.
+/// `records_digest` of the dataset that a simulator with sources `source` cached for `at`, if `cache`
+/// still holds it.
 pub(crate) fn cached_records_digest(
     cache: &Path,
     at: CaseAt,
