@@ -132,12 +132,11 @@ impl Fno {
         let last = self.spectral.len() - 1;
         for (l, (k, w)) in self.spectral.iter().zip(&self.pointwise).enumerate() {
             let pointwise = h.linear(&cast(&w.ws.squeeze_dim(2)), w.bs.as_ref().map(cast));
-            let spectral = if inference {
-                k.forward_inference_time_major(&h, kind)
+            h = if inference {
+                k.forward_inference_time_major_into(&h, kind, pointwise)
             } else {
-                k.forward_time_major(&h, kind)
+                k.forward_time_major(&h, kind) + pointwise
             };
-            h = spectral + pointwise;
             if l < last {
                 h = activate(&h, self.activation);
             }

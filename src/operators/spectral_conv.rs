@@ -203,6 +203,29 @@ impl SpectralConv1d {
         }
     }
 
+    /// `forward_inference_time_major(h, kind) + acc` for `acc` `[time, batch, out]` (contiguous; taken,
+    /// and on the prepared DFT path written in place, so under no-grad only): there, in f32, the inverse
+    /// DFT's product accumulates into `acc` (one GEMM with beta = 1, not a product, a new tensor and an
+    /// add: paper FNO predictions x1.11-1.14, bench/results/peers.md). The same sums in f32 rounding;
+    /// in bf16 one rounding instead of two would move the result by bf16's precision, so bf16 adds.
+    pub fn forward_inference_time_major_into(&self, h: &Tensor, kind: Kind, acc: Tensor) -> Tensor {
+        let n = h.size()[0];
+        match self.prepared.as_ref().filter(|p| p.kind == kind) {
+            Some(Prepared {
+                dft: Some((len, forward, inverse)),
+                block,
+                ..
+            }) if *len == n && kind == Kind::Float && acc.kind() == kind && acc.is_contiguous() => {
+                let (b, o) = (acc.size()[1], acc.size()[2]);
+                let y = self.dft_modes_time_major(h, forward, block);
+                let mut acc2 = acc.view([n, b * o]);
+                let _ = acc2.addmm_(inverse, &y);
+                acc
+            }
+            _ => self.forward_inference_time_major(h, kind) + acc,
+        }
+    }
+
     /// Builds the inference form for records of `n` points (the padded length the model runs on) in
     /// `kind`: the weight block, and the DFT bases where the DFT path is taken. For a model whose weights
     /// no longer change (a checkpoint loaded for serving): nothing invalidates it, and training's
@@ -248,6 +271,17 @@ impl SpectralConv1d {
         block: &Tensor,
         inverse: &Tensor,
     ) -> Tensor {
+        let (n, b, _) = h
+            .size3()
+            .expect("spectral convolution input is [time, batch, channels]");
+        let o = self.weight.size()[1];
+        inverse
+            .matmul(&self.dft_modes_time_major(h, forward, block))
+            .view([n, b, o])
+    }
+
+    /// The DFT path up to its inverse product: the output's modes, `[2 modes, batch * out]`.
+    fn dft_modes_time_major(&self, h: &Tensor, forward: &Tensor, block: &Tensor) -> Tensor {
         let (n, b, i) = h
             .size3()
             .expect("spectral convolution input is [time, batch, channels]");
@@ -257,11 +291,9 @@ impl SpectralConv1d {
             .view([2, m, b, i])
             .permute([1, 2, 0, 3])
             .reshape([m, b, 2 * i]);
-        let y = x
-            .bmm(block)
+        x.bmm(block)
             .view([m, b, 2, o])
             .permute([2, 0, 1, 3])
-            .reshape([2 * m, b * o]);
-        inverse.matmul(&y).view([n, b, o])
+            .reshape([2 * m, b * o])
     }
 }
