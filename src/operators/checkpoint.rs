@@ -254,7 +254,7 @@ impl TrainedModel {
     /// The forward passes of `inputs` (normalised, n > 0) on this thread under no-grad, a
     /// `predict_chunk` of records per libtorch thread a pass.
     fn forward_chunked(&self, inputs: &Inputs, threads: i32) -> Tensor {
-        let chunk = parallel::predict_chunk(self.net.as_ref()) * i64::from(threads);
+        let chunk = self.predict_chunk() * i64::from(threads);
         forward_chunked(self.net.as_ref(), inputs, self.precision, chunk)
     }
 
