@@ -1,8 +1,9 @@
 //! The prepared inference form (`TrainedModel::prepare_for_inference`, what the server does to every
 //! checkpoint it loads) against the unprepared forward pass of the same variables: FNO on both paths of
 //! the spectral convolution (the truncated DFT as matmuls at 50 modes, rfft/irfft at the surge preset's
-//! 501), with domain padding, with varying initial conditions, one record and a batch, f32 and bf16. And
-//! the contract that makes it safe: training's forward pass never reads the prepared form.
+//! 501), with domain padding, with varying initial conditions, one record and a batch, f32 and bf16; the
+//! DeepONet kinds, whose prepared form is their trunk evaluated once on the time grid. And the contract
+//! that makes it safe: training's forward pass never reads the prepared form.
 mod common;
 
 use common::ops::padded_small_fno;
@@ -95,6 +96,46 @@ fn prepared_fno_predicts_what_the_unprepared_one_does() {
                     "{what}: a constant prediction proves nothing"
                 );
             }
+        }
+    }
+}
+
+#[test]
+fn prepared_deeponets_predict_what_the_unprepared_ones_do() {
+    tch::set_num_threads(1);
+    let cases = [
+        ("deeponet", "paper", Response::Heave, false),
+        ("deeponet", "paper", Response::Surge, false),
+        ("sa-deeponet", "paper", Response::Heave, false),
+        ("w-deeponet", "paper", Response::Heave, false),
+        ("w-deeponet", "paper-case7", Response::Pitch, true),
+    ];
+    for (kind, name, response, with_ic) in cases {
+        let spec = preset(kind, name, response, 1000, with_ic).unwrap().spec;
+        tch::manual_seed(23);
+        let mut model = TrainedModel::new(&spec, response, normalizer(), String::new()).unwrap();
+        let mut unprepared =
+            TrainedModel::new(&spec, response, normalizer(), String::new()).unwrap();
+        copy_weights(&model, &mut unprepared);
+        model.prepare_for_inference();
+        assert!(model.is_prepared());
+        for n in [1usize, 7] {
+            let eta = record(n, 1000, n as f32);
+            let ic_values: Vec<f32> = (0..n * 6).map(|i| 0.3 * (i as f32 * 0.9).cos()).collect();
+            let ic = with_ic.then_some(&ic_values[..]);
+            let want = predict(&unprepared, &eta, n, ic).unwrap();
+            let got = predict(&model, &eta, n, ic).unwrap();
+            let (rel, worst) = differ(&got, &want);
+            // The trunk evaluated once on the same grid: the same products, equal to f32 rounding.
+            assert!(
+                rel < 1e-6,
+                "{kind} {name} {response:?}, {n} records: the prepared trunk differs by relative L2 {rel:e} (max {worst:e})"
+            );
+            let spread = want.iter().fold(0.0f32, |m, v| m.max((v - want[0]).abs()));
+            assert!(
+                spread > 1e-6,
+                "{kind}: a constant prediction proves nothing"
+            );
         }
     }
 }

@@ -132,7 +132,7 @@ pub fn train_trial(
     cancel: &CancelFlag,
 ) -> Result<Trial, OperatorError> {
     let started = Instant::now();
-    let outcome = operators::train_multi_from(
+    let mut outcome = operators::train_multi_from(
         plan.dataset,
         plan.targets,
         plan.spec,
@@ -142,6 +142,8 @@ pub fn train_trial(
         plan.start,
     )?;
     let train_seconds = started.elapsed().as_secs_f64();
+    // Timed as the server predicts: with the inference form built (the weights are final here).
+    outcome.model.prepare_for_inference();
     let inference_ms = inference_ms_per_record(
         &outcome.model,
         plan.dataset,
@@ -155,7 +157,8 @@ pub fn train_trial(
     })
 }
 
-/// Prediction time per record, measured on up to 100 of the dataset's records in one batch.
+/// Prediction time per record, measured on up to 100 of the dataset's records in one batch (the
+/// caller has prepared `model`, as the server prepares what it serves).
 pub fn inference_ms_per_record(
     model: &TrainedModel,
     dataset: &Dataset,

@@ -4,7 +4,7 @@
 use tch::{nn, Kind, Tensor};
 
 use super::spec::{Activation, DeepOnetSpec, HistoryDeepOnetSpec, PodDeepOnetSpec};
-use super::{activate, Inputs, NeuralOperator, OperatorError, Result};
+use super::{activate, Inputs, NeuralOperator, OperatorError, Precision, Result};
 
 /// Fully connected net with Glorot-normal weights and zero biases (the paper's code), activation on every
 /// layer but the last unless `last_activation`.
@@ -159,6 +159,8 @@ pub struct DeepOnet {
     trunk: Mlp,
     bias: Tensor,
     grid: Tensor,
+    /// The trunk on the grid, `[nt, q]`, evaluated once by `prepare_inference`.
+    trunk_out: Option<Tensor>,
 }
 
 impl DeepOnet {
@@ -175,14 +177,33 @@ impl DeepOnet {
             trunk,
             bias,
             grid,
+            trunk_out: None,
         })
+    }
+
+    /// The branch of every record against the trunk's output on the grid, `trunk_out` `[nt, q]`.
+    fn merge(&self, inputs: &Inputs, trunk_out: &Tensor) -> Tensor {
+        let b = self.branches.forward(inputs.eta, inputs.ic);
+        b.matmul(&trunk_out.tr()) + &self.bias
     }
 }
 
 impl NeuralOperator for DeepOnet {
     fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
-        let b = self.branches.forward(inputs.eta, inputs.ic);
-        b.matmul(&self.trunk.forward(&self.grid).tr()) + &self.bias
+        self.merge(inputs, &self.trunk.forward(&self.grid))
+    }
+
+    fn forward_inference(&self, inputs: &Inputs, _precision: Precision) -> Tensor {
+        match &self.trunk_out {
+            Some(t) => self.merge(inputs, t),
+            None => self.forward(inputs, false),
+        }
+    }
+
+    /// The trunk on the grid: the same for every record, and at the surge preset's widths (750, four
+    /// layers, 1,000 points) the bulk of a prediction's products.
+    fn prepare_inference(&mut self, _precision: Precision) {
+        self.trunk_out = Some(tch::no_grad(|| self.trunk.forward(&self.grid)));
     }
 }
 

@@ -6,7 +6,7 @@ use tch::{nn, Kind, Tensor};
 use super::deeponet::{trunk, Branches, Mlp};
 use super::spec::WDeepOnetSpec;
 use super::wavelet::{Dwt1d, Wavelet};
-use super::{Inputs, NeuralOperator, OperatorError, Result};
+use super::{Inputs, NeuralOperator, OperatorError, Precision, Result};
 
 /// Band scales (the record's detail band and the response's two bands) are fitted on the training split
 /// and kept as non-trainable variables, so the D band, far smaller than A for smooth responses, weighs
@@ -21,6 +21,8 @@ pub struct WDeepOnet {
     eta_d_scale: Tensor,
     y_a_scale: Tensor,
     y_d_scale: Tensor,
+    /// The trunk on the grid's approximation band, `[la, q]`, evaluated once by `prepare_inference`.
+    trunk_out: Option<Tensor>,
 }
 
 impl WDeepOnet {
@@ -54,22 +56,30 @@ impl WDeepOnet {
             eta_d_scale: root.ones_no_train("eta_detail_scale", &[1]),
             y_a_scale: root.ones_no_train("response_approx_scale", &[1]),
             y_d_scale: root.ones_no_train("response_detail_scale", &[1]),
+            trunk_out: None,
         })
     }
 
-    /// Scaled band predictions `([batch, la], [batch, ld])`.
-    fn bands(&self, inputs: &Inputs) -> (Tensor, Tensor) {
+    /// Scaled band predictions `([batch, la], [batch, ld])`, with the trunk's output `tr` `[la, q]`.
+    fn bands(&self, inputs: &Inputs, tr: &Tensor) -> (Tensor, Tensor) {
         let (a, d) = self.dwt.forward(&inputs.eta.unsqueeze(1));
         let x = Tensor::cat(
             &[a.squeeze_dim(1), d[0].squeeze_dim(1) / &self.eta_d_scale],
             1,
         );
         let b = self.branches.forward(&x, inputs.ic);
-        let tr = self.trunk.forward(&self.trunk_in);
         let h = self.half;
         let ua = b.narrow(1, 0, h).matmul(&tr.narrow(1, 0, h).tr()) + self.bias.get(0);
         let ud = b.narrow(1, h, h).matmul(&tr.narrow(1, h, h).tr()) + self.bias.get(1);
         (ua, ud)
+    }
+
+    /// The response from the band predictions.
+    fn response(&self, inputs: &Inputs, tr: &Tensor) -> Tensor {
+        let (ua, ud) = self.bands(inputs, tr);
+        let a = (ua * &self.y_a_scale).unsqueeze(1);
+        let d = (ud * &self.y_d_scale).unsqueeze(1);
+        self.dwt.inverse(&a, &[d]).squeeze_dim(1)
     }
 }
 
@@ -79,14 +89,23 @@ fn band_std(x: &Tensor) -> Tensor {
 
 impl NeuralOperator for WDeepOnet {
     fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
-        let (ua, ud) = self.bands(inputs);
-        let a = (ua * &self.y_a_scale).unsqueeze(1);
-        let d = (ud * &self.y_d_scale).unsqueeze(1);
-        self.dwt.inverse(&a, &[d]).squeeze_dim(1)
+        self.response(inputs, &self.trunk.forward(&self.trunk_in))
+    }
+
+    fn forward_inference(&self, inputs: &Inputs, _precision: Precision) -> Tensor {
+        match &self.trunk_out {
+            Some(tr) => self.response(inputs, tr),
+            None => self.forward(inputs, false),
+        }
+    }
+
+    /// The trunk on the grid's approximation band: the same for every record.
+    fn prepare_inference(&mut self, _precision: Precision) {
+        self.trunk_out = Some(tch::no_grad(|| self.trunk.forward(&self.trunk_in)));
     }
 
     fn sample_error(&self, inputs: &Inputs, target: &Tensor, _train: bool) -> (Tensor, Tensor) {
-        let (ua, ud) = self.bands(inputs);
+        let (ua, ud) = self.bands(inputs, &self.trunk.forward(&self.trunk_in));
         let (a, d) = self.dwt.forward(&target.unsqueeze(1));
         let ta = a.squeeze_dim(1) / &self.y_a_scale;
         let td = d[0].squeeze_dim(1) / &self.y_d_scale;

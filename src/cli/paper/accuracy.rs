@@ -444,10 +444,12 @@ fn train_cell(
         Clock::Wall => o.max_seconds = Some(args.budget_s),
         Clock::Cpu => o.max_cpu_seconds = Some(args.budget_s * args.threads as f64),
     }
-    let out = match operators::train_multi(&d.ds, responses, &spec, &o, &mut |_| {}, cancel) {
+    let mut out = match operators::train_multi(&d.ds, responses, &spec, &o, &mut |_| {}, cancel) {
         Ok(out) => out,
         Err(e) => return failed(e.to_string()),
     };
+    // Timed as the server predicts: with the inference form built (the weights are final here).
+    out.model.prepare_for_inference();
     let predict_1000_s = (trial == 0)
         .then(|| predict_1000(&out.model, &d.ds, varying))
         .flatten();
