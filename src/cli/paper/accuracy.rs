@@ -717,7 +717,7 @@ fn report(
     for (d, pred, ceiling) in data {
         floor_and_ceiling(&mut s, d, pred, ceiling);
         for (r, p) in pred {
-            response_section(&mut s, args, d, *r, p, ceiling, cells, curves);
+            response_section(&mut s, d, *r, p, ceiling, cells, curves);
         }
     }
     s.push_str(&multi_reading(cells));
@@ -743,19 +743,33 @@ fn header(args: &AccuracyArgs, meta: &Meta) -> String {
     let _ = writeln!(
         s,
         "`{}` ({}, revision {}), {:.0} s in all{}. Budget per training: {budget}, counted in {clock}; \
-         {} trial(s) per cell; {} libtorch threads. Load average before: {}; after: {}.\n",
+         {} trial(s) per cell (fewer where the \"reach\" columns count fewer; mean ± standard deviation \
+         where a cell has more than one); {} libtorch threads. {}.\n",
         meta.command,
         seakeep::build_info::VERSION,
         seakeep::build_info::GIT_REVISION,
         meta.seconds,
         meta.resumed
             .as_ref()
-            .map(|r| format!(" ({r}; the load averages are the last run's)"))
+            .map(|r| match args.report_only {
+                true => format!(" ({r})"),
+                false => format!(" ({r}; the load averages are the last run's)"),
+            })
             .unwrap_or_default(),
         args.trials,
         args.threads,
-        meta.load_before.trim(),
-        meta.load_after.trim()
+        if args.report_only {
+            format!(
+                "Written from the saved run (`--report-only`), load average then: {}",
+                meta.load_after.trim()
+            )
+        } else {
+            format!(
+                "Load average before: {}; after: {}",
+                meta.load_before.trim(),
+                meta.load_after.trim()
+            )
+        }
     );
     let _ = writeln!(
         s,
@@ -855,10 +869,8 @@ fn floor_and_ceiling(
 }
 
 /// One response of a case: every model's row, the reading against floor and ceiling, the figure.
-#[allow(clippy::too_many_arguments)]
 fn response_section(
     s: &mut String,
-    args: &AccuracyArgs,
     d: &CaseData,
     r: Response,
     p: &Result<operators::Predictability, String>,
@@ -878,8 +890,10 @@ fn response_section(
         s,
         "| model | params | test rel. L2 | skill | fluct. rel. L2 | reach 0.1 | reach 0.05 | epochs | CPU s | predict 1,000 |\n|---|---|---|---|---|---|---|---|---|---|"
     );
-    let pm = |v: Option<(f64, f64)>| match v {
-        Some((m, sd)) if sd.is_finite() && args.trials > 1 => format!("{m:.4} ± {sd:.4}"),
+    // mean ± standard deviation over a cell's trials; a cell of one trial (a run resumed with more
+    // trials for some kinds only) shows its value alone.
+    let pm = |v: Option<(f64, f64)>, trials: usize| match v {
+        Some((m, sd)) if sd.is_finite() && trials > 1 => format!("{m:.4} ± {sd:.4}"),
         Some((m, _)) => format!("{m:.4}"),
         None => "-".into(),
     };
@@ -898,9 +912,9 @@ fn response_section(
             "| {} | {} | {} | {} | {} | {} | {} | {:.0} | {:.0} | {} |",
             c.model,
             c.params,
-            pm(c.rel_l2),
-            pm(c.skill),
-            pm(c.fluct_rel_l2),
+            pm(c.rel_l2, ok),
+            pm(c.skill, ok),
+            pm(c.fluct_rel_l2, ok),
             reach(c.reach[0], ok),
             reach(c.reach[1], ok),
             c.epochs,

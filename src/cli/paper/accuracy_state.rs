@@ -144,13 +144,15 @@ impl State {
                 args.out.display()
             );
         }
-        if run.revisions.last() != Some(&revision) {
-            run.revisions.push(revision);
-        }
-        if run.simulator_sources.last() != Some(&source) {
-            run.simulator_sources.push(source);
-        }
+        // A report written from what is saved (`--report-only`) measures nothing: its build is not
+        // one of the run's.
         if !args.report_only {
+            if run.revisions.last() != Some(&revision) {
+                run.revisions.push(revision);
+            }
+            if run.simulator_sources.last() != Some(&source) {
+                run.simulator_sources.push(source);
+            }
             run.runs += 1;
         }
         let rows = read_rows(&args.out.join("results.csv"))?
