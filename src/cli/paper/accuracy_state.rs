@@ -499,6 +499,24 @@ mod tests {
         // without --resume the saved run is not read
         other.resume = false;
         assert!(State::start(&other).unwrap().rows.is_empty());
+
+        // a report written from the saved run is not one of its runs: neither its count nor its
+        // builds change
+        let mut saved = State::start(&a).unwrap();
+        saved.run.revisions = vec!["measured-here".into()];
+        saved.run.simulator_sources = vec!["simulated-here".into()];
+        saved.save(dir.path(), 100.0).unwrap();
+        let mut report = args(dir.path().to_path_buf());
+        report.report_only = true;
+        let r = State::start(&report).unwrap();
+        assert_eq!(r.run.runs, saved.run.runs);
+        assert_eq!(r.run.revisions, ["measured-here"]);
+        assert_eq!(r.run.simulator_sources, ["simulated-here"]);
+        assert_eq!(
+            r.rows.len(),
+            3,
+            "the succeeded rows, as a resume keeps them"
+        );
     }
 
     #[test]
