@@ -160,9 +160,10 @@ impl TrainedModel {
     }
 
     /// The inference form: what every prediction would rebuild from the weights (an FNO's spectral weight
-    /// blocks and DFT bases, the trunk of DeepONet and W-DeepONet on their time grids) is built once, here. For a model that is only predicted with from now on, a
-    /// checkpoint loaded for serving: weights changed later (an optimiser step) are not seen by
-    /// predictions, while training's forward pass never uses this form.
+    /// blocks and DFT bases, the trunk of DeepONet and W-DeepONet on their time grids) is built once,
+    /// here. For a model that is only predicted with from now on, a checkpoint loaded for serving:
+    /// weights changed later (an optimiser step) are not seen by predictions, while training's
+    /// forward pass never uses this form.
     pub fn prepare_for_inference(&mut self) {
         self.net.prepare_inference(self.precision);
         self.prepared = true;

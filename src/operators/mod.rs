@@ -175,9 +175,10 @@ pub trait NeuralOperator: Send {
     }
 
     /// Builds, once, what `forward_inference` in `precision` would otherwise derive from the weights on
-    /// every call (an FNO's spectral weight blocks and DFT bases, a DeepONet's trunk on its time grid). Only for a model whose weights no longer
-    /// change, a checkpoint loaded for serving: nothing invalidates it, and `forward` (training) never
-    /// reads it. Kinds with nothing to prepare keep this default.
+    /// every call (an FNO's spectral weight blocks and DFT bases, a DeepONet's trunk on its time grid).
+    /// Only for a model whose weights no longer change, a checkpoint loaded for serving: nothing
+    /// invalidates it, and `forward` (training) never reads it. Kinds with nothing to prepare keep
+    /// this default.
     fn prepare_inference(&mut self, _precision: Precision) {}
 
     /// Records per forward pass at prediction time, per libtorch thread: bounds memory for long inputs.
