@@ -40,15 +40,7 @@ fn main() -> anyhow::Result<()> {
         Response::Tension,
         Response::Surge,
     ];
-    let stats = |n: usize| operators::normalizer::ChannelStats {
-        mean: vec![0.0; n],
-        std: vec![1.0; n],
-    };
-    let norm = Normalizer {
-        eta: stats(1),
-        response: stats(responses.len()),
-        ic: stats(6),
-    };
+    let norm = Normalizer::identity(responses.len());
     let mut p = operators::preset("fno", "paper", Response::Heave, nt, false)?;
     p.spec.io_mut().outputs = responses.len();
     let mut model = TrainedModel::new(&p.spec, Response::Heave, norm, String::new())?;

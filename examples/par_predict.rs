@@ -8,14 +8,10 @@
 //! "4,16", each on 1 thread and split over the threads, `operators::set_predict_chunk`).
 use std::time::Instant;
 
+use seakeep::bench::median;
 use seakeep::dataset::Response;
 use seakeep::operators::{self, Normalizer, TrainedModel};
 use tch::{Device, Kind, Tensor};
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
-}
 
 fn env(name: &str, default: i64) -> i64 {
     std::env::var(name)
@@ -29,15 +25,7 @@ fn main() -> anyhow::Result<()> {
     let threads: i32 = args.iter().find_map(|a| a.parse().ok()).unwrap_or(2);
     let (reps, n) = (env("REPS", 5) as usize, env("N", 1000));
     let nt = 1000;
-    let stats = |k: usize| operators::normalizer::ChannelStats {
-        mean: vec![0.0; k],
-        std: vec![1.0; k],
-    };
-    let norm = Normalizer {
-        eta: stats(1),
-        response: stats(1),
-        ic: stats(6),
-    };
+    let norm = Normalizer::identity(1);
     let p = operators::preset("fno", "paper", Response::Heave, nt, false)?;
     let mut model = match std::env::var("MODEL") {
         // A checkpoint directory (`seakeep train`) instead of untrained weights.

@@ -8,13 +8,9 @@
 //! 1000; REPS: calls per median, 20 for one record and 3 for the batch; ROUNDS: 3).
 use std::time::Instant;
 
+use seakeep::bench::median;
 use seakeep::dataset::Response;
 use seakeep::operators::{self, predict, Normalizer, TrainedModel};
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
-}
 
 fn env(name: &str, default: usize) -> usize {
     std::env::var(name)
@@ -33,15 +29,7 @@ fn main() -> anyhow::Result<()> {
         "deeponet:heave,deeponet:tension,deeponet:surge,w-deeponet:surge,fno:heave".into()
     });
     let nt = 1000;
-    let stats = |k: usize| operators::normalizer::ChannelStats {
-        mean: vec![0.0; k],
-        std: vec![1.0; k],
-    };
-    let norm = Normalizer {
-        eta: stats(1),
-        response: stats(1),
-        ic: stats(6),
-    };
+    let norm = Normalizer::identity(1);
     tch::set_num_threads(threads);
     let eta: Vec<f32> = (0..n * nt)
         .map(|i| (i as f32 * 0.013).sin() + 0.3 * (i as f32 * 0.0041).cos())

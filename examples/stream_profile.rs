@@ -5,14 +5,10 @@
 //! `cargo run --release --example stream_profile`.
 use std::time::Instant;
 
+use seakeep::bench::median;
 use seakeep::dataset::Response;
 use seakeep::operators::spectral_conv::SpectralConv1d;
 use seakeep::operators::{self, Normalizer, TrainedModel};
-
-fn median(mut v: Vec<f64>) -> f64 {
-    v.sort_by(|a, b| a.total_cmp(b));
-    v[v.len() / 2]
-}
 
 fn main() -> anyhow::Result<()> {
     let nt = 1000;
@@ -20,20 +16,7 @@ fn main() -> anyhow::Result<()> {
         .nth(1)
         .and_then(|s| s.parse().ok())
         .unwrap_or(50);
-    let norm = Normalizer {
-        eta: operators::normalizer::ChannelStats {
-            mean: vec![0.0],
-            std: vec![1.0],
-        },
-        response: operators::normalizer::ChannelStats {
-            mean: vec![0.0],
-            std: vec![1.0],
-        },
-        ic: operators::normalizer::ChannelStats {
-            mean: vec![0.0; 6],
-            std: vec![1.0; 6],
-        },
-    };
+    let norm = Normalizer::identity(1);
     let eta: Vec<f32> = (0..nt).map(|i| (0.3 * i as f32).sin()).collect();
     for response in [Response::Heave, Response::Surge] {
         let p = operators::preset("fno", "paper", response, nt, false)?;

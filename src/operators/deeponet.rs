@@ -74,6 +74,44 @@ pub fn trunk(root: &nn::Path, inputs: usize, net: &DeepOnetSpec) -> Mlp {
     )
 }
 
+/// A trunk whose input is fixed (the time grid, or for W-DeepONet its approximation band): its output
+/// is the same for every record, so a served model evaluates it once (`prepare`).
+pub struct GridTrunk {
+    net: Mlp,
+    grid: Tensor,
+    /// The output on the grid, kept by `prepare`.
+    served: Option<Tensor>,
+}
+
+impl GridTrunk {
+    /// `net` on the points `grid` (`[points, 1]`).
+    pub fn new(net: Mlp, grid: Tensor) -> GridTrunk {
+        GridTrunk {
+            net,
+            grid,
+            served: None,
+        }
+    }
+
+    /// `[points, q]`, through the network (what training differentiates).
+    pub fn output(&self) -> Tensor {
+        self.net.forward(&self.grid)
+    }
+
+    /// `output` as `prepare` kept it; evaluated afresh before `prepare` has run.
+    pub fn served_output(&self) -> Tensor {
+        self.served
+            .as_ref()
+            .map_or_else(|| self.output(), Tensor::shallow_clone)
+    }
+
+    /// Evaluates the output once, for a model whose weights no longer change
+    /// (`NeuralOperator::prepare_inference`).
+    pub fn prepare(&mut self) {
+        self.served = Some(tch::no_grad(|| self.output()));
+    }
+}
+
 fn latent(widths: &[usize], what: &str) -> Result<usize> {
     match widths.last() {
         Some(&q) if q > 0 && widths.iter().all(|&w| w > 0) => Ok(q),
@@ -156,11 +194,8 @@ fn check_match(branch: &[usize], trunk: &[usize]) -> Result<usize> {
 /// (Cartesian-product form), `t` scaled to [0, 1].
 pub struct DeepOnet {
     branches: Branches,
-    trunk: Mlp,
+    trunk: GridTrunk,
     bias: Tensor,
-    grid: Tensor,
-    /// The trunk on the grid, `[nt, q]`, evaluated once by `prepare_inference`.
-    trunk_out: Option<Tensor>,
 }
 
 impl DeepOnet {
@@ -174,10 +209,8 @@ impl DeepOnet {
             .view([-1, 1]);
         Ok(DeepOnet {
             branches,
-            trunk,
+            trunk: GridTrunk::new(trunk, grid),
             bias,
-            grid,
-            trunk_out: None,
         })
     }
 
@@ -190,20 +223,17 @@ impl DeepOnet {
 
 impl NeuralOperator for DeepOnet {
     fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
-        self.merge(inputs, &self.trunk.forward(&self.grid))
+        self.merge(inputs, &self.trunk.output())
     }
 
     fn forward_inference(&self, inputs: &Inputs, _precision: Precision) -> Tensor {
-        match &self.trunk_out {
-            Some(t) => self.merge(inputs, t),
-            None => self.forward(inputs, false),
-        }
+        self.merge(inputs, &self.trunk.served_output())
     }
 
     /// The trunk on the grid: the same for every record, and at the surge preset's widths (750, four
     /// layers, 1,000 points) the bulk of a prediction's products.
     fn prepare_inference(&mut self, _precision: Precision) {
-        self.trunk_out = Some(tch::no_grad(|| self.trunk.forward(&self.grid)));
+        self.trunk.prepare();
     }
 }
 

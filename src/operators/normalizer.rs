@@ -36,6 +36,14 @@ impl ChannelStats {
         ChannelStats { mean, std }
     }
 
+    /// `channels` channels of mean 0 and standard deviation 1: values pass through unchanged.
+    pub fn identity(channels: usize) -> ChannelStats {
+        ChannelStats {
+            mean: vec![0.0; channels],
+            std: vec![1.0; channels],
+        }
+    }
+
     fn tensors(&self) -> (Tensor, Tensor) {
         let m: Vec<f32> = self.mean.iter().map(|&v| v as f32).collect();
         let s: Vec<f32> = self.std.iter().map(|&v| v as f32).collect();
@@ -67,6 +75,16 @@ pub struct Normalizer {
 }
 
 impl Normalizer {
+    /// Values pass through unchanged, for `responses` response channels: for models on untrained
+    /// weights, whose cost benchmarks measure (examples/par_predict.rs and the like).
+    pub fn identity(responses: usize) -> Normalizer {
+        Normalizer {
+            eta: ChannelStats::identity(1),
+            response: ChannelStats::identity(responses),
+            ic: ChannelStats::identity(6),
+        }
+    }
+
     /// `eta`, `response`: `[n_train, nt]`; `ic`: `[n_train, 6]` (training split only).
     pub fn fit(eta: &Tensor, response: &Tensor, ic: &Tensor) -> Normalizer {
         Normalizer {

@@ -3,7 +3,7 @@
 //! time grid, and the latent q splits in halves predicting the A and D bands, trained on both.
 use tch::{nn, Kind, Tensor};
 
-use super::deeponet::{trunk, Branches, Mlp};
+use super::deeponet::{trunk, Branches, GridTrunk};
 use super::spec::WDeepOnetSpec;
 use super::wavelet::{Dwt1d, Wavelet};
 use super::{Inputs, NeuralOperator, OperatorError, Precision, Result};
@@ -14,15 +14,13 @@ use super::{Inputs, NeuralOperator, OperatorError, Precision, Result};
 pub struct WDeepOnet {
     dwt: Dwt1d,
     branches: Branches,
-    trunk: Mlp,
-    trunk_in: Tensor,
+    /// On the approximation band of the time grid.
+    trunk: GridTrunk,
     bias: Tensor,
     half: i64,
     eta_d_scale: Tensor,
     y_a_scale: Tensor,
     y_d_scale: Tensor,
-    /// The trunk on the grid's approximation band, `[la, q]`, evaluated once by `prepare_inference`.
-    trunk_out: Option<Tensor>,
 }
 
 impl WDeepOnet {
@@ -45,18 +43,15 @@ impl WDeepOnet {
         let grid = Tensor::linspace(0.0, net.time_span, nt as i64, (Kind::Float, root.device()))
             .view([1, 1, -1]);
         let (grid_a, _) = dwt.forward(&grid);
-        let trunk_in = grid_a.view([-1, 1]);
         Ok(WDeepOnet {
             dwt,
             branches,
-            trunk,
-            trunk_in,
+            trunk: GridTrunk::new(trunk, grid_a.view([-1, 1])),
             bias: root.zeros("bias", &[2]),
             half: (q / 2) as i64,
             eta_d_scale: root.ones_no_train("eta_detail_scale", &[1]),
             y_a_scale: root.ones_no_train("response_approx_scale", &[1]),
             y_d_scale: root.ones_no_train("response_detail_scale", &[1]),
-            trunk_out: None,
         })
     }
 
@@ -89,23 +84,20 @@ fn band_std(x: &Tensor) -> Tensor {
 
 impl NeuralOperator for WDeepOnet {
     fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
-        self.response(inputs, &self.trunk.forward(&self.trunk_in))
+        self.response(inputs, &self.trunk.output())
     }
 
     fn forward_inference(&self, inputs: &Inputs, _precision: Precision) -> Tensor {
-        match &self.trunk_out {
-            Some(tr) => self.response(inputs, tr),
-            None => self.forward(inputs, false),
-        }
+        self.response(inputs, &self.trunk.served_output())
     }
 
     /// The trunk on the grid's approximation band: the same for every record.
     fn prepare_inference(&mut self, _precision: Precision) {
-        self.trunk_out = Some(tch::no_grad(|| self.trunk.forward(&self.trunk_in)));
+        self.trunk.prepare();
     }
 
     fn sample_error(&self, inputs: &Inputs, target: &Tensor, _train: bool) -> (Tensor, Tensor) {
-        let (ua, ud) = self.bands(inputs, &self.trunk.forward(&self.trunk_in));
+        let (ua, ud) = self.bands(inputs, &self.trunk.output());
         let (a, d) = self.dwt.forward(&target.unsqueeze(1));
         let ta = a.squeeze_dim(1) / &self.y_a_scale;
         let td = d[0].squeeze_dim(1) / &self.y_d_scale;
