@@ -291,16 +291,55 @@ impl NeuralOperator for PodDeepOnet {
             )));
         }
         tch::no_grad(|| -> Result<()> {
-            let mean = target.mean_dim(0, false, Kind::Float);
-            let centred = target - &mean;
-            // svd(some = true): centred = U diag(S) V^T, V `[nt, min(n, nt)]`.
-            let (_u, s, v) = centred.f_svd(true, true)?;
-            let vh = v.tr();
-            let scale = s.narrow(0, 0, q).unsqueeze(1) / (n as f64).sqrt();
-            self.modes.f_copy_(&(vh.narrow(0, 0, q) * scale))?;
-            self.mean.f_copy_(&mean)?;
+            let basis = PodBasis::fit(target, q)?;
+            let scale = basis.singular.unsqueeze(1) / (n as f64).sqrt();
+            self.modes.f_copy_(&(&basis.modes * scale))?;
+            self.mean.f_copy_(&basis.mean)?;
             Ok(())
         })
+    }
+}
+
+/// The output basis of POD-DeepONet: the mean of the training outputs and the first q right singular
+/// vectors of the centred outputs (orthonormal rows), with their singular values.
+pub struct PodBasis {
+    /// `[nt]`
+    pub mean: Tensor,
+    /// `[q, nt]`, orthonormal rows, by decreasing singular value.
+    pub modes: Tensor,
+    /// `[q]`
+    pub singular: Tensor,
+}
+
+impl PodBasis {
+    /// `target`: `[n, nt]` training outputs; q <= min(n, nt).
+    pub fn fit(target: &Tensor, q: i64) -> Result<PodBasis> {
+        let mean = target.mean_dim(0, false, target.kind());
+        // svd(some = true): centred = U diag(S) V^T, V `[nt, min(n, nt)]`.
+        let (_u, s, v) = (target - &mean).f_svd(true, true)?;
+        Ok(PodBasis {
+            mean,
+            modes: v.tr().narrow(0, 0, q),
+            singular: s.narrow(0, 0, q),
+        })
+    }
+
+    /// The first q modes of this basis (q at most its own count).
+    pub fn first(&self, q: i64) -> PodBasis {
+        PodBasis {
+            mean: self.mean.shallow_clone(),
+            modes: self.modes.narrow(0, 0, q),
+            singular: self.singular.narrow(0, 0, q),
+        }
+    }
+
+    /// Each record of `y` (`[m, nt]`) at its closest in the span of the mean and the modes: its
+    /// orthogonal projection, the best a POD-DeepONet with this basis can answer whatever its branch.
+    pub fn project(&self, y: &Tensor) -> Tensor {
+        (y - &self.mean)
+            .matmul(&self.modes.tr())
+            .matmul(&self.modes)
+            + &self.mean
     }
 }
 
@@ -390,5 +429,57 @@ impl NeuralOperator for HistoryDeepOnet {
 
     fn prefix_len(&self) -> usize {
         self.history
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::PodBasis;
+    use crate::operators::metrics;
+    use tch::{Kind, Tensor};
+
+    /// Records made of a mean and three orthogonal modes (sines of 1, 2 and 3 periods, weights 3, 2, 1)
+    /// with random coefficients: three modes reproduce unseen records of that form exactly, two leave
+    /// the third mode's share, which the sines' orthogonality makes a closed form.
+    #[test]
+    fn the_pod_floor_is_zero_in_the_span_and_the_left_out_modes_share_outside_it() {
+        tch::manual_seed(3);
+        let nt = 200;
+        let t = Tensor::arange(nt, (Kind::Double, tch::Device::Cpu))
+            * (std::f64::consts::TAU / nt as f64);
+        let mean = (&t * 0.5).cos() * 2.0 + 5.0;
+        let modes = Tensor::stack(
+            &[t.sin() * 3.0, (&t * 2.0).sin() * 2.0, (&t * 3.0).sin()],
+            0,
+        );
+        let records =
+            |n: i64| Tensor::randn([n, 3], (Kind::Double, tch::Device::Cpu)).matmul(&modes) + &mean;
+        let (train, test) = (records(400), records(50));
+        let basis = PodBasis::fit(&train, 3).unwrap();
+        // Decreasing singular values, orthonormal modes.
+        let s = Vec::<f64>::try_from(&basis.singular).unwrap();
+        assert!(s[0] > s[1] && s[1] > s[2] && s[2] > 0.0, "{s:?}");
+        let gram = basis.modes.matmul(&basis.modes.tr());
+        assert!(
+            f64::try_from(
+                (gram - Tensor::eye(3, (Kind::Double, tch::Device::Cpu)))
+                    .abs()
+                    .max()
+            )
+            .unwrap()
+                < 1e-9
+        );
+        let err = |q: i64| {
+            let m = metrics::evaluate(&basis.first(q).project(&test), &test);
+            m.mse / f64::try_from((&test - &mean).square().mean(Kind::Double)).unwrap()
+        };
+        assert!(err(3) < 1e-20, "three modes span the records: {}", err(3));
+        // Two modes leave the third, whose share of the fluctuation energy is 1 / (9 + 4 + 1).
+        let left = err(2);
+        assert!(
+            (left - 1.0 / 14.0).abs() < 0.02,
+            "two modes leave {left}, expected about 1/14"
+        );
+        assert!(err(1) > left && err(0) > err(1));
     }
 }
