@@ -26,6 +26,17 @@ pub struct Row {
 /// Validation relative L2 levels whose time to reach is reported.
 pub const LEVELS: [f64; 2] = [0.1, 0.05];
 
+/// The kinds of the accuracy issue (`seakeep bench accuracy`'s default): the floor and one of each family.
+pub const ISSUE_KINDS: [&str; 7] = [
+    "linear",
+    "fno",
+    "pod-deeponet",
+    "deeponet-history",
+    "w-deeponet",
+    "sa-wno",
+    "gru",
+];
+
 impl Row {
     /// Seconds to reach `LEVELS[i]` (none: never within the budget).
     pub fn reach_s(&self, i: usize) -> Option<f64> {
@@ -220,13 +231,23 @@ pub fn reading(
     if case == 2 {
         if let (Some((goal, name)), Some(b)) = (target(response), best) {
             let v = target_value(b).unwrap_or(f64::NAN);
+            // A run of some kinds only cannot say that none of the others would meet it.
+            let absent: Vec<&str> = ISSUE_KINDS
+                .into_iter()
+                .filter(|k| !cells.iter().any(|c| c.model == *k))
+                .collect();
             let _ = write!(
                 s,
                 " Target for case 2: {name} <= {goal}: {}.",
                 if v <= goal {
                     format!("met ({v:.4})")
-                } else {
+                } else if absent.is_empty() {
                     format!("not met ({v:.4})")
+                } else {
+                    format!(
+                        "not met by the kinds of this run ({v:.4}; not in it: {})",
+                        absent.join(", ")
+                    )
                 }
             );
         }
@@ -405,7 +426,8 @@ mod tests {
             text,
             "Best neural kind by relative L2: **fno** at 0.1000, which beats `linear` (0.2000) by 50 %. \
              The best possible given the record is 0.0500: the best neural kind has closed 67 % of the \
-             gap from `linear` to it. Target for case 2: relative L2 <= 0.05: not met (0.1000).\n\n"
+             gap from `linear` to it. Target for case 2: relative L2 <= 0.05: not met by the kinds of \
+             this run (0.1000; not in it: pod-deeponet, deeponet-history, w-deeponet, sa-wno).\n\n"
         );
         // no target outside case 2
         let text = reading(7, "heave", None, None, &here);
@@ -434,7 +456,8 @@ mod tests {
         );
         assert!(
             text.ends_with(
-                "Target for case 2: fluctuation relative L2 <= 0.15: not met (0.5000).\n\n"
+                "Target for case 2: fluctuation relative L2 <= 0.15: not met by the kinds of this run \
+                 (0.5000; not in it: pod-deeponet, deeponet-history, w-deeponet, sa-wno, gru).\n\n"
             ),
             "{text}"
         );

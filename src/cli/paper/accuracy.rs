@@ -38,9 +38,6 @@ use seakeep::bench::TrialResult;
 /// The model column of neuraloperator's FNO.
 const PEER: &str = "neuraloperator fno";
 
-/// The kinds of the accuracy issue: the floor and one of each family.
-const DEFAULT_KINDS: &str = "linear,fno,pod-deeponet,deeponet-history,w-deeponet,sa-wno,gru";
-
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Clock {
     /// CPU seconds of this process: `--budget-s` x `--threads`.
@@ -55,7 +52,8 @@ pub struct AccuracyArgs {
     pub cases: String,
     #[arg(long, default_value = "heave,pitch,tension,surge")]
     pub responses: String,
-    #[arg(long, default_value = DEFAULT_KINDS)]
+    /// Kinds to train (default: the issue's, `bench::accuracy::ISSUE_KINDS`).
+    #[arg(long, default_value_t = seakeep::bench::accuracy::ISSUE_KINDS.join(","))]
     pub kinds: String,
     /// Fraction of each case's records (0.25: 3,500 training records in cases 2 and 7).
     #[arg(long, default_value_t = 0.25)]
