@@ -287,6 +287,7 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
         }
         data.push((d, predictability, ceiling));
     }
+    let revision = state.measured_by();
     let State {
         run, rows, curves, ..
     } = state;
@@ -296,6 +297,7 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
             .command_line
             .clone()
             .unwrap_or_else(|| std::env::args().collect::<Vec<_>>().join(" ")),
+        revision,
         seconds: run.seconds
             + match args.report_only {
                 true => 0.0,
@@ -697,6 +699,9 @@ fn write_figures(
 
 pub(super) struct Meta {
     pub command: String,
+    /// The revision of the build that measured the rows (the last, for a resumed run): a report written
+    /// later from the saved run (`--report-only`) names it, not its own.
+    pub revision: String,
     pub seconds: f64,
     /// How the rows came from several runs (`--resume`), if they did.
     pub resumed: Option<String>,
@@ -745,7 +750,7 @@ fn header(args: &AccuracyArgs, meta: &Meta) -> String {
          where a cell has more than one); {} libtorch threads. {}.\n",
         meta.command,
         seakeep::build_info::VERSION,
-        seakeep::build_info::GIT_REVISION,
+        meta.revision,
         meta.seconds,
         meta.resumed
             .as_ref()

@@ -223,6 +223,16 @@ impl State {
     }
 
     /// Everything so far, to `out`: results.csv, curves.csv and run.json (with `seconds` of this run).
+    /// The revision whose build measured the rows (the last run's): what the report names, also when
+    /// a later build writes it from the saved run (`--report-only`).
+    pub fn measured_by(&self) -> String {
+        self.run
+            .revisions
+            .last()
+            .cloned()
+            .unwrap_or_else(|| seakeep::build_info::GIT_REVISION.to_string())
+    }
+
     pub fn save(&self, out: &Path, seconds: f64) -> anyhow::Result<()> {
         write_rows(&out.join("results.csv"), &self.rows)?;
         write_curves(&out.join("curves.csv"), &self.curves)?;
@@ -511,6 +521,11 @@ mod tests {
         let r = State::start(&report).unwrap();
         assert_eq!(r.run.runs, saved.run.runs);
         assert_eq!(r.run.revisions, ["measured-here"]);
+        assert_eq!(
+            r.measured_by(),
+            "measured-here",
+            "the report names the measuring build"
+        );
         assert_eq!(r.run.simulator_sources, ["simulated-here"]);
         assert_eq!(
             r.rows.len(),

@@ -296,6 +296,7 @@ pub fn accuracy_report() -> String {
     let rows = accuracy_rows();
     let meta = accuracy::Meta {
         command: "seakeep bench accuracy --budget-s 300".into(),
+        revision: seakeep::build_info::GIT_REVISION.into(),
         seconds: 1234.5,
         resumed: None,
         load_before: "1.00 2.00\n".into(),
