@@ -222,7 +222,6 @@ impl State {
         })
     }
 
-    /// Everything so far, to `out`: results.csv, curves.csv and run.json (with `seconds` of this run).
     /// The revision whose build measured the rows (the last run's): what the report names, also when
     /// a later build writes it from the saved run (`--report-only`).
     pub fn measured_by(&self) -> String {
@@ -233,6 +232,7 @@ impl State {
             .unwrap_or_else(|| seakeep::build_info::GIT_REVISION.to_string())
     }
 
+    /// Everything so far, to `out`: results.csv, curves.csv and run.json (with `seconds` of this run).
     pub fn save(&self, out: &Path, seconds: f64) -> anyhow::Result<()> {
         write_rows(&out.join("results.csv"), &self.rows)?;
         write_curves(&out.join("curves.csv"), &self.curves)?;
