@@ -14,14 +14,14 @@ use seakeep::operators::deeponet::PodBasis;
 use seakeep::operators::metrics;
 use tch::{Kind, Tensor};
 
-fn rows(values: &[f32], nt: usize, idx: &[usize]) -> Tensor {
-    let mut out = Vec::with_capacity(idx.len() * nt);
-    for &i in idx {
-        out.extend_from_slice(&values[i * nt..(i + 1) * nt]);
-    }
-    Tensor::from_slice(&out)
-        .view([idx.len() as i64, nt as i64])
-        .to_kind(Kind::Double)
+/// A split's records of one response as `[n, nt]` f64 (None: the dataset lacks the response).
+fn response(split: &dataset::Dataset, response: Response) -> Option<Tensor> {
+    let values = split.responses.get(&response)?;
+    Some(
+        Tensor::from_slice(values)
+            .view([split.len() as i64, split.nt() as i64])
+            .to_kind(Kind::Double),
+    )
 }
 
 fn main() -> anyhow::Result<()> {
@@ -34,13 +34,11 @@ fn main() -> anyhow::Result<()> {
         qs = vec![25, 50, 100, 200, 400];
     }
     let ds = dataset::read_path(&path)?;
-    let split = ds
-        .split
-        .clone()
-        .ok_or_else(|| anyhow::anyhow!("{} has no split array", path.display()))?;
+    let (train, test) = (
+        dataset::select_split(&ds, SPLIT_TRAIN)?,
+        dataset::select_split(&ds, SPLIT_TEST)?,
+    );
     let nt = ds.nt();
-    let of = |s: u8| -> Vec<usize> { (0..ds.len()).filter(|&i| split[i] == s).collect() };
-    let (train, test) = (of(SPLIT_TRAIN), of(SPLIT_TEST));
     println!(
         "{}: {} training and {} test records of {nt} points",
         path.display(),
@@ -52,12 +50,12 @@ fn main() -> anyhow::Result<()> {
         print!(" {:>9}", format!("q = {q}"));
     }
     println!("  (test relative L2 of the projection; tension: of its fluctuation)");
-    for response in Response::ALL {
-        let Some(values) = ds.responses.get(&response) else {
+    for r in Response::ALL {
+        let (Some(y_train), Some(y_test)) = (self::response(&train, r), self::response(&test, r))
+        else {
             continue;
         };
-        let fluct = response == Response::Tension;
-        let (y_train, y_test) = (rows(values, nt, &train), rows(values, nt, &test));
+        let fluct = r == Response::Tension;
         // The test error as the reports score it: relative L2, of the fluctuation for tension.
         let score = |approx: &Tensor| {
             let m = metrics::evaluate(approx, &y_test);
@@ -76,7 +74,7 @@ fn main() -> anyhow::Result<()> {
         let basis = PodBasis::fit(&y_train, most)?;
         print!(
             "{:<8} {:>12.4}",
-            response.name(),
+            r.name(),
             score(&basis.first(0).project(&y_test))
         );
         for &q in &qs {
