@@ -232,3 +232,53 @@ fn predict_writes_one_array_per_response_of_the_model() {
         }
     }
 }
+
+/// `seakeep study` trains every (kind, response, trial) on a file, in this process, and prints the
+/// comparison table the HTTP study answers with: each cell's trials, all succeeded, with finite
+/// metrics, and the best kind per response.
+#[test]
+fn seakeep_study_trains_each_cell_and_prints_the_comparison() {
+    let dir = tempfile::tempdir().unwrap();
+    let data = dir.path().join("data.npz");
+    std::fs::write(&data, four_response_npz(20, NT, false, 1)).unwrap();
+    let table = last_line(&seakeep_ok(&[
+        "study",
+        "--data",
+        path(&data),
+        "--responses",
+        "heave,pitch",
+        "--kinds",
+        "linear,fno",
+        "--preset",
+        "small",
+        "--epochs",
+        "2",
+        "--trials",
+        "2",
+        "--threads",
+        "1",
+    ]));
+    let rows = table["rows"].as_array().expect("rows");
+    assert_eq!(rows.len(), 4, "{table}");
+    for row in rows {
+        assert_eq!(
+            (row["trials"].as_u64(), row["succeeded"].as_u64()),
+            (Some(2), Some(2)),
+            "{row}"
+        );
+        for metric in ["test_mse", "test_rel_l2", "test_skill", "train_seconds"] {
+            assert_eq!(row[metric]["n"], 2, "{metric}: {row}");
+            assert!(
+                row[metric]["mean"].as_f64().unwrap().is_finite(),
+                "{metric}: {row}"
+            );
+        }
+    }
+    for response in ["heave", "pitch"] {
+        let best = table["best"][response]["kind"].as_str();
+        assert!(matches!(best, Some("linear" | "fno")), "{table}");
+    }
+    let out = seakeep(&["study", "--data", path(&data), "--kinds", "fnord"]);
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("fnord"));
+}

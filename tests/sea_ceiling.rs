@@ -137,3 +137,39 @@ fn seakeep_ceiling_prints_the_figures_and_refuses_bad_input() {
         );
     }
 }
+
+/// `seakeep ceiling --json` with `extra` flags, 2 records on one thread: its JSON.
+fn ceiling_json(extra: &[&str]) -> serde_json::Value {
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_seakeep"))
+        .args(["ceiling", "--hs", "3.5", "--tz", "8.5", "--records", "2"])
+        .args(["--threads", "1", "--json"])
+        .args(extra)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{extra:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+/// The ceiling holds for the model it is measured on: `ceiling` takes `simulate`'s flags for it, and
+/// `--mooring` / `--build-up-s` mean what the same fields of `--options` mean.
+#[test]
+fn seakeep_ceiling_measures_the_model_its_simulator_flags_name() {
+    let flags = ceiling_json(&["--mooring", "quasi-static", "--build-up-s", "0"]);
+    let options = ceiling_json(&[
+        "--options",
+        r#"{"mooring": "quasi-static", "build_up_s": 0}"#,
+    ]);
+    assert_eq!(flags, options);
+    let default = ceiling_json(&[]);
+    assert_ne!(flags["responses"], default["responses"]);
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_seakeep"))
+        .args(["ceiling", "--hs", "3.5", "--tz", "8.5", "--mooring", "taut"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("--mooring"));
+}

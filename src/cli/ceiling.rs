@@ -24,19 +24,17 @@ pub struct CeilingArgs {
     pub spectrum: super::simulate::SpectrumArgs,
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
-    /// Simulation threads (default: all cores).
-    #[arg(long)]
-    pub threads: Option<usize>,
-    /// The simulator's options as JSON, inline or @FILE (as `seakeep simulate --options`).
-    #[arg(long)]
-    pub options: Option<String>,
+    // The simulator's flags, as `seakeep simulate` takes them: the ceiling holds for the model it
+    // is measured on, so measure it with the options a dataset was simulated with.
+    #[command(flatten)]
+    pub simulator: super::simulate::SimulatorArgs,
     /// Print the result as JSON instead of a table.
     #[arg(long)]
     pub json: bool,
 }
 
 pub fn run(args: CeilingArgs) -> anyhow::Result<()> {
-    let options = super::simulate::sim_options(args.options.as_deref(), None, None)?;
+    let options = args.simulator.sim_options()?;
     let sim = sea::Simulator::new(sea::HydroDatabase::mss_semisub()?, options.to_config()?)?;
     let initial = if args.initial == "varying" {
         InitialConditions::Varying
@@ -44,7 +42,7 @@ pub fn run(args: CeilingArgs) -> anyhow::Result<()> {
         InitialConditions::Zero
     };
     let spectrum = args.spectrum.options();
-    let threads = seakeep::config::or_cores(args.threads);
+    let threads = args.simulator.threads();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
         .build()?;

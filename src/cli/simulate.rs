@@ -44,6 +44,16 @@ pub struct SimulateArgs {
     /// Base RNG seed; record i uses a seed derived from (seed, i), whatever the thread count.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
+    #[command(flatten)]
+    pub simulator: SimulatorArgs,
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// The simulator's own flags (threads and the physical model's options), shared by the commands
+/// that simulate: `simulate` and `ceiling` (whose figures hold for the model they were measured on).
+#[derive(Debug, clap::Args)]
+pub struct SimulatorArgs {
     /// Simulation threads (default: all cores).
     #[arg(long)]
     pub threads: Option<usize>,
@@ -58,8 +68,21 @@ pub struct SimulateArgs {
     /// override it.
     #[arg(long)]
     pub options: Option<String>,
-    #[arg(long)]
-    pub out: PathBuf,
+}
+
+impl SimulatorArgs {
+    /// The simulator's options these flags give (`sim_options`).
+    pub fn sim_options(&self) -> anyhow::Result<SimOptions> {
+        sim_options(
+            self.options.as_deref(),
+            self.mooring.as_deref(),
+            self.build_up_s,
+        )
+    }
+
+    pub fn threads(&self) -> usize {
+        seakeep::config::or_cores(self.threads)
+    }
 }
 
 /// The wave spectrum's flags, shared by the commands that synthesise a sea.
@@ -83,7 +106,7 @@ impl SpectrumArgs {
 }
 
 /// The simulator's options from `--options` (JSON inline or @FILE), then `--mooring` and `--build-up-s`.
-pub fn sim_options(
+fn sim_options(
     json: Option<&str>,
     mooring: Option<&str>,
     build_up_s: Option<f64>,
@@ -119,11 +142,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         Some(_) => Some(InitialConditions::Zero),
         None => None,
     };
-    let options = sim_options(
-        args.options.as_deref(),
-        args.mooring.as_deref(),
-        args.build_up_s,
-    )?;
+    let options = args.simulator.sim_options()?;
     let request = match (args.case, args.hs) {
         (Some(case), _) => {
             let response = Response::parse(&args.response).with_context(|| {
@@ -161,7 +180,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         (None, None) => anyhow::bail!("give --hs, --tz and --samples, or --case"),
     };
     let total = sea::planned_records(&request)?;
-    let threads = seakeep::config::or_cores(args.threads);
+    let threads = args.simulator.threads();
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(threads.max(1))
         .build()?;

@@ -98,39 +98,13 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
             options: &resolved.options,
             start: Default::default(),
         };
+        let trial =
+            |state| TrialResult::unmeasured(&kind, response, job.seed, format!("local-{i}"), state);
         let result = match train_trial(&plan, &mut |_| {}, &cancel) {
-            Ok(t) => TrialResult {
-                kind: kind.clone(),
-                response: response.name().into(),
-                seed: job.seed,
-                job_id: format!("local-{i}"),
-                state: JobState::Succeeded,
-                run_id: None,
-                model_id: None,
-                test_mse: Some(t.report.metrics.test_mse),
-                test_rel_l2: Some(t.report.metrics.test_rel_l2),
-                test_skill: t.report.metrics.test_skill,
-                test_fluct_rel_l2: Some(t.report.metrics.test_fluct_rel_l2),
-                train_seconds: Some(t.train_seconds),
-                inference_ms_per_record: t.report.inference_ms_per_record,
-            },
+            Ok(t) => trial(JobState::Succeeded).measured(&t),
             Err(e) => {
                 eprintln!("\n{kind} for {}: {e}", response.name());
-                TrialResult {
-                    kind: kind.clone(),
-                    response: response.name().into(),
-                    seed: job.seed,
-                    job_id: format!("local-{i}"),
-                    state: JobState::Failed,
-                    run_id: None,
-                    model_id: None,
-                    test_mse: None,
-                    test_rel_l2: None,
-                    test_skill: None,
-                    test_fluct_rel_l2: None,
-                    train_seconds: None,
-                    inference_ms_per_record: None,
-                }
+                trial(JobState::Failed)
             }
         };
         trials.push(result);

@@ -11,6 +11,7 @@ use utoipa::ToSchema;
 
 use super::schema;
 use super::train::{DatasetShape, TrainRequest, MAX_TRIALS};
+use super::trial::Trial;
 use crate::dataset::Response;
 use crate::operators::{ModelSpec, KINDS};
 use crate::store::jobs::JobState;
@@ -199,6 +200,48 @@ pub struct TrialResult {
     pub test_fluct_rel_l2: Option<f64>,
     pub train_seconds: Option<f64>,
     pub inference_ms_per_record: Option<f64>,
+}
+
+impl TrialResult {
+    /// A trial in `state` with no run, model or metrics (yet).
+    pub fn unmeasured(
+        kind: &str,
+        response: Response,
+        seed: u64,
+        job_id: String,
+        state: JobState,
+    ) -> Self {
+        TrialResult {
+            kind: kind.to_string(),
+            response: response.name().to_string(),
+            seed,
+            job_id,
+            state,
+            run_id: None,
+            model_id: None,
+            test_mse: None,
+            test_rel_l2: None,
+            test_skill: None,
+            test_fluct_rel_l2: None,
+            train_seconds: None,
+            inference_ms_per_record: None,
+        }
+    }
+
+    /// This trial, succeeded with the test metrics of `trial` (a training run in this process).
+    pub fn measured(self, trial: &Trial) -> Self {
+        let m = &trial.report.metrics;
+        TrialResult {
+            state: JobState::Succeeded,
+            test_mse: Some(m.test_mse),
+            test_rel_l2: Some(m.test_rel_l2),
+            test_skill: m.test_skill,
+            test_fluct_rel_l2: Some(m.test_fluct_rel_l2),
+            train_seconds: Some(trial.train_seconds),
+            inference_ms_per_record: trial.report.inference_ms_per_record,
+            ..self
+        }
+    }
 }
 
 /// Mean and sample standard deviation of `xs` as `{mean, std, n}` (null when empty).

@@ -227,14 +227,7 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
                     }
                     let (row, curve) = train_cell(&args, &d, &[response], kind, trial, &cancel);
                     log_rows(&row);
-                    if let (0, Some(c)) = (trial, curve.into_iter().next()) {
-                        state
-                            .curves
-                            .entry((case, response.name().to_string()))
-                            .or_default()
-                            .push((kind.clone(), c));
-                    }
-                    state.rows.extend(row);
+                    state.keep(case, kind, trial, &[response], row, curve);
                     save(&state)?;
                 }
             }
@@ -251,16 +244,7 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
                     }
                     let (row, curve) = train_cell(&args, &d, &responses, kind, trial, &cancel);
                     log_rows(&row);
-                    if trial == 0 {
-                        for (r, c) in responses.iter().zip(curve) {
-                            state
-                                .curves
-                                .entry((case, r.name().to_string()))
-                                .or_default()
-                                .push((model.clone(), c));
-                        }
-                    }
-                    state.rows.extend(row);
+                    state.keep(case, &model, trial, &responses, row, curve);
                     save(&state)?;
                 }
             }
@@ -271,16 +255,10 @@ pub fn run(args: AccuracyArgs) -> anyhow::Result<()> {
                     if args.report_only || state.done(case, PEER, trial, &[response.name()]) {
                         continue;
                     }
-                    let row = peer(&args, &d, response, trial);
-                    log_rows(std::slice::from_ref(&row.0));
-                    if let (0, Some(c)) = (trial, row.1) {
-                        state
-                            .curves
-                            .entry((case, response.name().to_string()))
-                            .or_default()
-                            .push((PEER.into(), c));
-                    }
-                    state.rows.push(row.0);
+                    let (row, curve) = peer(&args, &d, response, trial);
+                    log_rows(std::slice::from_ref(&row));
+                    let curve = curve.into_iter().collect();
+                    state.keep(case, PEER, trial, &[response], vec![row], curve);
                     save(&state)?;
                 }
             }

@@ -19,6 +19,7 @@ use anyhow::Context;
 use seakeep::bench::accuracy::Row;
 use seakeep::bench::TrialResult;
 use seakeep::dataset::atomic::write_atomic;
+use seakeep::dataset::Response;
 use seakeep::sea::ceiling::Ceiling;
 
 use super::accuracy::{AccuracyArgs, Clock, Curve};
@@ -230,6 +231,28 @@ impl State {
             .last()
             .cloned()
             .unwrap_or_else(|| seakeep::build_info::GIT_REVISION.to_string())
+    }
+
+    /// Keeps one training's rows and, for trial 0, its validation curve of each of `responses` (in
+    /// the order the training returned them), under `model`.
+    pub fn keep(
+        &mut self,
+        case: u8,
+        model: &str,
+        trial: usize,
+        responses: &[Response],
+        rows: Vec<Row>,
+        curves: Vec<Curve>,
+    ) {
+        if trial == 0 {
+            for (r, c) in responses.iter().zip(curves) {
+                self.curves
+                    .entry((case, r.name().to_string()))
+                    .or_default()
+                    .push((model.to_string(), c));
+            }
+        }
+        self.rows.extend(rows);
     }
 
     /// Everything so far, to `out`: results.csv, curves.csv and run.json (with `seconds` of this run).
