@@ -21,67 +21,22 @@ pub const KNOWN_ARRAYS: [&str; 11] = [
 /// split (if any). dtypes: t/hs/tz float64, records/ic float32, seed int64, split uint8.
 pub fn dataset_to_arrays(ds: &Dataset) -> Vec<(String, NdArray)> {
     let (n, nt) = (ds.len(), ds.nt());
+    let array = |name: &str, shape: Vec<usize>, data: ArrayData| {
+        (name.to_string(), NdArray { shape, data })
+    };
     let mut v = vec![
-        (
-            "t".to_string(),
-            NdArray {
-                shape: vec![nt],
-                data: ArrayData::F64(ds.t.clone()),
-            },
-        ),
-        (
-            "eta".to_string(),
-            NdArray {
-                shape: vec![n, nt],
-                data: ArrayData::F32(ds.eta.clone()),
-            },
-        ),
+        array("t", vec![nt], ArrayData::F64(ds.t.clone())),
+        array("eta", vec![n, nt], ArrayData::F32(ds.eta.clone())),
     ];
     for (r, a) in &ds.responses {
-        v.push((
-            r.name().to_string(),
-            NdArray {
-                shape: vec![n, nt],
-                data: ArrayData::F32(a.clone()),
-            },
-        ));
+        v.push(array(r.name(), vec![n, nt], ArrayData::F32(a.clone())));
     }
-    v.push((
-        "ic".into(),
-        NdArray {
-            shape: vec![n, 6],
-            data: ArrayData::F32(ds.ic.clone()),
-        },
-    ));
-    v.push((
-        "hs".into(),
-        NdArray {
-            shape: vec![n],
-            data: ArrayData::F64(ds.hs.clone()),
-        },
-    ));
-    v.push((
-        "tz".into(),
-        NdArray {
-            shape: vec![n],
-            data: ArrayData::F64(ds.tz.clone()),
-        },
-    ));
-    v.push((
-        "seed".into(),
-        NdArray {
-            shape: vec![n],
-            data: ArrayData::I64(ds.seed.clone()),
-        },
-    ));
+    v.push(array("ic", vec![n, 6], ArrayData::F32(ds.ic.clone())));
+    v.push(array("hs", vec![n], ArrayData::F64(ds.hs.clone())));
+    v.push(array("tz", vec![n], ArrayData::F64(ds.tz.clone())));
+    v.push(array("seed", vec![n], ArrayData::I64(ds.seed.clone())));
     if let Some(s) = &ds.split {
-        v.push((
-            "split".into(),
-            NdArray {
-                shape: vec![n],
-                data: ArrayData::U8(s.clone()),
-            },
-        ));
+        v.push(array("split", vec![n], ArrayData::U8(s.clone())));
     }
     v
 }

@@ -115,15 +115,7 @@ fn records_array(name: &str, r: Records) -> Result<NdArray> {
         Records::One(v) => NdArray::f32(vec![v.len()], v),
         Records::Many(rows) => {
             let w = rows.first().map_or(0, Vec::len);
-            if let Some((i, row)) = rows.iter().enumerate().find(|(_, r)| r.len() != w) {
-                return Err(DatasetError::Shape {
-                    array: name.into(),
-                    expected: format!("every row of length {w} (as row 0)"),
-                    got: format!("row {i} of length {}", row.len()),
-                });
-            }
-            let n = rows.len();
-            NdArray::f32(vec![n, w], rows.into_iter().flatten().collect())
+            super::json::rows_to_array(name, rows, w, "as row 0")
         }
     }
 }

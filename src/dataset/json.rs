@@ -54,7 +54,12 @@ struct JsonDataset {
 }
 
 /// Rows of equal length `width` → a [rows, width] array; the error names the first bad row.
-fn rows_to_array(name: &str, rows: Vec<Vec<f32>>, width: usize, what: &str) -> Result<NdArray> {
+pub(super) fn rows_to_array(
+    name: &str,
+    rows: Vec<Vec<f32>>,
+    width: usize,
+    what: &str,
+) -> Result<NdArray> {
     if let Some((i, r)) = rows.iter().enumerate().find(|(_, r)| r.len() != width) {
         return Err(DatasetError::Shape {
             array: name.into(),

@@ -231,7 +231,7 @@ pub fn read_npy(bytes: &[u8], max_data_bytes: u64) -> Result<NdArray> {
     let payload = &payload[..nbytes as usize];
     let data = decode(kind, little, payload);
     let data = if h.fortran_order && h.shape.len() > 1 {
-        reorder_fortran(data, &h.shape)
+        data.fortran_to_c(&h.shape)
     } else {
         data
     };
@@ -269,14 +269,17 @@ fn decode(kind: Kind, little: bool, p: &[u8]) -> ArrayData {
     }
 }
 
-fn reorder_fortran(data: ArrayData, shape: &[usize]) -> ArrayData {
-    match data {
-        ArrayData::F32(v) => ArrayData::F32(fortran_to_c(&v, shape)),
-        ArrayData::F64(v) => ArrayData::F64(fortran_to_c(&v, shape)),
-        ArrayData::I64(v) => ArrayData::I64(fortran_to_c(&v, shape)),
-        ArrayData::I32(v) => ArrayData::I32(fortran_to_c(&v, shape)),
-        ArrayData::U8(v) => ArrayData::U8(fortran_to_c(&v, shape)),
-        ArrayData::Bool(v) => ArrayData::Bool(fortran_to_c(&v, shape)),
+impl ArrayData {
+    /// The same values, from Fortran (column-major) to C order for `shape`.
+    pub(crate) fn fortran_to_c(self, shape: &[usize]) -> ArrayData {
+        match self {
+            ArrayData::F32(v) => ArrayData::F32(fortran_to_c(&v, shape)),
+            ArrayData::F64(v) => ArrayData::F64(fortran_to_c(&v, shape)),
+            ArrayData::I64(v) => ArrayData::I64(fortran_to_c(&v, shape)),
+            ArrayData::I32(v) => ArrayData::I32(fortran_to_c(&v, shape)),
+            ArrayData::U8(v) => ArrayData::U8(fortran_to_c(&v, shape)),
+            ArrayData::Bool(v) => ArrayData::Bool(fortran_to_c(&v, shape)),
+        }
     }
 }
 
@@ -345,18 +348,10 @@ pub fn write_npy(a: &NdArray) -> Vec<u8> {
     out.resize(total - 1, b' ');
     out.push(b'\n');
     match &a.data {
-        ArrayData::F32(v) => v
-            .iter()
-            .for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
-        ArrayData::F64(v) => v
-            .iter()
-            .for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
-        ArrayData::I64(v) => v
-            .iter()
-            .for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
-        ArrayData::I32(v) => v
-            .iter()
-            .for_each(|x| out.extend_from_slice(&x.to_le_bytes())),
+        ArrayData::F32(v) => out.extend(v.iter().flat_map(|x| x.to_le_bytes())),
+        ArrayData::F64(v) => out.extend(v.iter().flat_map(|x| x.to_le_bytes())),
+        ArrayData::I64(v) => out.extend(v.iter().flat_map(|x| x.to_le_bytes())),
+        ArrayData::I32(v) => out.extend(v.iter().flat_map(|x| x.to_le_bytes())),
         ArrayData::U8(v) => out.extend_from_slice(v),
         ArrayData::Bool(v) => out.extend(v.iter().map(|&b| b as u8)),
     }

@@ -246,6 +246,26 @@ fn stopped(ctx: &JobContext) -> bool {
     ctx.stop.load(std::sync::atomic::Ordering::Relaxed)
 }
 
+/// `f` of every seed in turn, `progress(i, "{what} i of n")` after the i-th; None once the job is
+/// told to stop.
+fn each_seed<T>(
+    ctx: &JobContext,
+    seeds: &[u64],
+    progress: &dyn Fn(usize, &str),
+    what: &str,
+    mut f: impl FnMut(u64) -> Result<T, String>,
+) -> Result<Option<Vec<T>>, String> {
+    let mut out = Vec::with_capacity(seeds.len());
+    for (i, &seed) in seeds.iter().enumerate() {
+        if stopped(ctx) {
+            return Ok(None);
+        }
+        out.push(f(seed)?);
+        progress(i + 1, &format!("{what} {} of {}", i + 1, seeds.len()));
+    }
+    Ok(Some(out))
+}
+
 fn run_inner(ctx: &JobContext) -> Result<Option<Value>, String> {
     let job: AssessJob = serde_json::from_str(&ctx.job.request)
         .map_err(|e| format!("stored request is not an assessment: {e}"))?;
@@ -260,20 +280,17 @@ fn run_inner(ctx: &JobContext) -> Result<Option<Value>, String> {
         let f = (step as f64 + done as f64 / seeds as f64) / steps as f64;
         ctx.progress(f.min(1.0), what, None);
     };
-    let mut eta = Vec::with_capacity(seeds);
-    for (i, seed) in req.seeds.iter().enumerate() {
-        if stopped(ctx) {
-            return Ok(None);
-        }
-        let e = long_sea::wave_elevation(&sim, req.hs, req.tz, *seed, &req.spectrum)
-            .map_err(|e| e.to_string())?;
-        eta.push(e.iter().map(|v| *v as f32).collect::<Vec<f32>>());
-        report(
-            0,
-            i + 1,
-            &format!("synthesised the waves of seed {} of {seeds}", i + 1),
-        );
-    }
+    let waves_of = |seed| {
+        let e = long_sea::wave_elevation(&sim, req.hs, req.tz, seed, &req.spectrum);
+        Ok(e.map_err(|e| e.to_string())?
+            .iter()
+            .map(|v| *v as f32)
+            .collect())
+    };
+    let what = "synthesised the waves of seed";
+    let Some(eta) = each_seed(ctx, &req.seeds, &|i, w| report(0, i, w), what, waves_of)? else {
+        return Ok(None);
+    };
     let models_of = |r: Response| {
         job.checkpoints
             .iter()
@@ -327,16 +344,15 @@ fn run_inner(ctx: &JobContext) -> Result<Option<Value>, String> {
         "statistics": predicted,
     });
     if req.compare_simulator {
-        let mut truth = Vec::with_capacity(seeds);
-        for (i, seed) in req.seeds.iter().enumerate() {
-            if stopped(ctx) {
-                return Ok(None);
-            }
-            let rec = long_sea::simulated_record(&sim, req.hs, req.tz, *seed, &req.spectrum)
-                .map_err(|e| e.to_string())?;
-            truth.push(rec.tension_kn);
-            report(2, i + 1, &format!("simulated seed {} of {seeds}", i + 1));
-        }
+        let tension_of = |seed| {
+            let rec = long_sea::simulated_record(&sim, req.hs, req.tz, seed, &req.spectrum);
+            Ok(rec.map_err(|e| e.to_string())?.tension_kn)
+        };
+        let progress = |i, w: &str| report(2, i, w);
+        let Some(truth) = each_seed(ctx, &req.seeds, &progress, "simulated seed", tension_of)?
+        else {
+            return Ok(None);
+        };
         let simulated = super::extremes::tension_statistics(&truth, req.threshold_kn());
         result["difference"] = difference(&predicted, &simulated);
         result["simulator"] = serde_json::to_value(&simulated).unwrap_or(Value::Null);

@@ -151,22 +151,32 @@ impl FftPlan {
 mod tests {
     use super::*;
 
+    /// The DFT by its definition: bin j = sum_k x_k exp(sign i 2 pi j k / n).
+    fn direct_dft(input: &[Complex], sign: f64) -> Vec<Complex> {
+        let n = input.len();
+        (0..n)
+            .map(|j| {
+                input.iter().enumerate().fold(Complex::ZERO, |acc, (k, x)| {
+                    let ph = sign * 2.0 * std::f64::consts::PI * (j * k) as f64 / n as f64;
+                    acc + *x * Complex::from_polar(1.0, ph)
+                })
+            })
+            .collect()
+    }
+
+    fn signal(n: usize, a: f64, b: f64) -> Vec<Complex> {
+        (0..n)
+            .map(|k| Complex::new((k as f64 * a).sin(), (k as f64 * b).cos()))
+            .collect()
+    }
+
     #[test]
     fn matches_direct_sum() {
-        let n = 16;
-        let plan = FftPlan::new(n);
-        let input: Vec<Complex> = (0..n)
-            .map(|k| Complex::new((k as f64 * 0.7).sin(), (k as f64 * 1.3).cos()))
-            .collect();
+        let input = signal(16, 0.7, 1.3);
         let mut data = input.clone();
-        plan.inverse_unscaled(&mut data);
-        for (j, got) in data.iter().enumerate() {
-            let mut want = Complex::ZERO;
-            for (k, x) in input.iter().enumerate() {
-                let ph = 2.0 * std::f64::consts::PI * (j * k) as f64 / n as f64;
-                want = want + *x * Complex::from_polar(1.0, ph);
-            }
-            assert!((want - *got).abs() < 1e-12);
+        FftPlan::new(16).inverse_unscaled(&mut data);
+        for (want, got) in direct_dft(&input, 1.0).iter().zip(&data) {
+            assert!((*want - *got).abs() < 1e-12);
         }
     }
 
@@ -174,18 +184,13 @@ mod tests {
     fn forward_then_inverse_is_n_times_identity() {
         let n = 64;
         let plan = FftPlan::new(n);
-        let input: Vec<Complex> = (0..n)
-            .map(|k| Complex::new((k as f64 * 0.3).cos(), (k as f64 * 0.9).sin()))
-            .collect();
+        let input = signal(n, 0.3, 0.9);
         let mut data = input.clone();
         plan.forward_unscaled(&mut data);
-        // bin 1 against the direct sum with exp(-i ...)
-        let mut want = Complex::ZERO;
-        for (k, x) in input.iter().enumerate() {
-            want = want
-                + *x * Complex::from_polar(1.0, -2.0 * std::f64::consts::PI * k as f64 / n as f64);
+        // every bin against the direct sum with exp(-i ...)
+        for (want, got) in direct_dft(&input, -1.0).iter().zip(&data) {
+            assert!((*want - *got).abs() < 1e-10);
         }
-        assert!((want - data[1]).abs() < 1e-10);
         plan.inverse_unscaled(&mut data);
         for (a, b) in data.iter().zip(&input) {
             assert!((a.scale(1.0 / n as f64) - *b).abs() < 1e-12);

@@ -7,7 +7,7 @@ use flate2::read::ZlibDecoder;
 
 use super::super::arrays::Arrays;
 use super::super::error::{malformed, unsupported, DatasetError, Result};
-use super::super::npy::{fortran_to_c, ArrayData, NdArray};
+use super::super::npy::{ArrayData, NdArray};
 use super::super::Limits;
 use super::*;
 
@@ -234,21 +234,10 @@ fn add_matrix(
         (MX_UINT8, r) => ArrayData::U8(r.into_int(&name)?.into_iter().map(|x| x as u8).collect()),
         (_, r) => ArrayData::I64(r.into_int(&name)?),
     };
-    let data = reorder(data, &dims);
+    let data = data.fortran_to_c(&dims);
     *budget -= needed;
     out.insert(name, NdArray { shape: dims, data });
     Ok(())
-}
-
-fn reorder(d: ArrayData, dims: &[usize]) -> ArrayData {
-    match d {
-        ArrayData::F64(v) => ArrayData::F64(fortran_to_c(&v, dims)),
-        ArrayData::F32(v) => ArrayData::F32(fortran_to_c(&v, dims)),
-        ArrayData::I64(v) => ArrayData::I64(fortran_to_c(&v, dims)),
-        ArrayData::I32(v) => ArrayData::I32(fortran_to_c(&v, dims)),
-        ArrayData::U8(v) => ArrayData::U8(fortran_to_c(&v, dims)),
-        ArrayData::Bool(v) => ArrayData::Bool(fortran_to_c(&v, dims)),
-    }
 }
 
 enum Raw {
