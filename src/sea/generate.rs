@@ -8,7 +8,9 @@ use super::platform::HydroDatabase;
 use super::record::{HullDrag, InitialConditions, SimConfig, Simulator};
 use super::spectrum::SpectrumOptions;
 use super::SeaError;
-use crate::dataset::{Dataset, Response, SPLIT_TEST, SPLIT_TRAIN, SPLIT_VALIDATION};
+use crate::dataset::{
+    Dataset, Response, SplitFractions, SPLIT_TEST, SPLIT_TRAIN, SPLIT_VALIDATION,
+};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
@@ -37,13 +39,6 @@ pub struct CaseRequest {
 
 fn is_zero(n: &usize) -> bool {
     *n == 0
-}
-
-/// Validation and test fractions of each explicit sea state's records (the last ones are test).
-#[derive(Debug, Clone, Copy, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct SplitFractions {
-    pub validation: f64,
-    pub test: f64,
 }
 
 /// The simulator's revision: 2 builds the sea up from calm water, integrates dynamic mooring lines and
@@ -204,7 +199,8 @@ pub struct SimulateRequest {
     pub seed: u64,
     #[serde(default)]
     pub spectrum: SpectrumOptions,
-    /// Only for explicit sea states: assign a split per record (cases always carry theirs).
+    /// Only for explicit sea states: assign a split per record, of each sea state's records the
+    /// fractions given to validation and test, the last ones testing (cases always carry theirs).
     #[serde(default)]
     pub split: Option<SplitFractions>,
     /// The physical model's options (mooring model, build-up, damping); defaults when absent.

@@ -31,6 +31,8 @@ mod spectrum;
 mod wamit;
 mod waves;
 
+/// The split fractions a simulation request assigns: the dataset's own type.
+pub use crate::dataset::SplitFractions;
 pub use cases::{
     case_recipe, case_recipe_with, north_atlantic_scatter, CaseRecipe, CaseSplitSizes,
     SeaStateCount, SCATTER_COUNTS, SCATTER_TZ_S,
@@ -42,7 +44,7 @@ pub use excitation::{excitation_rad_s, ExcitationTable};
 pub use fft::{Complex, FftPlan};
 pub use generate::{
     generate, generate_with, planned_records, record_seed, CaseRequest, SimOptions,
-    SimulateRequest, SplitFractions, MAX_RECORDS, SIMULATOR_REVISION,
+    SimulateRequest, MAX_RECORDS, SIMULATOR_REVISION,
 };
 pub use lumped::{
     simulate_prescribed, FairleadLoad, LineScratch, LineSpec, LineState, LumpedLine,
