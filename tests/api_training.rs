@@ -89,6 +89,17 @@ async fn generate_train_two_kinds_list_and_predict() {
     assert!(none["items"].as_array().unwrap().is_empty());
     let bad = app.get("/v1/runs?limit=0").await;
     assert_eq!(bad.status(), 400);
+    // A filter value none of the documented ones is refused by name (an empty page would hide it).
+    for (query, named) in [
+        ("state=succeded", "succeeded"),
+        ("kind=fnord", "fnord"),
+        ("response=yaw", "yaw"),
+    ] {
+        let bad = app.get(&format!("/v1/runs?{query}")).await;
+        assert_eq!(bad.status(), 400, "{query}");
+        let body = bad.text().await.unwrap();
+        assert!(body.contains(named), "{query}: {body}");
+    }
 
     let listed: Value = app.get_json("/v1/models?response=heave").await;
     let items = listed["items"].as_array().unwrap();

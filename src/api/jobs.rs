@@ -16,7 +16,7 @@ use utoipa::{IntoParams, ToSchema};
 use super::error::{answers, ApiError, ErrorBody, OrNotFound};
 use super::extract::ApiJson;
 use super::openapi::ResourceId;
-use super::pagination::{Page, PageQuery};
+use super::pagination::{state_filter, Page, PageQuery};
 use super::state::AppState;
 use crate::jobs::train::{load_parent, DatasetShape, Parent, TrainRequest};
 use crate::store::jobs::{CancelOutcome, Enqueued, GeneratedDataset, JobKind, JobRow, JobState};
@@ -109,12 +109,7 @@ pub(super) async fn list_jobs(
     State(state): State<AppState>,
     Query(q): Query<JobListQuery>,
 ) -> Result<Json<Page<JobView>>, ApiError> {
-    let wanted = q
-        .state
-        .as_deref()
-        .map(str::parse::<JobState>)
-        .transpose()
-        .map_err(|e| ApiError::BadRequest(format!("state: {e}")))?;
+    let wanted = state_filter::<JobState>(q.state.as_deref())?;
     let limit = q.page.limit()?;
     let rows = state
         .store

@@ -80,7 +80,22 @@ pub(super) struct ModelListQuery {
     page: PageQuery,
 }
 
-fn kind_schema() -> utoipa::openapi::Object {
+/// The `response` and `kind` filters of a list: each one of the values the document lists, else 400
+/// naming them (an empty page would hide the typo).
+pub(super) fn check_filters(response: Option<&str>, kind: Option<&str>) -> Result<(), ApiError> {
+    if let Some(r) = response {
+        super::datasets::parse_response(r)?;
+    }
+    match kind {
+        Some(k) if !crate::operators::KINDS.contains(&k) => Err(ApiError::BadRequest(format!(
+            "kind must be one of {:?}, got '{k}'",
+            crate::operators::KINDS
+        ))),
+        _ => Ok(()),
+    }
+}
+
+pub(super) fn kind_schema() -> utoipa::openapi::Object {
     super::openapi::model_kind().build()
 }
 
@@ -95,18 +110,7 @@ pub(super) async fn list_models(
     State(state): State<AppState>,
     Query(q): Query<ModelListQuery>,
 ) -> Result<Json<Page<ModelView>>, ApiError> {
-    // A filter the document lists values for refuses any other (an empty page would hide the typo).
-    if let Some(r) = q.response.as_deref() {
-        super::datasets::parse_response(r)?;
-    }
-    if let Some(k) = q.kind.as_deref() {
-        if !crate::operators::KINDS.contains(&k) {
-            return Err(ApiError::BadRequest(format!(
-                "kind must be one of {:?}, got '{k}'",
-                crate::operators::KINDS
-            )));
-        }
-    }
+    check_filters(q.response.as_deref(), q.kind.as_deref())?;
     let limit = q.page.limit()?;
     let rows = state
         .store

@@ -290,6 +290,7 @@ macro_rules! text_enum_schema {
 text_enum_schema!(
     crate::store::jobs::JobKind => "JobKind",
     crate::store::jobs::JobState => "JobState",
+    crate::store::runs::RunState => "RunState",
 );
 
 /// A model kind (`operators::KINDS`), inline where a parameter takes one.

@@ -74,3 +74,13 @@ impl<T> Page<T> {
         Page { items, next_cursor }
     }
 }
+
+/// A list's `state` filter (a `text_enum!`'s names): the state, or 400 naming the states.
+pub(super) fn state_filter<T: std::str::FromStr<Err = String>>(
+    value: Option<&str>,
+) -> Result<Option<T>, ApiError> {
+    value
+        .map(str::parse::<T>)
+        .transpose()
+        .map_err(|e| ApiError::BadRequest(format!("state: {e}")))
+}

@@ -10,9 +10,9 @@ use utoipa::{IntoParams, ToSchema};
 
 use super::error::{answers, ApiError, ErrorBody, OrNotFound};
 use super::openapi::ResourceId;
-use super::pagination::{Page, PageQuery};
+use super::pagination::{state_filter, Page, PageQuery};
 use super::state::AppState;
-use crate::store::runs::{MetricPoint, RunFilter, RunRow};
+use crate::store::runs::{MetricPoint, RunFilter, RunRow, RunState};
 
 pub fn router() -> Router<AppState> {
     Router::new()
@@ -31,8 +31,8 @@ pub struct RunView {
     pub kind: String,
     pub response: String,
     pub dataset_id: String,
-    #[schema(schema_with = run_state)]
-    pub state: String,
+    #[schema(inline)]
+    pub state: RunState,
     #[schema(value_type = Object)]
     pub params: Value,
     pub code_version: String,
@@ -46,11 +46,6 @@ pub struct RunView {
     #[serde(skip_serializing_if = "Option::is_none")]
     #[schema(value_type = Vec<String>)]
     pub model_ids: Option<Vec<String>>,
-}
-
-/// The states the store gives a run (`store::runs`): running until it finishes.
-fn run_state() -> utoipa::openapi::Object {
-    super::openapi::string_enum(["running", "succeeded", "failed", "cancelled"]).build()
 }
 
 impl From<RunRow> for RunView {
@@ -85,12 +80,15 @@ pub(super) struct RunsQuery {
     /// Only runs of this job
     job_id: Option<String>,
     /// Only this model kind
+    #[param(schema_with = super::models::kind_schema)]
     kind: Option<String>,
     /// Only this response
+    #[param(value_type = Option<crate::dataset::Response>)]
     response: Option<String>,
     /// Only runs on this dataset
     dataset_id: Option<String>,
-    /// Only runs in this state (running, succeeded, failed, cancelled)
+    /// Only runs in this state
+    #[param(inline, value_type = Option<RunState>)]
     state: Option<String>,
 }
 
@@ -101,7 +99,7 @@ pub(super) struct RunsQuery {
     params(RunsQuery),
     responses(
         (status = 200, description = "A page of runs", body = inline(Page<RunView>)),
-        (status = 400, description = "Bad limit", body = ErrorBody),
+        (status = 400, description = "Bad limit, or a kind, response or state that is none of the listed values", body = ErrorBody),
     ))]
 pub(super) async fn list_runs(
     State(state): State<AppState>,
@@ -112,13 +110,15 @@ pub(super) async fn list_runs(
         before: None,
     }
     .limit()?;
+    super::models::check_filters(q.response.as_deref(), q.kind.as_deref())?;
+    let wanted = state_filter::<RunState>(q.state.as_deref())?;
     let filter = RunFilter {
         before: q.before.as_deref(),
         job_id: q.job_id.as_deref(),
         kind: q.kind.as_deref(),
         response: q.response.as_deref(),
         dataset_id: q.dataset_id.as_deref(),
-        state: q.state.as_deref(),
+        state: wanted,
     };
     let rows = state.store.runs(&filter, limit).await?;
     let ids: Vec<String> = rows.iter().map(|r| r.id.clone()).collect();

@@ -23,7 +23,7 @@ use crate::operators::{
 };
 use crate::store::artifacts::{ArtifactError, Artifacts};
 use crate::store::models::{ModelRow, NewModel};
-use crate::store::runs::NewRun;
+use crate::store::runs::{NewRun, RunState};
 
 pub use crate::store::artifacts::MODELS_DIR;
 pub const MAX_TRIALS: usize = 10;
@@ -546,7 +546,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
     for trial in 0..request.trials {
         if let Some(done) = existing
             .iter()
-            .find(|r| r.trial == trial as i64 && r.state == "succeeded")
+            .find(|r| r.trial == trial as i64 && r.state == RunState::Succeeded)
         {
             let models = ctx
                 .block_on(ctx.store.models_of_run(&done.id))
@@ -636,7 +636,12 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             Err(OperatorError::Cancelled) => {
                 // A cancelled run ends here; one stopped by shutdown stays open for the resumed job.
                 if ctx.stop_reason() == Some(super::StopReason::Cancelled) {
-                    let _ = ctx.block_on(ctx.store.finish_run(&run.id, "cancelled", None, None));
+                    let _ = ctx.block_on(ctx.store.finish_run(
+                        &run.id,
+                        RunState::Cancelled,
+                        None,
+                        None,
+                    ));
                 }
                 return JobOutcome::Stopped;
             }
@@ -644,7 +649,7 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
                 let msg = format!("trial {trial}: {e}");
                 let _ = ctx.block_on(ctx.store.finish_run(
                     &run.id,
-                    "failed",
+                    RunState::Failed,
                     Some(&json!({"error": msg})),
                     None,
                 ));

@@ -9,6 +9,19 @@ use sqlx::FromRow;
 use super::{now_ms, now_rfc3339, JsonText, Store, StoreError, Table};
 use crate::build_info;
 
+text_enum!(
+    "run state",
+    /// Where a run (one trial of a job) stands (the `state` column): `running` from its start until
+    /// it ends `succeeded` (its model registered), `failed` or `cancelled`; a run interrupted by a
+    /// shutdown stays `running` until its requeued job resumes it.
+    pub enum RunState {
+        Running = "running",
+        Succeeded = "succeeded",
+        Failed = "failed",
+        Cancelled = "cancelled",
+    }
+);
+
 #[derive(Debug, Clone, FromRow)]
 pub struct RunRow {
     pub id: String,
@@ -18,7 +31,7 @@ pub struct RunRow {
     pub response: String,
     pub dataset_id: String,
     pub params: JsonText<Value>,
-    pub state: String,
+    pub state: RunState,
     pub code_version: String,
     pub test_metrics: Option<JsonText<Value>>,
     pub train_seconds: Option<f64>,
@@ -52,7 +65,7 @@ pub struct RunFilter<'a> {
     pub kind: Option<&'a str>,
     pub response: Option<&'a str>,
     pub dataset_id: Option<&'a str>,
-    pub state: Option<&'a str>,
+    pub state: Option<RunState>,
 }
 
 pub struct NewRun<'a> {
@@ -177,7 +190,7 @@ impl Store {
     pub async fn finish_run(
         &self,
         id: &str,
-        state: &str,
+        state: RunState,
         test_metrics: Option<&Value>,
         train_seconds: Option<f64>,
     ) -> Result<(), StoreError> {
