@@ -4,6 +4,8 @@
 //! - the response in the record's first 150 s: only by the splice's band-limiting (a few 1e-3), while
 //!   its last 10 s change ten times more: the excitation's non-causal reach is felt at the end;
 //! - the measured ceiling: a skill just below 1 for heave and pitch of a zero-IC sea, finite everywhere.
+mod common;
+
 use seakeep::dataset::Response;
 use seakeep::sea::ceiling::ceiling;
 use seakeep::sea::{InitialConditions, Simulator, SpectrumOptions};
@@ -140,17 +142,18 @@ fn seakeep_ceiling_prints_the_figures_and_refuses_bad_input() {
 
 /// `seakeep ceiling --json` with `extra` flags, 2 records on one thread: its JSON.
 fn ceiling_json(extra: &[&str]) -> serde_json::Value {
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_seakeep"))
-        .args(["ceiling", "--hs", "3.5", "--tz", "8.5", "--records", "2"])
-        .args(["--threads", "1", "--json"])
-        .args(extra)
-        .output()
-        .unwrap();
-    assert!(
-        out.status.success(),
-        "{extra:?}: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let base = [
+        "ceiling",
+        "--hs",
+        "3.5",
+        "--tz",
+        "8.5",
+        "--records",
+        "2",
+        "--threads",
+        "1",
+    ];
+    let out = common::seakeep_ok(&[&base[..], &["--json"], extra].concat());
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
@@ -166,10 +169,7 @@ fn seakeep_ceiling_measures_the_model_its_simulator_flags_name() {
     assert_eq!(flags, options);
     let default = ceiling_json(&[]);
     assert_ne!(flags["responses"], default["responses"]);
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_seakeep"))
-        .args(["ceiling", "--hs", "3.5", "--tz", "8.5", "--mooring", "taut"])
-        .output()
-        .unwrap();
+    let out = common::seakeep(&["ceiling", "--hs", "3.5", "--tz", "8.5", "--mooring", "taut"]);
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("--mooring"));
 }

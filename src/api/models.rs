@@ -73,30 +73,11 @@ pub(super) struct ModelListQuery {
     /// Models that answer for this response, multi-response models among them
     #[param(value_type = Option<crate::dataset::Response>)]
     response: Option<String>,
-    #[param(schema_with = kind_schema)]
+    #[param(schema_with = super::pagination::kind_schema)]
     kind: Option<String>,
     #[serde(flatten)]
     #[param(ignore)]
     page: PageQuery,
-}
-
-/// The `response` and `kind` filters of a list: each one of the values the document lists, else 400
-/// naming them (an empty page would hide the typo).
-pub(super) fn check_filters(response: Option<&str>, kind: Option<&str>) -> Result<(), ApiError> {
-    if let Some(r) = response {
-        super::datasets::parse_response(r)?;
-    }
-    match kind {
-        Some(k) if !crate::operators::KINDS.contains(&k) => Err(ApiError::BadRequest(format!(
-            "kind must be one of {:?}, got '{k}'",
-            crate::operators::KINDS
-        ))),
-        _ => Ok(()),
-    }
-}
-
-pub(super) fn kind_schema() -> utoipa::openapi::Object {
-    super::openapi::model_kind().build()
 }
 
 /// List models, newest first
@@ -110,7 +91,7 @@ pub(super) async fn list_models(
     State(state): State<AppState>,
     Query(q): Query<ModelListQuery>,
 ) -> Result<Json<Page<ModelView>>, ApiError> {
-    check_filters(q.response.as_deref(), q.kind.as_deref())?;
+    super::pagination::check_filters(q.response.as_deref(), q.kind.as_deref())?;
     let limit = q.page.limit()?;
     let rows = state
         .store

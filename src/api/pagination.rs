@@ -1,5 +1,6 @@
 //! Cursor pagination shared by the list endpoints: `?limit=` (1..=500, default 50) and `?before=<id>`;
 //! ids are UUID v7, so "before" is "older than". The response carries `next_cursor` until the end.
+//! Also the list filters that take documented values (`state`, `kind`, `response`).
 
 use serde::{Deserialize, Serialize};
 use utoipa::{IntoParams, ToSchema};
@@ -83,4 +84,23 @@ pub(super) fn state_filter<T: std::str::FromStr<Err = String>>(
         .map(str::parse::<T>)
         .transpose()
         .map_err(|e| ApiError::BadRequest(format!("state: {e}")))
+}
+
+/// The `response` and `kind` filters of a list: each one of the values the document lists, else 400
+/// naming them (an empty page would hide the typo).
+pub(super) fn check_filters(response: Option<&str>, kind: Option<&str>) -> Result<(), ApiError> {
+    if let Some(r) = response {
+        super::datasets::parse_response(r)?;
+    }
+    match kind {
+        Some(k) if !crate::operators::KINDS.contains(&k) => Err(ApiError::BadRequest(format!(
+            "kind must be one of {:?}, got '{k}'",
+            crate::operators::KINDS
+        ))),
+        _ => Ok(()),
+    }
+}
+
+pub(super) fn kind_schema() -> utoipa::openapi::Object {
+    super::openapi::model_kind().build()
 }

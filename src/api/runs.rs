@@ -80,7 +80,7 @@ pub(super) struct RunsQuery {
     /// Only runs of this job
     job_id: Option<String>,
     /// Only this model kind
-    #[param(schema_with = super::models::kind_schema)]
+    #[param(schema_with = super::pagination::kind_schema)]
     kind: Option<String>,
     /// Only this response
     #[param(value_type = Option<crate::dataset::Response>)]
@@ -110,7 +110,7 @@ pub(super) async fn list_runs(
         before: None,
     }
     .limit()?;
-    super::models::check_filters(q.response.as_deref(), q.kind.as_deref())?;
+    super::pagination::check_filters(q.response.as_deref(), q.kind.as_deref())?;
     let wanted = state_filter::<RunState>(q.state.as_deref())?;
     let filter = RunFilter {
         before: q.before.as_deref(),

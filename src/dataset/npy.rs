@@ -269,6 +269,13 @@ fn decode(kind: Kind, little: bool, p: &[u8]) -> ArrayData {
     }
 }
 
+/// Appends each value of `v` as its `N` little-endian bytes (one copy per value).
+fn put_le<T: Copy, const N: usize>(out: &mut Vec<u8>, v: &[T], bytes: impl Fn(T) -> [u8; N]) {
+    for &x in v {
+        out.extend_from_slice(&bytes(x));
+    }
+}
+
 impl ArrayData {
     /// The same values, from Fortran (column-major) to C order for `shape`.
     pub(crate) fn fortran_to_c(self, shape: &[usize]) -> ArrayData {
@@ -348,10 +355,10 @@ pub fn write_npy(a: &NdArray) -> Vec<u8> {
     out.resize(total - 1, b' ');
     out.push(b'\n');
     match &a.data {
-        ArrayData::F32(v) => out.extend(v.iter().flat_map(|x| x.to_le_bytes())),
-        ArrayData::F64(v) => out.extend(v.iter().flat_map(|x| x.to_le_bytes())),
-        ArrayData::I64(v) => out.extend(v.iter().flat_map(|x| x.to_le_bytes())),
-        ArrayData::I32(v) => out.extend(v.iter().flat_map(|x| x.to_le_bytes())),
+        ArrayData::F32(v) => put_le(&mut out, v, |x| x.to_le_bytes()),
+        ArrayData::F64(v) => put_le(&mut out, v, |x| x.to_le_bytes()),
+        ArrayData::I64(v) => put_le(&mut out, v, |x| x.to_le_bytes()),
+        ArrayData::I32(v) => put_le(&mut out, v, |x| x.to_le_bytes()),
         ArrayData::U8(v) => out.extend_from_slice(v),
         ArrayData::Bool(v) => out.extend(v.iter().map(|&b| b as u8)),
     }
