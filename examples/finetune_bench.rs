@@ -206,19 +206,18 @@ fn main() -> anyhow::Result<()> {
                     keep_normalizer,
                 });
                 let t = Instant::now();
-                let start = operators::StartFrom {
-                    resume: None,
-                    warm: warm.as_ref(),
+                let options = options(args.epochs, seed);
+                let training = operators::Training {
+                    dataset: &small,
+                    responses: &[response],
+                    spec: &p.spec,
+                    options: &options,
+                    start: operators::StartFrom {
+                        resume: None,
+                        warm: warm.as_ref(),
+                    },
                 };
-                let out = operators::train_multi_from(
-                    &small,
-                    &[response],
-                    &p.spec,
-                    &options(args.epochs, seed),
-                    &mut |_| {},
-                    &cancel,
-                    start,
-                )?;
+                let out = training.run(&mut |_| {}, &cancel)?;
                 let mut e = test_error(&out.model, &variant, response)?;
                 e["seconds"] = json!(t.elapsed().as_secs_f64());
                 e["best_epoch"] = json!(out.best_epoch);

@@ -167,7 +167,7 @@ fn train_from_model_keeps_or_refits_the_normaliser_and_starts_from_the_parents_w
 #[test]
 fn predict_writes_one_array_per_response_of_the_model() {
     use seakeep::dataset::{Limits, Response};
-    use seakeep::operators::{preset, save_checkpoint, train_multi, Budget};
+    use seakeep::operators::{preset, save_checkpoint, Budget, Training};
     use std::sync::atomic::AtomicBool;
 
     tch::set_num_threads(1);
@@ -182,15 +182,9 @@ fn predict_writes_one_array_per_response_of_the_model() {
     let mut options = p.options.clone();
     options.budget = Budget::Epochs(2);
     options.threads = Some(1);
-    let out = train_multi(
-        &ds,
-        &responses,
-        &spec,
-        &options,
-        &mut |_| {},
-        &AtomicBool::new(false),
-    )
-    .unwrap();
+    let out = Training::new(&ds, &responses, &spec, &options)
+        .run(&mut |_| {}, &AtomicBool::new(false))
+        .unwrap();
     let ck = dir.path().join("multi");
     save_checkpoint(&out.model, &ck).unwrap();
 

@@ -7,7 +7,7 @@ use std::sync::atomic::AtomicBool;
 use seakeep::dataset::{Dataset, Response};
 use seakeep::operators::synthetic::{driven_oscillator, OscillatorConfig};
 use seakeep::operators::{
-    load_checkpoint, preset, save_checkpoint, train, train_multi, Budget, ModelSpec,
+    load_checkpoint, preset, save_checkpoint, train, Budget, ModelSpec, Training,
 };
 
 /// The oscillator's heave, plus a "pitch" that is its rate times 1000 (another filter of the same
@@ -57,15 +57,9 @@ fn learns_several(kind: &str, min_skill: f64) {
     let (spec, options) = multi_spec(kind, responses.len(), ds.nt());
     let cancel = AtomicBool::new(false);
     let mut epochs = Vec::new();
-    let out = train_multi(
-        &ds,
-        &responses,
-        &spec,
-        &options,
-        &mut |p| epochs.push(p.clone()),
-        &cancel,
-    )
-    .unwrap();
+    let out = Training::new(&ds, &responses, &spec, &options)
+        .run(&mut |p| epochs.push(p.clone()), &cancel)
+        .unwrap();
     assert_eq!(out.per_response.len(), 3);
     for (m, r) in out.per_response.iter().zip(responses) {
         assert_eq!(m.response, r);
@@ -142,14 +136,9 @@ fn mismatched_multi_response_requests_are_refused_before_training() {
     // What training `responses` with `spec` and `options` is refused with (no epoch may run).
     let refused =
         |responses: &[Response], spec: &ModelSpec, options: &seakeep::operators::TrainOptions| {
-            match train_multi(
-                &ds,
-                responses,
-                spec,
-                options,
-                &mut |_| panic!("no epoch may run"),
-                &cancel,
-            ) {
+            match Training::new(&ds, responses, spec, options)
+                .run(&mut |_| panic!("no epoch may run"), &cancel)
+            {
                 Err(e) => e.to_string(),
                 Ok(_) => panic!("trained"),
             }

@@ -7,7 +7,7 @@ use std::time::Duration;
 use seakeep::dataset::Response;
 use seakeep::operators::resume::ResumeConfig;
 use seakeep::operators::synthetic::{driven_oscillator, OscillatorConfig};
-use seakeep::operators::{preset, train_resumable, Budget, OperatorError};
+use seakeep::operators::{preset, Budget, OperatorError, Training};
 
 #[test]
 fn a_stopped_run_resumes_from_its_last_saved_epoch() {
@@ -30,36 +30,27 @@ fn a_stopped_run_resumes_from_its_last_saved_epoch() {
 
     let cancel = AtomicBool::new(false);
     let mut seen = Vec::new();
-    let first = train_resumable(
-        &ds,
-        Response::Heave,
-        &p.spec,
-        &options,
-        &mut |e| {
-            seen.push(e.epoch);
-            if e.epoch == 5 {
-                cancel.store(true, Ordering::SeqCst);
-            }
-        },
-        &cancel,
-        Some(&resume),
-    );
+    let first = Training::new(&ds, &[Response::Heave], &p.spec, &options)
+        .resuming(&resume)
+        .run(
+            &mut |e| {
+                seen.push(e.epoch);
+                if e.epoch == 5 {
+                    cancel.store(true, Ordering::SeqCst);
+                }
+            },
+            &cancel,
+        );
     assert!(matches!(first, Err(OperatorError::Cancelled)));
     assert_eq!(seen, vec![1, 2, 3, 4, 5]);
     assert!(resume.dir.join("state.json").exists());
 
     let never = AtomicBool::new(false);
     let mut resumed = Vec::new();
-    let outcome = train_resumable(
-        &ds,
-        Response::Heave,
-        &p.spec,
-        &options,
-        &mut |e| resumed.push(e.epoch),
-        &never,
-        Some(&resume),
-    )
-    .unwrap();
+    let outcome = Training::new(&ds, &[Response::Heave], &p.spec, &options)
+        .resuming(&resume)
+        .run(&mut |e| resumed.push(e.epoch), &never)
+        .unwrap();
     assert_eq!(
         resumed,
         (6..=12).collect::<Vec<_>>(),
@@ -90,15 +81,9 @@ fn a_stopped_run_resumes_from_its_last_saved_epoch() {
     // Another seed is another training: the saved state is not used.
     options.seed += 1;
     let mut fresh = Vec::new();
-    train_resumable(
-        &ds,
-        Response::Heave,
-        &p.spec,
-        &options,
-        &mut |e| fresh.push(e.epoch),
-        &never,
-        Some(&resume),
-    )
-    .unwrap();
+    Training::new(&ds, &[Response::Heave], &p.spec, &options)
+        .resuming(&resume)
+        .run(&mut |e| fresh.push(e.epoch), &never)
+        .unwrap();
     assert_eq!(fresh.first(), Some(&1));
 }

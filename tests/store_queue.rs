@@ -1,6 +1,6 @@
 //! The durable queue, on SQLite and on Postgres: claim order, leases, fencing, cancellation, crash reaping, idempotency,
 //! and metric steps that are never duplicated.
-use seakeep::store::jobs::{CancelOutcome, Enqueued, JobKind, JobState, Lease};
+use seakeep::store::jobs::{CancelOutcome, Enqueued, JobKind, JobState, Lease, NewJob};
 use seakeep::store::runs::NewRun;
 use seakeep::store::Store;
 use serde_json::json;
@@ -22,7 +22,7 @@ async fn new_job(
     max_attempts: i64,
 ) -> seakeep::store::jobs::JobRow {
     created(
-        s.enqueue_job(JobKind::Train, &params, None, max_attempts, None, None)
+        s.enqueue_job(NewJob::new(JobKind::Train, &params, max_attempts), None)
             .await
             .unwrap(),
     )
@@ -145,9 +145,15 @@ async fn idempotency_key_returns_the_first_job(s: Store) {
     let keyed = |params: serde_json::Value, digest: &'static str| {
         let s = &s;
         async move {
-            s.enqueue_job(JobKind::Train, &params, Some(("k1", digest)), 3, None, None)
-                .await
-                .unwrap()
+            s.enqueue_job(
+                NewJob {
+                    idempotency: Some(("k1", digest)),
+                    ..NewJob::new(JobKind::Train, &params, 3)
+                },
+                None,
+            )
+            .await
+            .unwrap()
         }
     };
     let first = created(keyed(json!({"x": 1}), "digest-a").await);
@@ -309,7 +315,7 @@ fn a_cancel_stops_a_job_running_in_this_process_through_its_flag() {
     );
     let waker = workers.waker();
     let job = created(
-        rt.block_on(s.enqueue_job(JobKind::Train, &json!({"n": 1}), None, 3, None, None))
+        rt.block_on(s.enqueue_job(NewJob::new(JobKind::Train, &json!({"n": 1}), 3), None))
             .unwrap(),
     );
     waker.wake();

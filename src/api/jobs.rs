@@ -19,7 +19,9 @@ use super::openapi::ResourceId;
 use super::pagination::{state_filter, Page, PageQuery};
 use super::state::AppState;
 use crate::jobs::train::{load_parent, DatasetShape, Parent, TrainRequest};
-use crate::store::jobs::{CancelOutcome, Enqueued, GeneratedDataset, JobKind, JobRow, JobState};
+use crate::store::jobs::{
+    CancelOutcome, Enqueued, GeneratedDataset, JobKind, JobRow, JobState, NewJob,
+};
 
 pub fn router() -> Router<AppState> {
     Router::new()
@@ -325,13 +327,15 @@ pub async fn submit(
     let max_queued = i64::try_from(state.config.max_queued_jobs).unwrap_or(i64::MAX);
     match state
         .store
-        .enqueue_job_within(
-            kind,
-            request,
-            idempotency,
-            MAX_ATTEMPTS,
-            dataset_id,
-            generates,
+        .enqueue_job(
+            NewJob {
+                kind,
+                request,
+                idempotency,
+                max_attempts: MAX_ATTEMPTS,
+                dataset_id,
+                generates,
+            },
             Some(max_queued),
         )
         .await?

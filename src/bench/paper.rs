@@ -345,31 +345,39 @@ mod tests {
         let lines = reading(&g, &[2], &["heave", "surge"]);
         assert_eq!(lines.len(), 4);
         // (1) heave: FNO (1) ahead of DeepONet (2) and GRU (3): 1 of 1 cell
-        assert!(
-            lines[0].contains("**: holds: FNO is the best")
-                && lines[0].ends_with("in 1 of 1 case × response cells."),
-            "{}",
-            lines[0]
+        says(
+            &lines[0],
+            &["**: holds: FNO is the best"],
+            "in 1 of 1 case × response cells.",
         );
         // (2) surge: the GRU (4) beats DeepONet with history (5)
-        assert!(
-            lines[1].contains("**: does not hold: it is the best of all kinds in 0 of 1 cases")
-                && lines[1].ends_with("(best per case: case 2: gru)."),
-            "{}",
-            lines[1]
+        says(
+            &lines[1],
+            &["**: does not hold: it is the best of all kinds in 0 of 1 cases"],
+            "(best per case: case 2: gru).",
         );
         // (3) heave: FNO 1 < GRU 3 (a hit); surge: DeepONet with history 5 > GRU 4 (a miss)
-        assert!(
-            lines[2].contains("**: holds only in part: ")
-                && lines[2].contains("in 1 of 2 case × response cells"),
-            "{}",
-            lines[2]
+        says(
+            &lines[2],
+            &[
+                "**: holds only in part: ",
+                "in 1 of 2 case × response cells",
+            ],
+            "",
         );
         // (4) needs cases 3, 4 and 5 (or 8, 9 and 10)
+        says(
+            &lines[3],
+            &[],
+            "**: not tested in this run (needs cases 3, 4 and 5 or 8, 9 and 10: run the full command).",
+        );
+    }
+
+    /// Asserts that `line` holds each of `parts` and ends with `end`.
+    fn says(line: &str, parts: &[&str], end: &str) {
         assert!(
-            lines[3].ends_with("**: not tested in this run (needs cases 3, 4 and 5 or 8, 9 and 10: run the full command)."),
-            "{}",
-            lines[3]
+            parts.iter().all(|p| line.contains(p)) && line.ends_with(end),
+            "{line}"
         );
     }
 
@@ -384,12 +392,10 @@ mod tests {
         }
         let g = grouped(&rows);
         let lines = reading(&g, &[3, 4, 5], &["heave", "tension"]);
-        assert!(
-            lines[3].ends_with(
-                "**: mostly holds: the paper's metric falls case by case for 2 of 3 kind × response pairs."
-            ),
-            "{}",
-            lines[3]
+        says(
+            &lines[3],
+            &[],
+            "**: mostly holds: the paper's metric falls case by case for 2 of 3 kind × response pairs.",
         );
     }
 }

@@ -10,7 +10,8 @@ use super::progress::Progress;
 use seakeep::dataset::{self, Response};
 use seakeep::jobs::study::{comparison, format_table, OneOrMany, StudyRequest, TrialResult};
 use seakeep::jobs::train::DatasetShape;
-use seakeep::jobs::trial::{train_trial, TrialPlan};
+use seakeep::jobs::trial::train_trial;
+use seakeep::operators::Training;
 use seakeep::store::jobs::JobState;
 
 #[derive(Debug, clap::Args)]
@@ -91,9 +92,9 @@ pub fn run(args: StudyArgs) -> anyhow::Result<()> {
         let resolved = job
             .resolve(shape, Some(threads))
             .map_err(|e| anyhow::anyhow!(e))?;
-        let plan = TrialPlan {
+        let plan = Training {
             dataset: &ds,
-            targets: &[response],
+            responses: &[response],
             spec: &resolved.spec,
             options: &resolved.options,
             start: Default::default(),

@@ -10,8 +10,8 @@ use serde_json::json;
 use super::progress::Progress;
 use seakeep::dataset::{self, Response};
 use seakeep::jobs::train::{DatasetShape, NormalizerMode, Parent, TrainRequest};
-use seakeep::jobs::trial::{train_trial, Trial, TrialPlan};
-use seakeep::operators::{self, Budget, ModelSpec, TrainOptions};
+use seakeep::jobs::trial::{train_trial, Trial};
+use seakeep::operators::{self, Budget, ModelSpec, TrainOptions, Training};
 
 #[derive(Debug, clap::Args)]
 pub struct TrainArgs {
@@ -171,9 +171,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         from: &p.model,
         keep_normalizer: request.normalizer.unwrap_or_default() == NormalizerMode::Keep,
     });
-    let plan = TrialPlan {
+    let plan = Training {
         dataset: &ds,
-        targets: &[response],
+        responses: &[response],
         spec: &resolved.spec,
         options: &resolved.options,
         start: operators::StartFrom {

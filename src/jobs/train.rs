@@ -1,7 +1,7 @@
 //! Training jobs: resolve the model (a full spec, or a kind with a preset), train one or more trials on
 //! a stored dataset, write each epoch's metrics and progress as they happen, and register a model per
 //! successful trial with its checkpoint directory written atomically (temp dir + rename). A job for
-//! several `responses` trains one multi-response network (`operators::train_multi_from`) and registers
+//! several `responses` trains one multi-response network (`operators::Training`) and registers
 //! one model that answers for all of them, with each response's test metrics.
 //!
 //! A job requeued after a crash skips the trials whose runs already succeeded and resumes the one that
@@ -605,9 +605,9 @@ pub fn run(ctx: &JobContext) -> JobOutcome {
             dir: artifacts.resume_dir(&run.id),
             interval: ctx.resume_interval,
         };
-        let plan = super::trial::TrialPlan {
+        let plan = operators::Training {
             dataset: &dataset,
-            targets: &targets,
+            responses: &targets,
             spec: &resolved.spec,
             options: &options,
             start: operators::StartFrom {

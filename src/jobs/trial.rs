@@ -10,8 +10,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::dataset::{Dataset, Response};
 use crate::operators::{
-    self, CancelFlag, EpochProgress, Metrics, ModelSpec, OperatorError, ResponseMetrics, StartFrom,
-    TrainOptions, TrainOutcome, TrainedModel,
+    self, CancelFlag, EpochProgress, Metrics, OperatorError, ResponseMetrics, TrainOutcome,
+    TrainedModel, Training,
 };
 
 /// One response's test metrics beside the trivial predictor's (the training split's mean response).
@@ -115,32 +115,15 @@ pub struct Trial {
     pub train_seconds: f64,
 }
 
-/// What a trial trains and how: the resolved spec and options, and optionally a model to start from.
-pub struct TrialPlan<'a> {
-    pub dataset: &'a Dataset,
-    pub targets: &'a [Response],
-    pub spec: &'a ModelSpec,
-    pub options: &'a TrainOptions,
-    /// A model to start from, and where a resumable training (an HTTP job) keeps its state.
-    pub start: StartFrom<'a>,
-}
-
-/// Trains one trial and reports it.
+/// Trains one trial (`plan`: the resolved spec and options, and optionally a model to start from and
+/// where a resumable training, an HTTP job, keeps its state) and reports it.
 pub fn train_trial(
-    plan: &TrialPlan,
+    plan: &Training,
     progress: &mut dyn FnMut(&EpochProgress),
     cancel: &CancelFlag,
 ) -> Result<Trial, OperatorError> {
     let started = Instant::now();
-    let mut outcome = operators::train_multi_from(
-        plan.dataset,
-        plan.targets,
-        plan.spec,
-        plan.options,
-        progress,
-        cancel,
-        plan.start,
-    )?;
+    let mut outcome = plan.run(progress, cancel)?;
     let train_seconds = started.elapsed().as_secs_f64();
     // Timed as the server predicts: with the inference form built (the weights are final here).
     outcome.model.prepare_for_inference();

@@ -32,9 +32,8 @@ pub use presets::{preset, Preset};
 pub use spec::*;
 pub use split::dataset_fingerprint;
 pub use trainer::{
-    process_cpu_seconds, train, train_multi, train_multi_from, train_resumable, Budget, CancelFlag,
-    EpochProgress, Loss, LrSchedule, ResponseMetrics, StartFrom, TrainOptions, TrainOutcome,
-    WarmStart,
+    process_cpu_seconds, train, Budget, CancelFlag, EpochProgress, Loss, LrSchedule,
+    ResponseMetrics, StartFrom, TrainOptions, TrainOutcome, Training, WarmStart,
 };
 
 use tch::{nn, Tensor};

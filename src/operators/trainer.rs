@@ -253,8 +253,9 @@ impl Split {
     }
 }
 
-/// Trains `spec` for `response` on `dataset`. `progress` is called after every epoch; setting `cancel`
-/// stops between batches with `OperatorError::Cancelled`.
+/// Trains `spec` for `response` on `dataset` from a fresh initialisation: `Training::run` for one
+/// response. `progress` is called after every epoch; setting `cancel` stops between batches with
+/// `OperatorError::Cancelled`.
 pub fn train(
     dataset: &Dataset,
     response: Response,
@@ -263,45 +264,7 @@ pub fn train(
     progress: &mut dyn FnMut(&EpochProgress),
     cancel: &CancelFlag,
 ) -> Result<TrainOutcome> {
-    train_resumable(dataset, response, spec, options, progress, cancel, None)
-}
-
-/// Trains one network for several responses at once (the multi-response form: `spec.io().outputs`
-/// must equal `responses.len()`), each response normalised by its own statistics. The outcome's
-/// `test` is the first response's; `per_response` has them all.
-pub fn train_multi(
-    dataset: &Dataset,
-    responses: &[Response],
-    spec: &ModelSpec,
-    options: &TrainOptions,
-    progress: &mut dyn FnMut(&EpochProgress),
-    cancel: &CancelFlag,
-) -> Result<TrainOutcome> {
-    train_multi_from(
-        dataset,
-        responses,
-        spec,
-        options,
-        progress,
-        cancel,
-        StartFrom::default(),
-    )
-}
-
-/// As `train`, saving its state in `resume.dir` at epoch boundaries (at most every `resume.interval`)
-/// and, when that directory holds the state of this same training, continuing from it. `progress` is
-/// called only for the epochs run in this call.
-pub fn train_resumable(
-    dataset: &Dataset,
-    response: Response,
-    spec: &ModelSpec,
-    options: &TrainOptions,
-    progress: &mut dyn FnMut(&EpochProgress),
-    cancel: &CancelFlag,
-    resume: Option<&ResumeConfig>,
-) -> Result<TrainOutcome> {
-    let start = StartFrom { resume, warm: None };
-    train_multi_from(dataset, &[response], spec, options, progress, cancel, start)
+    Training::new(dataset, &[response], spec, options).run(progress, cancel)
 }
 
 /// Fine-tuning: the trained model a training starts from instead of a fresh initialisation. Its spec
@@ -316,148 +279,189 @@ pub struct WarmStart<'a> {
 /// What a training starts from besides its data and spec. The default is a fresh training.
 #[derive(Clone, Copy, Default)]
 pub struct StartFrom<'a> {
-    /// Its own state saved in a directory: saved at epoch boundaries, and continued when the
-    /// directory holds the state of this same training (`train_resumable`).
+    /// Its own state saved in a directory: saved at epoch boundaries (at most every
+    /// `resume.interval`), and continued when the directory holds the state of this same training.
     pub resume: Option<&'a ResumeConfig>,
     /// A trained model's weights (data-derived buffers included) instead of a fresh initialisation.
     pub warm: Option<&'a WarmStart<'a>>,
 }
 
-/// One network over several responses (`train_multi`'s form: `spec.io().outputs` equal to their
-/// count), started as `start` says: the training jobs' path, and the one every other entry point calls.
-pub fn train_multi_from(
-    dataset: &Dataset,
-    responses: &[Response],
-    spec: &ModelSpec,
-    options: &TrainOptions,
-    progress: &mut dyn FnMut(&EpochProgress),
-    cancel: &CancelFlag,
-    start: StartFrom,
-) -> Result<TrainOutcome> {
-    let StartFrom { resume, warm } = start;
-    check_request(dataset, responses, spec, options, warm)?;
-    if let Some(t) = options.threads {
-        tch::set_num_threads(t.max(1) as i32);
-    }
-    let clock = Clock::start(options);
-    let data = Prepared::new(dataset, responses, options, warm)?;
-    let with_ic = spec.io().initial_conditions;
+/// One training: a network of `spec` for `responses` on `dataset` with `options`, started as `start`
+/// says. Several responses make the multi-response form (`spec.io().outputs` equal to their count,
+/// each response normalised by its own statistics; the outcome's `test` is the first response's,
+/// `per_response` has them all). `run` is the one path every entry point takes: the HTTP jobs,
+/// `seakeep train` and `study`, the benches and `train`.
+#[derive(Clone, Copy)]
+pub struct Training<'a> {
+    pub dataset: &'a Dataset,
+    pub responses: &'a [Response],
+    pub spec: &'a ModelSpec,
+    pub options: &'a TrainOptions,
+    pub start: StartFrom<'a>,
+}
 
-    // libtorch's generator is process-global: hold a lock from seeding to the end of initialisation so
-    // concurrent trainings (a worker pool, parallel tests) cannot interleave draws and break determinism.
-    let init_guard = SEED_LOCK
-        .lock()
-        .unwrap_or_else(|poisoned| poisoned.into_inner());
-    tch::manual_seed(options.seed as i64);
-    let fingerprint = dataset_fingerprint(dataset);
-    let mut model = init_model(dataset, responses, spec, &data, &fingerprint, warm)?;
-    let k = model.net().prefix_len() as i64;
-    if let ModelSpec::Linear(linear) = spec {
-        drop(init_guard);
-        return fit_linear(model, linear, &data, with_ic, &clock, progress, cancel);
-    }
-    let lr0 = options.schedule.at(0, 0);
-    let mut opt = nn::Adam {
-        wd: options.weight_decay,
-        ..Default::default()
-    }
-    .build(model.var_store(), lr0)?;
-    let mut sa = spec
-        .self_adaptive()
-        .map(|s| SelfAdaptive::new(&model, &data.train, with_ic, s.lr))
-        .transpose()?;
-    drop(init_guard);
-
-    let mut run = Progress::fresh(&model, data.train.len() as usize, options.seed);
-    if let Some(saved) = resume
-        .map(|r| super::resume::load(&r.dir, spec, options, &fingerprint))
-        .transpose()?
-        .flatten()
-    {
-        run.restore(saved, &mut model, sa.as_mut())?;
-    }
-    let mut saver = resume.map(|config| Saver {
-        config,
-        last: Instant::now(),
-    });
-    let batch = BatchStep {
-        options,
-        with_ic,
-        k,
-        clock: &clock,
-        cancel,
-    };
-    // At least one step always runs, so a spent cap still yields a (barely) trained model.
-    let mut stepped = false;
-    while !(run.done(options.budget) || stepped && clock.out_of_time()) {
-        let (train_loss, lr) = batch.epoch(
-            &model,
-            &mut opt,
-            sa.as_mut(),
-            &data.train,
-            &mut run,
-            &mut stepped,
-        )?;
-        run.epoch += 1;
-        let (val_loss, val_rel_l2, val_fluct_rel_l2) = if data.val.len() > 0 {
-            eval_loss(&model, &data.val, with_ic, k)
-        } else {
-            (f64::NAN, vec![], vec![])
-        };
-        if !train_loss.is_finite() {
-            return Err(OperatorError::Diverged(train_loss, run.epoch));
+impl<'a> Training<'a> {
+    /// A fresh training (`start` is the default).
+    pub fn new(
+        dataset: &'a Dataset,
+        responses: &'a [Response],
+        spec: &'a ModelSpec,
+        options: &'a TrainOptions,
+    ) -> Self {
+        Training {
+            dataset,
+            responses,
+            spec,
+            options,
+            start: StartFrom::default(),
         }
-        // the best epoch by validation loss; by training loss when there is no validation split
-        let score = if val_loss.is_finite() {
-            val_loss
-        } else {
-            train_loss
+    }
+
+    /// Saving its state in `resume.dir` and continuing from it (`StartFrom::resume`).
+    pub fn resuming(mut self, resume: &'a ResumeConfig) -> Self {
+        self.start.resume = Some(resume);
+        self
+    }
+
+    /// Trains. `progress` is called after every epoch run in this call; setting `cancel` stops
+    /// between batches with `OperatorError::Cancelled`.
+    pub fn run(
+        &self,
+        progress: &mut dyn FnMut(&EpochProgress),
+        cancel: &CancelFlag,
+    ) -> Result<TrainOutcome> {
+        let Training {
+            dataset,
+            responses,
+            spec,
+            options,
+            start: StartFrom { resume, warm },
+        } = *self;
+        check_request(dataset, responses, spec, options, warm)?;
+        if let Some(t) = options.threads {
+            tch::set_num_threads(t.max(1) as i32);
+        }
+        let clock = Clock::start(options);
+        let data = Prepared::new(dataset, responses, options, warm)?;
+        let with_ic = spec.io().initial_conditions;
+
+        // libtorch's generator is process-global: hold a lock from seeding to the end of initialisation
+        // so concurrent trainings (a worker pool, parallel tests) cannot interleave draws and break
+        // determinism.
+        let init_guard = SEED_LOCK
+            .lock()
+            .unwrap_or_else(|poisoned| poisoned.into_inner());
+        tch::manual_seed(options.seed as i64);
+        let fingerprint = dataset_fingerprint(dataset);
+        let mut model = init_model(dataset, responses, spec, &data, &fingerprint, warm)?;
+        let k = model.net().prefix_len() as i64;
+        if let ModelSpec::Linear(linear) = spec {
+            drop(init_guard);
+            return fit_linear(model, linear, &data, with_ic, &clock, progress, cancel);
+        }
+        let lr0 = options.schedule.at(0, 0);
+        let mut opt = nn::Adam {
+            wd: options.weight_decay,
+            ..Default::default()
+        }
+        .build(model.var_store(), lr0)?;
+        let mut sa = spec
+            .self_adaptive()
+            .map(|s| SelfAdaptive::new(&model, &data.train, with_ic, s.lr))
+            .transpose()?;
+        drop(init_guard);
+
+        let mut run = Progress::fresh(&model, data.train.len() as usize, options.seed);
+        if let Some(saved) = resume
+            .map(|r| super::resume::load(&r.dir, spec, options, &fingerprint))
+            .transpose()?
+            .flatten()
+        {
+            run.restore(saved, &mut model, sa.as_mut())?;
+        }
+        let mut saver = resume.map(|config| Saver {
+            config,
+            last: Instant::now(),
+        });
+        let batch = BatchStep {
+            options,
+            with_ic,
+            k,
+            clock: &clock,
+            cancel,
         };
-        run.best.offer(score, run.epoch, &model);
-        let p = EpochProgress {
-            epoch: run.epoch,
-            iteration: run.iteration,
-            train_loss,
-            val_loss,
-            lr,
-            seconds: clock.seconds(),
-            best_epoch: run.best.epoch,
-            cpu_seconds: clock.cpu_used(),
-            val_rel_l2,
-            val_fluct_rel_l2,
-        };
-        progress(&p);
-        run.history.push(p);
-        let stopping = options
-            .patience
-            .is_some_and(|patience| run.epoch - run.best.epoch >= patience);
-        if let Some(s) = saver.as_mut() {
-            if !stopping && !run.done(options.budget) {
-                s.maybe_save(spec, options, &fingerprint, &run, &model, sa.as_ref())?;
+        // At least one step always runs, so a spent cap still yields a (barely) trained model.
+        let mut stepped = false;
+        while !(run.done(options.budget) || stepped && clock.out_of_time()) {
+            let (train_loss, lr) = batch.epoch(
+                &model,
+                &mut opt,
+                sa.as_mut(),
+                &data.train,
+                &mut run,
+                &mut stepped,
+            )?;
+            run.epoch += 1;
+            let (val_loss, val_rel_l2, val_fluct_rel_l2) = if data.val.len() > 0 {
+                eval_loss(&model, &data.val, with_ic, k)
+            } else {
+                (f64::NAN, vec![], vec![])
+            };
+            if !train_loss.is_finite() {
+                return Err(OperatorError::Diverged(train_loss, run.epoch));
+            }
+            // the best epoch by validation loss; by training loss when there is no validation split
+            let score = if val_loss.is_finite() {
+                val_loss
+            } else {
+                train_loss
+            };
+            run.best.offer(score, run.epoch, &model);
+            let p = EpochProgress {
+                epoch: run.epoch,
+                iteration: run.iteration,
+                train_loss,
+                val_loss,
+                lr,
+                seconds: clock.seconds(),
+                best_epoch: run.best.epoch,
+                cpu_seconds: clock.cpu_used(),
+                val_rel_l2,
+                val_fluct_rel_l2,
+            };
+            progress(&p);
+            run.history.push(p);
+            let stopping = options
+                .patience
+                .is_some_and(|patience| run.epoch - run.best.epoch >= patience);
+            if let Some(s) = saver.as_mut() {
+                if !stopping && !run.done(options.budget) {
+                    s.maybe_save(spec, options, &fingerprint, &run, &model, sa.as_ref())?;
+                }
+            }
+            if stopping {
+                break;
             }
         }
-        if stopping {
-            break;
-        }
+        model.restore(&run.best.weights)?;
+        let train_seconds = clock.seconds();
+        let per_response = test_metrics(&model, &data.raw_train, &data.raw_test, with_ic, k)?;
+        let point_weights = sa.as_ref().map(SelfAdaptive::weights).transpose()?;
+        Ok(TrainOutcome {
+            point_weights,
+            model,
+            test: per_response[0].test.clone(),
+            trivial_test: per_response[0].trivial_test.clone(),
+            per_response,
+            cpu_seconds: clock.cpu_used(),
+            best_epoch: run.best.epoch,
+            epochs: run.epoch,
+            iterations: run.iteration,
+            train_seconds,
+            history: run.history,
+            split_sizes: data.sizes,
+        })
     }
-    model.restore(&run.best.weights)?;
-    let train_seconds = clock.seconds();
-    let per_response = test_metrics(&model, &data.raw_train, &data.raw_test, with_ic, k)?;
-    let point_weights = sa.as_ref().map(SelfAdaptive::weights).transpose()?;
-    Ok(TrainOutcome {
-        point_weights,
-        model,
-        test: per_response[0].test.clone(),
-        trivial_test: per_response[0].trivial_test.clone(),
-        per_response,
-        cpu_seconds: clock.cpu_used(),
-        best_epoch: run.best.epoch,
-        epochs: run.epoch,
-        iterations: run.iteration,
-        train_seconds,
-        history: run.history,
-        split_sizes: data.sizes,
-    })
 }
 
 /// Refuses, before any work, a request the trainer cannot honour: responses that disagree with the

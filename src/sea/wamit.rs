@@ -66,12 +66,43 @@ fn index(file: &str, line: usize, tok: &str) -> Result<i64, SeaError> {
     Ok(v as i64)
 }
 
-/// Yields (1-based line number, tokens) of every non-blank line.
-fn rows(text: &str) -> impl Iterator<Item = (usize, Vec<&str>)> {
+/// One non-blank line of a WAMIT table: its tokens, and the file and line number its errors name.
+struct Row<'a> {
+    file: &'a str,
+    line: usize,
+    toks: Vec<&'a str>,
+}
+
+impl Row<'_> {
+    fn number(&self, k: usize) -> Result<f64, SeaError> {
+        number(self.file, self.line, self.toks[k])
+    }
+
+    fn mode(&self, k: usize) -> Result<usize, SeaError> {
+        mode(self.file, self.line, self.toks[k])
+    }
+
+    fn index(&self, k: usize) -> Result<i64, SeaError> {
+        index(self.file, self.line, self.toks[k])
+    }
+}
+
+/// The non-blank lines of a table whose rows have at least `n` columns (`layout` names them for the
+/// error of a shorter one).
+fn table<'a>(
+    file: &'a str,
+    text: &'a str,
+    n: usize,
+    layout: &'a str,
+) -> impl Iterator<Item = Result<Row<'a>, SeaError>> + 'a {
     text.lines()
         .enumerate()
-        .map(|(n, l)| (n + 1, l.split_whitespace().collect::<Vec<_>>()))
-        .filter(|(_, t)| !t.is_empty())
+        .map(|(k, l)| (k + 1, l.split_whitespace().collect::<Vec<_>>()))
+        .filter(|(_, toks)| !toks.is_empty())
+        .map(move |(line, toks)| {
+            need(file, line, &toks, n, layout)?;
+            Ok(Row { file, line, toks })
+        })
 }
 
 fn need(file: &str, line: usize, toks: &[&str], n: usize, layout: &str) -> Result<(), SeaError> {
@@ -98,23 +129,18 @@ fn mode(file: &str, line: usize, tok: &str) -> Result<usize, SeaError> {
 }
 
 pub fn parse_radiation(file: &str, text: &str) -> Result<Vec<RadiationRow>, SeaError> {
-    let mut out = Vec::new();
-    for (ln, t) in rows(text) {
-        need(file, ln, &t, 4, "PER I J Abar [Bbar]")?;
-        let period_s = number(file, ln, t[0])?;
-        let b_bar = if t.len() >= 5 {
-            number(file, ln, t[4])?
-        } else {
-            0.0
-        };
-        out.push(RadiationRow {
-            period_s,
-            i: mode(file, ln, t[1])?,
-            j: mode(file, ln, t[2])?,
-            a_bar: number(file, ln, t[3])?,
-            b_bar,
-        });
-    }
+    let out = table(file, text, 4, "PER I J Abar [Bbar]")
+        .map(|r| {
+            let r = r?;
+            Ok(RadiationRow {
+                period_s: r.number(0)?,
+                i: r.mode(1)?,
+                j: r.mode(2)?,
+                a_bar: r.number(3)?,
+                b_bar: if r.toks.len() >= 5 { r.number(4)? } else { 0.0 },
+            })
+        })
+        .collect::<Result<Vec<_>, SeaError>>()?;
     if out.is_empty() {
         return Err(SeaError::MissingData {
             file: file.to_string(),
@@ -125,45 +151,42 @@ pub fn parse_radiation(file: &str, text: &str) -> Result<Vec<RadiationRow>, SeaE
 }
 
 pub fn parse_response(file: &str, text: &str) -> Result<Vec<ResponseRow>, SeaError> {
-    let mut out = Vec::new();
-    for (ln, t) in rows(text) {
-        need(file, ln, &t, 7, "PER BETA I |X| phase Re Im")?;
-        out.push(ResponseRow {
-            period_s: number(file, ln, t[0])?,
-            beta_deg: number(file, ln, t[1])?,
-            i: mode(file, ln, t[2])?,
-            re: number(file, ln, t[5])?,
-            im: number(file, ln, t[6])?,
-        });
-    }
-    Ok(out)
+    table(file, text, 7, "PER BETA I |X| phase Re Im")
+        .map(|r| {
+            let r = r?;
+            Ok(ResponseRow {
+                period_s: r.number(0)?,
+                beta_deg: r.number(1)?,
+                i: r.mode(2)?,
+                re: r.number(5)?,
+                im: r.number(6)?,
+            })
+        })
+        .collect()
 }
 
 pub fn parse_hydrostatics(file: &str, text: &str) -> Result<[[f64; 6]; 6], SeaError> {
     let mut c = [[0.0; 6]; 6];
-    for (ln, t) in rows(text) {
-        need(file, ln, &t, 3, "I J Cbar")?;
-        let i = mode(file, ln, t[0])?;
-        let j = mode(file, ln, t[1])?;
-        c[i - 1][j - 1] = number(file, ln, t[2])?;
+    for r in table(file, text, 3, "I J Cbar") {
+        let r = r?;
+        c[r.mode(0)? - 1][r.mode(1)? - 1] = r.number(2)?;
     }
     Ok(c)
 }
 
 pub fn parse_drift(file: &str, text: &str) -> Result<Vec<DriftRow>, SeaError> {
     let mut out = Vec::new();
-    for (ln, t) in rows(text) {
-        need(file, ln, &t, 8, "PER BETA1 BETA2 I |F| phase Re Im")?;
-        let i = index(file, ln, t[3])?;
-        if i < 0 {
+    for r in table(file, text, 8, "PER BETA1 BETA2 I |F| phase Re Im") {
+        let r = r?;
+        if r.index(3)? < 0 {
             continue; // alternative moment evaluation (pressure integration); I = 1..6 are used
         }
         out.push(DriftRow {
-            period_s: number(file, ln, t[0])?,
-            beta1_deg: number(file, ln, t[1])?,
-            beta2_deg: number(file, ln, t[2])?,
-            i: mode(file, ln, t[3])?,
-            re: number(file, ln, t[6])?,
+            period_s: r.number(0)?,
+            beta1_deg: r.number(1)?,
+            beta2_deg: r.number(2)?,
+            i: r.mode(3)?,
+            re: r.number(6)?,
         });
     }
     Ok(out)

@@ -11,6 +11,26 @@ use sqlx::FromRow;
 
 use super::{now_ms, now_rfc3339, Engine, JsonText, Store, StoreError, Table, Tx};
 
+/// In a lease-guarded transaction (`Store::lease_guarded_tx`), runs `$sql` with `$bind`s: an UPDATE of
+/// one running job that names its lease owner. Evaluates to the transaction, still open, where it
+/// changed the row, and to `None` (nothing written) where this store's fence or the job's lease is
+/// lost. In an `async fn` returning `Result<_, StoreError>`.
+macro_rules! lease_guarded_update {
+    ($store:expr, $sql:expr, $($bind:expr),+ $(,)?) => {
+        match $store.lease_guarded_tx().await? {
+            None => None,
+            Some(mut tx) => {
+                let updated = on_tx!(&mut tx, |c| sqlx::query($sql)
+                    $(.bind($bind))+
+                    .execute(c)
+                    .await?
+                    .rows_affected());
+                (updated > 0).then_some(tx)
+            }
+        }
+    };
+}
+
 text_enum!(
     "job state",
     /// A job's state (the `state` column, the `state` of its JSON and of its events).
@@ -64,6 +84,34 @@ pub struct JobRow {
     pub started_at: Option<String>,
     pub finished_at: Option<String>,
     pub updated_at: String,
+}
+
+/// A job to add (`Store::enqueue_job`).
+#[derive(Clone, Copy)]
+pub struct NewJob<'a> {
+    pub kind: JobKind,
+    /// The resolved request the worker runs.
+    pub request: &'a Value,
+    /// The client's idempotency key and the digest of its request.
+    pub idempotency: Option<(&'a str, &'a str)>,
+    pub max_attempts: i64,
+    /// The dataset the job reads.
+    pub dataset_id: Option<&'a str>,
+    pub generates: Option<&'a GeneratedDataset<'a>>,
+}
+
+impl<'a> NewJob<'a> {
+    /// A job without idempotency key or dataset.
+    pub fn new(kind: JobKind, request: &'a Value, max_attempts: i64) -> Self {
+        NewJob {
+            kind,
+            request,
+            idempotency: None,
+            max_attempts,
+            dataset_id: None,
+            generates: None,
+        }
+    }
 }
 
 /// The dataset a generation job will produce, recorded with the job in one transaction.
@@ -172,42 +220,23 @@ async fn job_in(tx: &mut Tx, id: &str, lock: &str) -> Result<Option<JobRow>, Sto
 }
 
 impl Store {
-    /// Adds a job in state `queued`. With an idempotency key and the digest of the client's request, a
-    /// repeated submission returns the first job; the same key with another digest is reported.
+    /// Adds `job` in state `queued`, refusing (`Enqueued::QueueFull`) when `max_queued` jobs are already
+    /// queued. With an idempotency key and the digest of the client's request, a repeated submission
+    /// returns the first job; the same key with another digest is reported. The count and the insert
+    /// share one submission transaction, so concurrent submissions cannot overshoot.
     pub async fn enqueue_job(
         &self,
-        kind: JobKind,
-        request: &Value,
-        idempotency: Option<(&str, &str)>,
-        max_attempts: i64,
-        dataset_id: Option<&str>,
-        generates: Option<&GeneratedDataset<'_>>,
+        job: NewJob<'_>,
+        max_queued: Option<i64>,
     ) -> Result<Enqueued, StoreError> {
-        self.enqueue_job_within(
+        let NewJob {
             kind,
             request,
             idempotency,
             max_attempts,
             dataset_id,
             generates,
-            None,
-        )
-        .await
-    }
-
-    /// As `enqueue_job`, refusing (`Enqueued::QueueFull`) when `max_queued` jobs are already queued. The
-    /// count and the insert share one submission transaction, so concurrent submissions cannot overshoot.
-    #[allow(clippy::too_many_arguments)]
-    pub async fn enqueue_job_within(
-        &self,
-        kind: JobKind,
-        request: &Value,
-        idempotency: Option<(&str, &str)>,
-        max_attempts: i64,
-        dataset_id: Option<&str>,
-        generates: Option<&GeneratedDataset<'_>>,
-        max_queued: Option<i64>,
-    ) -> Result<Enqueued, StoreError> {
+        } = job;
         let request_text = request.to_string();
         let mut tx = self.submission_tx().await?;
         if let Some((key, digest)) = idempotency {
@@ -373,26 +402,18 @@ impl Store {
         message: &str,
         event: Option<&Value>,
     ) -> Result<bool, StoreError> {
-        let Some(mut tx) = self.lease_guarded_tx().await? else {
-            return Ok(false);
-        };
-        let updated = on_tx!(&mut tx, |c| {
-            sqlx::query(
+        let Some(mut tx) = lease_guarded_update!(
+            self,
             "UPDATE jobs SET progress = $1, message = $2, updated_at = $3 WHERE id = $4 AND lease_owner = $5 \
              AND state = 'running'",
-        )
-        .bind(progress.clamp(0.0, 1.0))
-        .bind(message)
-        .bind(now_rfc3339())
-        .bind(id)
-        .bind(owner)
-        .execute(c)
-        .await?
-        .rows_affected()
-        });
-        if updated == 0 {
+            progress.clamp(0.0, 1.0),
+            message,
+            now_rfc3339(),
+            id,
+            owner
+        ) else {
             return Ok(false);
-        }
+        };
         let data = match event {
             Some(v) => v.clone(),
             None => serde_json::json!({"progress": progress, "message": message}),
@@ -413,29 +434,21 @@ impl Store {
     ) -> Result<bool, StoreError> {
         debug_assert!(state.is_terminal());
         let now = now_rfc3339();
-        let Some(mut tx) = self.lease_guarded_tx().await? else {
-            return Ok(false);
-        };
-        let updated = on_tx!(&mut tx, |c| {
-            sqlx::query(
+        let Some(mut tx) = lease_guarded_update!(
+            self,
             "UPDATE jobs SET state = $1, result = $2, error = $3, finished_at = $4, updated_at = $4, \
              lease_owner = NULL, lease_expires_ms = NULL, \
              progress = CASE WHEN $1 = 'succeeded' THEN 1.0 ELSE progress END \
              WHERE id = $5 AND lease_owner = $6 AND state = 'running'",
-        )
-        .bind(state)
-        .bind(result.map(|r| r.to_string()))
-        .bind(error)
-        .bind(&now)
-        .bind(id)
-        .bind(owner)
-        .execute(c)
-        .await?
-        .rows_affected()
-        });
-        if updated == 0 {
+            state,
+            result.map(|r| r.to_string()),
+            error,
+            &now,
+            id,
+            owner
+        ) else {
             return Ok(false);
-        }
+        };
         let mut data = serde_json::json!({"state": state});
         if let Some(e) = error {
             data["error"] = Value::from(e);
@@ -448,31 +461,26 @@ impl Store {
 
     /// Gives a running job back to the queue (graceful shutdown): the attempt is not counted.
     pub async fn release_job(&self, id: &str, owner: &str) -> Result<bool, StoreError> {
-        let Some(mut tx) = self.lease_guarded_tx().await? else {
-            return Ok(false);
-        };
-        let updated = on_tx!(&mut tx, |c| sqlx::query(
+        let Some(mut tx) = lease_guarded_update!(
+            self,
             "UPDATE jobs SET state = 'queued', lease_owner = NULL, lease_expires_ms = NULL, \
              attempts = CASE WHEN attempts > 0 THEN attempts - 1 ELSE 0 END, updated_at = $1 \
              WHERE id = $2 AND lease_owner = $3 AND state = 'running'",
+            now_rfc3339(),
+            id,
+            owner
+        ) else {
+            return Ok(false);
+        };
+        append_event(
+            &mut tx,
+            id,
+            "state",
+            &serde_json::json!({"state": JobState::Queued, "reason": "server shutdown"}),
         )
-        .bind(now_rfc3339())
-        .bind(id)
-        .bind(owner)
-        .execute(c)
-        .await?
-        .rows_affected());
-        if updated == 1 {
-            append_event(
-                &mut tx,
-                id,
-                "state",
-                &serde_json::json!({"state": JobState::Queued, "reason": "server shutdown"}),
-            )
-            .await?;
-        }
+        .await?;
         tx.commit().await?;
-        Ok(updated == 1)
+        Ok(true)
     }
 
     /// Cancels a queued job at once, or asks a running one to stop.

@@ -422,10 +422,11 @@ fn train_cell(
         Clock::Wall => o.max_seconds = Some(args.budget_s),
         Clock::Cpu => o.max_cpu_seconds = Some(args.budget_s * args.threads as f64),
     }
-    let mut out = match operators::train_multi(&d.ds, responses, &spec, &o, &mut |_| {}, cancel) {
-        Ok(out) => out,
-        Err(e) => return failed(e.to_string()),
-    };
+    let mut out =
+        match operators::Training::new(&d.ds, responses, &spec, &o).run(&mut |_| {}, cancel) {
+            Ok(out) => out,
+            Err(e) => return failed(e.to_string()),
+        };
     // Timed as the server predicts: with the inference form built (the weights are final here).
     out.model.prepare_for_inference();
     let predict_1000_s = (trial == 0)

@@ -25,8 +25,8 @@ use anyhow::Context;
 pub use seakeep::bench::paper::TrialRow;
 use seakeep::bench::TrialResult;
 use seakeep::dataset::{self, Dataset, Response};
-use seakeep::jobs::trial::{train_trial, Trial, TrialPlan};
-use seakeep::operators::{self, preset, split::split_indices, Budget, KINDS};
+use seakeep::jobs::trial::{train_trial, Trial};
+use seakeep::operators::{self, preset, split::split_indices, Budget, Training, KINDS};
 use seakeep::sea::{self, CaseRequest, SimulateRequest};
 
 #[derive(Debug, Clone, clap::Args)]
@@ -510,9 +510,9 @@ fn train_one(
     o.max_seconds = args.max_train_s;
     o.max_cpu_seconds = args.max_train_cpu_s;
     let t = Instant::now();
-    let plan = TrialPlan {
+    let plan = Training {
         dataset: &d.ds,
-        targets: &[d.response],
+        responses: &[d.response],
         spec: &spec,
         options: &o,
         start: Default::default(),
