@@ -94,8 +94,8 @@ pub(super) fn check_filters(response: Option<&str>, kind: Option<&str>) -> Resul
     }
     match kind {
         Some(k) if !crate::operators::KINDS.contains(&k) => Err(ApiError::BadRequest(format!(
-            "kind must be one of {:?}, got '{k}'",
-            crate::operators::KINDS
+            "kind must be one of {}, got '{k}'",
+            crate::operators::KINDS.join(", ")
         ))),
         _ => Ok(()),
     }

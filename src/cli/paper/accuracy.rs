@@ -706,6 +706,14 @@ fn report(
     s
 }
 
+/// "1 thread", "2 threads".
+fn threads(n: usize) -> String {
+    match n {
+        1 => "1 thread".into(),
+        n => format!("{n} threads"),
+    }
+}
+
 /// The run's command, budget and clock, and how to read the tables.
 fn header(args: &AccuracyArgs, meta: &Meta) -> String {
     let mut s = String::new();
@@ -713,10 +721,10 @@ fn header(args: &AccuracyArgs, meta: &Meta) -> String {
         Clock::Cpu => (
             "CPU seconds of the process",
             format!(
-                "{:.0} CPU s ({:.0} s on {} threads)",
+                "{:.0} CPU s ({:.0} s on {})",
                 args.budget_s * args.threads as f64,
                 args.budget_s,
-                args.threads
+                threads(args.threads)
             ),
         ),
         Clock::Wall => ("wall-clock seconds", format!("{:.0} s", args.budget_s)),
@@ -726,7 +734,7 @@ fn header(args: &AccuracyArgs, meta: &Meta) -> String {
         s,
         "`{}` ({}, revision {}), {:.0} s in all{}. Budget per training: {budget}, counted in {clock}; \
          {} trial(s) per cell (fewer where the \"reach\" columns count fewer; mean ± standard deviation \
-         where a cell has more than one); {} libtorch threads. {}.\n",
+         where a cell has more than one); {} libtorch thread{}. {}.\n",
         meta.command,
         seakeep::build_info::VERSION,
         meta.revision,
@@ -740,6 +748,7 @@ fn header(args: &AccuracyArgs, meta: &Meta) -> String {
             .unwrap_or_default(),
         args.trials,
         args.threads,
+        if args.threads == 1 { "" } else { "s" },
         if args.report_only {
             format!(
                 "Written from the saved run (`--report-only`), load average then: {}",
