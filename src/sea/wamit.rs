@@ -255,3 +255,90 @@ pub fn parse_frc(file: &str, text: &str) -> Result<FrcData, SeaError> {
         external_stiffness,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn parse_error(e: SeaError) -> (String, usize, String) {
+        match e {
+            SeaError::Parse {
+                file,
+                line,
+                message,
+            } => (file, line, message),
+            other => panic!("not a parse error: {other}"),
+        }
+    }
+
+    #[test]
+    fn radiation_rows_take_fortran_exponents_and_an_absent_damping() {
+        let text = "\n  -1.000000E+00   1   1   1.234D+00\n  1.0E+01   3 5  2.5E-01  7.5d-02\n";
+        let rows = parse_radiation("m.1", text).unwrap();
+        assert_eq!(
+            rows,
+            [
+                RadiationRow {
+                    period_s: -1.0,
+                    i: 1,
+                    j: 1,
+                    a_bar: 1.234,
+                    b_bar: 0.0
+                },
+                RadiationRow {
+                    period_s: 10.0,
+                    i: 3,
+                    j: 5,
+                    a_bar: 0.25,
+                    b_bar: 0.075
+                },
+            ]
+        );
+        let e = parse_radiation("m.1", "\n\n").unwrap_err();
+        assert!(matches!(e, SeaError::MissingData { .. }), "{e}");
+    }
+
+    #[test]
+    fn drift_rows_skip_the_pressure_integration_modes() {
+        let text = "10.0 0.0 0.0 1 2.0 0.0 2.0 0.0\n10.0 0.0 0.0 -5 9.0 0.0 9.0 0.0\n10.0 0.0 0.0 5 3.0 0.0 -3.0 0.0\n";
+        let rows = parse_drift("m.9", text).unwrap();
+        assert_eq!(
+            rows.iter().map(|r| (r.i, r.re)).collect::<Vec<_>>(),
+            [(1, 2.0), (5, -3.0)]
+        );
+    }
+
+    #[test]
+    fn a_bad_row_is_named_by_file_line_and_what_was_expected() {
+        // line 3 (after a blank line) has 6 of the 7 columns of a .3 file
+        let text = "10.0 0.0 1 1.0 0.0 1.0 0.0\n\n10.0 0.0 2 1.0 0.0 1.0\n";
+        let (file, line, message) = parse_error(parse_response("m.3", text).unwrap_err());
+        assert_eq!((file.as_str(), line), ("m.3", 3));
+        assert_eq!(
+            message,
+            "expected 7 columns (PER BETA I |X| phase Re Im), found 6"
+        );
+
+        let (_, line, message) =
+            parse_error(parse_hydrostatics("m.hst", "1 1 2.0\n3 7 1.0\n").unwrap_err());
+        assert_eq!(
+            (line, message.as_str()),
+            (2, "mode index must be 1..6, found 7")
+        );
+
+        let (_, line, message) = parse_error(parse_radiation("m.1", "10.0 1 1 abc\n").unwrap_err());
+        assert_eq!(
+            (line, message.as_str()),
+            (1, "expected a number, found 'abc'")
+        );
+
+        let (_, _, message) = parse_error(parse_hydrostatics("m.hst", "1.5 1 2.0\n").unwrap_err());
+        assert!(message.contains("integer mode index"), "{message}");
+    }
+
+    #[test]
+    fn hydrostatics_fill_the_named_entries() {
+        let c = parse_hydrostatics("m.hst", "3 3 1.5\n4 4 2.5\n3 5 -0.5\n").unwrap();
+        assert_eq!((c[2][2], c[3][3], c[2][4], c[0][0]), (1.5, 2.5, -0.5, 0.0));
+    }
+}
