@@ -3,7 +3,7 @@
 // function (closing event streams, stopping polls) that runs when the user leaves the view.
 
 import { api, getToken, setToken } from './api.js';
-import { clear, h } from './ui.js';
+import { clear, h, plural } from './ui.js';
 import * as datasets from './views/datasets.js';
 import * as jobs from './views/jobs.js';
 import * as train from './views/train.js';
@@ -78,7 +78,7 @@ async function initFooter() {
     const v = await api('/v1/version');
     clear(
       document.getElementById('footer'),
-      `seakeep ${v.seakeep} (${v.git_revision}), libtorch ${v.libtorch}, ${v.workers} worker(s) × ${v.threads} threads · `,
+      `seakeep ${v.seakeep} (${v.git_revision}), libtorch ${v.libtorch}, ${plural(v.workers, 'worker')} × ${plural(v.threads, 'thread')} · `,
       h('a', { href: '/docs' }, 'API reference'),
     );
   } catch {

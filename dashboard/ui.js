@@ -62,6 +62,11 @@ export function num(x, digits = 4) {
   return Number(x.toPrecision(digits)).toString();
 }
 
+/** "1 thread", "2 threads": a count with its noun. */
+export function plural(n, noun) {
+  return `${n} ${noun}${n === 1 ? '' : 's'}`;
+}
+
 export function when(iso) {
   if (!iso) return '–';
   const d = new Date(iso);

@@ -6,7 +6,7 @@ import { api, listAll, withQuery } from '../api.js';
 import { seaStateChart } from '../charts.js';
 import { followJob } from '../jobstream.js';
 import {
-  clear, errorBox, field, h, hideError, kv, num, RESPONSES, section, select, shortId, showError, stateBadge, table, when,
+  clear, errorBox, field, h, hideError, kv, num, plural, RESPONSES, section, select, shortId, showError, stateBadge, table, when,
 } from '../ui.js';
 
 export async function render(main, { id }) {
@@ -95,7 +95,7 @@ async function renderDetail(box, id) {
           h('div.toolbar', {}, h('a.button', { href: withQuery('#/train', { dataset: ds.id }) }, 'Train on this dataset'), del),
           errBox,
         ),
-        h('div', {}, h('h3', {}, 'Sea states'), h('div.chart.chart-square', {}, canvas), h('p.muted', {}, s.sea_states ? `${s.sea_states.length} sea state(s); bubble area proportional to the number of records` : null)),
+        h('div', {}, h('h3', {}, 'Sea states'), h('div.chart.chart-square', {}, canvas), h('p.muted', {}, s.sea_states ? `${plural(s.sea_states.length, 'sea state')}; bubble area proportional to the number of records` : null)),
       ),
     ),
   );
