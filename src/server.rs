@@ -20,10 +20,14 @@ use crate::store::artifacts::{Artifacts, Location};
 /// the freed top of a heap back to the kernel (trim threshold 128 KiB) and serves blocks of 128 KiB
 /// and more (a one-record activation of a width-32 network, a 16-record chunk's) from fresh mappings,
 /// so every forward pass faults its working set in again, page by page, zeroed by the kernel:
-/// `examples/cold_call` counts 218 faults a one-record call before, none after. The cost is that up to
-/// 16 MiB of freed heap stays with each allocator arena. Batch work gains nothing measurable (glibc's
-/// dynamic mmap threshold already adapts to repeated big blocks: `bench operators` fno trains and
-/// predicts at the same speed either way); one-record calls 15-20 % (bench/results/twin.md). glibc's
+/// `examples/cold_call` counts 218 faults a one-record call before, none after; one-record calls gain
+/// 15-20 % (bench/results/twin.md). The trim threshold is 64 MiB, above a 16-record FNO pass's working
+/// set (its projection head alone holds two `[1000, 16, 128]` f32 activations, 8 MiB each): at 16 MiB,
+/// a cold `seakeep predict` of 1,000 records with the paper FNO on 2 threads took 0.66-0.68 s, at 32
+/// or 64 MiB 0.41-0.42 s, with a lower peak RSS (225 against 275-448 MB), and `bench operators`' first
+/// three predictions after training took 0.57-0.65 s against a settled 0.38-0.41 s (AMD EPYC Zen 5,
+/// bench/results/peers.md). The cost is that up to 64 MiB of freed heap stays with each allocator
+/// arena that held that much. glibc's
 /// own `MALLOC_TRIM_THRESHOLD_` or `MALLOC_MMAP_THRESHOLD_` in the environment wins over this. A
 /// no-op off glibc.
 pub fn keep_freed_memory() {
@@ -42,7 +46,7 @@ pub fn keep_freed_memory() {
         const M_MMAP_THRESHOLD: i32 = -3;
         // SAFETY: mallopt only sets the allocator's parameters, under its own lock.
         unsafe {
-            mallopt(M_TRIM_THRESHOLD, 16 << 20);
+            mallopt(M_TRIM_THRESHOLD, 64 << 20);
             // glibc caps this at 32 MiB on 64-bit (HEAP_MAX_SIZE / 2); bigger blocks stay mappings
             mallopt(M_MMAP_THRESHOLD, 32 << 20);
         }
