@@ -287,6 +287,16 @@ async fn bad_training_jobs_are_refused_and_enqueue_nothing() {
             422,
             "spec.outputs is 2",
         ),
+        (
+            json!({"dataset_id": dataset_id, "response": "heave", "model": "gru", "precision": "bf16"}),
+            422,
+            "gru trains in f32 only; bf16 training is for fno",
+        ),
+        (
+            json!({"dataset_id": dataset_id, "response": "heave", "model": "fno", "precision": "f16"}),
+            422,
+            "precision",
+        ),
     ];
     for (body, status, needle) in cases {
         let r = submit(&app, body.clone()).await;
@@ -386,4 +396,39 @@ async fn a_linear_job_fits_reports_skill_and_refuses_records_too_short_for_its_t
     let model_id = done["result"]["trials"][0]["model_id"].as_str().unwrap();
     let m: Value = app.get_json(&format!("/v1/models/{model_id}")).await;
     assert_eq!(m["kind"], "linear");
+}
+
+#[tokio::test]
+async fn an_fno_trains_in_bf16_when_asked_and_its_run_says_so() {
+    let app = spawn_app().await;
+    let dataset_id = generated_dataset(&app, 12).await;
+    let r = submit(
+        &app,
+        json!({"dataset_id": dataset_id, "response": "heave", "model": "fno",
+               "preset": "small", "epochs": 2, "precision": "bf16"}),
+    )
+    .await;
+    assert_eq!(r.status(), 202);
+    let job: Value = r.json().await.unwrap();
+    let done = wait_for_job(&app, job["id"].as_str().unwrap(), 300).await;
+    assert_eq!(done["state"], "succeeded", "{done}");
+    let run_id = done["result"]["trials"][0]["run_id"].as_str().unwrap();
+    let run: Value = app.get_json(&format!("/v1/runs/{run_id}")).await;
+    assert_eq!(run["params"]["options"]["precision"], "bf16", "{run}");
+    assert!(run["test_metrics"]["test_mse"]
+        .as_f64()
+        .unwrap()
+        .is_finite());
+    // An f32 training's options leave the field out (runs recorded before it read the same).
+    let r = submit(
+        &app,
+        json!({"dataset_id": dataset_id, "response": "heave", "model": "fno",
+               "preset": "small", "epochs": 1}),
+    )
+    .await;
+    let job: Value = r.json().await.unwrap();
+    let done = wait_for_job(&app, job["id"].as_str().unwrap(), 300).await;
+    let run_id = done["result"]["trials"][0]["run_id"].as_str().unwrap();
+    let run: Value = app.get_json(&format!("/v1/runs/{run_id}")).await;
+    assert!(run["params"]["options"].get("precision").is_none(), "{run}");
 }

@@ -1,7 +1,8 @@
 //! The FNO's fast paths against references: the time-major spectral convolution (truncated DFT as two
 //! matrix products) against an rfft + complex einsum + irfft written here, the whole time-major FNO
 //! against the reference layout `[batch, channels, time]` built from the same variables, and bf16
-//! predictions of a trained paper FNO against its f32 predictions (relative L2 error within 2 % of itself).
+//! predictions of a trained paper FNO against its f32 predictions (relative L2 error within 2 % of itself),
+//! and bf16 training against f32 training of the same FNO.
 mod common;
 
 use std::sync::atomic::AtomicBool;
@@ -214,5 +215,91 @@ fn bf16_predictions_of_a_trained_paper_fno_keep_its_accuracy() {
         change < 0.06,
         "bf16 changes relative L2 by {:.3} %",
         100.0 * change
+    );
+}
+
+/// bf16 training (`TrainOptions::precision`): the same network, seed and records trained in f32 and in
+/// bf16 mixed precision, for each kind with a bf16 path. The bf16 steps really ran in bf16 (the first
+/// epoch's training loss differs from f32's), the gradients reached the f32 weights (the model learnt),
+/// and it learnt about as well: its f32 test error within 1.5 times the f32-trained model's (measured
+/// on an AMD EPYC Zen 5, test relative L2 f32 / bf16: fno 0.0465 / 0.0491, deeponet 0.2428 / 0.2506,
+/// pod-deeponet 0.1935 / 0.1757). Kinds without a bf16 path refuse, naming the kinds that have one.
+#[test]
+fn bf16_training_learns_as_f32_training_does() {
+    tch::set_num_threads(1);
+    let nt = 200;
+    let records = |n, seed| {
+        driven_oscillator(&OscillatorConfig {
+            records: n,
+            nt,
+            dt_s: 0.2,
+            omega_rad_s: 0.6,
+            seed,
+            ..Default::default()
+        })
+    };
+    let ds = records(240, 31);
+    let test = records(60, 32);
+    let truth = Tensor::from_slice(&test.responses[&Response::Heave]).view([60, nt as i64]);
+    for kind in ["fno", "deeponet", "pod-deeponet"] {
+        let p = preset(kind, "small", Response::Heave, nt, false).unwrap();
+        let run = |precision| {
+            let mut o = p.options.clone();
+            o.budget = Budget::Epochs(30);
+            o.precision = precision;
+            let out = train(
+                &ds,
+                Response::Heave,
+                &p.spec,
+                &o,
+                &mut |_| {},
+                &AtomicBool::new(false),
+            )
+            .unwrap();
+            let y = predict(&out.model, &test.eta, 60, None).unwrap();
+            let y = Tensor::from_slice(&y).view([60, nt as i64]);
+            let first = out.history[0].train_loss;
+            (
+                seakeep::operators::metrics::evaluate(&y, &truth).rel_l2,
+                first,
+            )
+        };
+        let (f32_l2, f32_first) = run(Precision::F32);
+        let (bf16_l2, bf16_first) = run(Precision::Bf16);
+        println!(
+            "small {kind}, 30 epochs: test relative L2 {f32_l2:.4} trained in f32, {bf16_l2:.4} in bf16; \
+             first epoch's training loss {f32_first:.6} / {bf16_first:.6}"
+        );
+        assert!(
+            f32_l2 < 0.5,
+            "{kind}: the f32 model did not train: {f32_l2}"
+        );
+        assert_ne!(
+            f32_first, bf16_first,
+            "{kind}: bf16 training computed what f32 did: the precision was not applied"
+        );
+        assert!(
+            bf16_l2 < 1.5 * f32_l2,
+            "{kind}: bf16 training: relative L2 {bf16_l2} against f32's {f32_l2}"
+        );
+    }
+
+    let gru = preset("gru", "small", Response::Heave, nt, false).unwrap();
+    let mut o = gru.options.clone();
+    o.budget = Budget::Epochs(1);
+    o.precision = Precision::Bf16;
+    let err = train(
+        &ds,
+        Response::Heave,
+        &gru.spec,
+        &o,
+        &mut |_| {},
+        &AtomicBool::new(false),
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(
+        err.contains("gru trains in f32 only") && err.contains("bf16 training is for fno"),
+        "{err}"
     );
 }

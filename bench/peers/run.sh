@@ -11,7 +11,7 @@
 #      1,000 points, heave among the responses); the release binary is built if missing;
 #   2. seakeep: `seakeep bench operators` (src/cli/bench.rs) (`--threads $THREADS --kinds $KINDS`): training records/s at the preset
 #      batch (8 batches for FNO, 2 for GRU; the median of 3 epochs after the first) and the wall time to predict 1,000 records
-#      of 1,000 points (the median of 3); fno-bf16 predicts in bfloat16 (PyTorch: autocast). it trains and predicts on its own synthetic oscillator
+#      of 1,000 points (the median of 3); fno-bf16 trains and predicts in bfloat16 (PyTorch: autocast). it trains and predicts on its own synthetic oscillator
 #      records of the same shape (the networks' cost does not depend on the values); with SEAKEEP_CLI=1 the
 #      CLI also trains one step on the NPZ and times `seakeep predict` of its 1,000 records (in-process
 #      time, as the CLI reports it);

@@ -107,8 +107,9 @@ def main(out):
     print()
     print("pred sk CLI: `seakeep predict` of the NPZ's own 1,000 records (in-process time the CLI reports, one run).")
     print("fno-einsum: PyTorch with the reference FNO code's complex einsum spectral conv instead of seakeep's")
-    print("real bmm (same network, same parameters), compared with seakeep's fno. fno-bf16: predictions in bfloat16")
-    print("on both sides (seakeep Precision::Bf16, PyTorch autocast), training in f32.")
+    print("real bmm (same network, same parameters), compared with seakeep's fno. fno-bf16: training and predictions")
+    print("in bfloat16 on both sides (seakeep TrainOptions::precision and Precision::Bf16, PyTorch autocast),")
+    print("the weights, optimiser and loss in f32.")
     for k in mismatch:
         print(f"WARNING: parameter counts differ for {k}")
 

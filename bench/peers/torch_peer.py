@@ -16,8 +16,9 @@ Networks (heave response, zero ICs, nt = 1000; parameter counts equal seakeep's)
              418,273 parameters. Adam lr 1e-3, weight decay 1e-4 (L2-coupled, as tch's), batch 20.
   fno-einsum the same network with the reference FNO code's complex einsum in the spectral conv (the idiomatic
              PyTorch form; same parameters, stored real and viewed complex).
-  fno-bf16   fno, predicting under torch.autocast("cpu", dtype=torch.bfloat16) (training in f32), the peer
-             of seakeep's bf16 predictions (`seakeep bench operators --kinds fno-bf16`).
+  fno-bf16   fno, training and predicting under torch.autocast("cpu", dtype=torch.bfloat16) (the loss in
+             f32), the peer of seakeep's bf16 training and predictions (`seakeep bench operators --kinds
+             fno-bf16`: `TrainOptions::precision` and `Precision::Bf16`).
   gru        paper preset for heave case 1 (table S5): GRU 1 layer x 50 hidden, batch_first, Linear(50, 1)
              head. 8,001 parameters. Adam lr 1e-4, batch 20.
   gru-case2  paper-case2 preset: GRU 2 layers x 200 hidden, Linear(200, 1) head. 363,201 parameters.
@@ -25,6 +26,8 @@ Networks (heave response, zero ICs, nt = 1000; parameter counts equal seakeep's)
              authors' WNO code. Adam lr 1e-3, weight decay 1e-6, batch 20.
   deeponet   paper preset for heave (table S2): branch and trunk 3 x 100, sin. Adam lr 1e-4, batch 1,200.
   pod-deeponet  paper preset (table S6): branch 750 x 3 then 100, 100 POD modes. Adam lr 1e-4, batch 1,200.
+  deeponet-bf16, pod-deeponet-bf16  the two, training and predicting under autocast as fno-bf16 (seakeep
+             trains them in bf16 mixed precision and predicts them in f32).
 
 Measurement (torch.set_num_threads(--threads), default 2), mirroring `seakeep bench operators` (src/cli/bench.rs)'s work sizes:
   training   --train-batches mini-batches of the preset batch size per epoch (FNO 8, GRU 2, as seakeep bench),
@@ -228,6 +231,8 @@ KINDS = {
     # seakeep bench trains the DeepONet kinds one batch of 1,200 records an epoch
     "deeponet": (lambda: DeepOnet(), 1200, 1e-4, 0.0, 1),
     "pod-deeponet": (lambda: PodDeepOnet(), 1200, 1e-4, 0.0, 1),
+    "deeponet-bf16": (lambda: DeepOnet(), 1200, 1e-4, 0.0, 1),
+    "pod-deeponet-bf16": (lambda: PodDeepOnet(), 1200, 1e-4, 0.0, 1),
 }
 
 
@@ -253,6 +258,8 @@ def measure(kind, eta, y, train_rows, args):
     opt = torch.optim.Adam(model.parameters(), lr=lr, weight_decay=wd)
     gen = torch.Generator().manual_seed(args.seed)
 
+    bf16 = kind.endswith("-bf16")
+
     def epoch():
         model.train()
         perm = torch.randperm(n_train, generator=gen)
@@ -260,7 +267,9 @@ def measure(kind, eta, y, train_rows, args):
         t0 = time.perf_counter()
         for s in range(0, n_train, batch):
             idx = perm[s : s + batch]
-            err = (model(e_tr[idx]) - y_tr[idx]).square().mean(0)
+            with torch.autocast("cpu", dtype=torch.bfloat16, enabled=bf16):
+                out = model(e_tr[idx])
+            err = (out.float() - y_tr[idx]).square().mean(0)
             loss = err.mean()
             opt.zero_grad()
             loss.backward()
@@ -280,7 +289,6 @@ def measure(kind, eta, y, train_rows, args):
     pick = np.arange(n_pred) % eta.shape[0]
     raw = torch.from_numpy(eta[pick]).float()
 
-    bf16 = kind.endswith("-bf16")
     chunk = args.chunk or (16 if kind.startswith("fno") else 256)
 
     def predict(x):

@@ -4,7 +4,9 @@
 //! - `seakeep bench operators [--kinds fno,gru,...] [--threads T]`: per kind, with the paper presets on
 //!   1,000-point records, training records per second at the preset's batch size and the wall time to
 //!   predict 1,000 records (medians of 3 epochs after the first and of 3 predictions: the machine is
-//!   shared). `fno-bf16` is the paper FNO predicting in bfloat16 (`Precision::Bf16`).
+//!   shared). `<kind>-bf16` (fno-bf16, deeponet-bf16, pod-deeponet-bf16) is that
+//!   kind's paper preset training in bfloat16 mixed precision (`TrainOptions::precision`) and
+//!   predicting with `Precision::Bf16` (which only the FNO has; the others predict in f32).
 //! - `seakeep bench paper [--cases ..] [--scale F] ...`: the paper's study with a report (`cli/paper`).
 
 use std::sync::atomic::AtomicBool;
@@ -204,11 +206,12 @@ fn operators(kinds: Option<String>, threads: i32) {
         );
     }
     for label in kinds {
+        // "<kind>-bf16": that kind training in bf16 mixed precision and predicting in bf16.
+        let bf16 = label.strip_suffix("-bf16");
         let (kind, name, response) = match label.as_str() {
             "gru-case2" => ("gru", "paper-case2", Response::Heave),
-            "fno-bf16" => ("fno", "paper", Response::Heave),
             "fno-surge" => ("fno", "paper", Response::Surge),
-            k => (k, "paper", Response::Heave),
+            k => (bf16.unwrap_or(k), "paper", Response::Heave),
         };
         let p = match preset(kind, name, response, nt, false) {
             Ok(p) => p,
@@ -250,6 +253,9 @@ fn operators(kinds: Option<String>, threads: i32) {
         // The machine is shared: the medians of three epochs (after the first) and of three predictions.
         let mut o = p.options.clone();
         o.budget = Budget::Epochs(4);
+        if bf16.is_some() {
+            o.precision = Precision::Bf16;
+        }
         let mut ends = vec![];
         let mut out = match train(
             &ds,
@@ -275,10 +281,10 @@ fn operators(kinds: Option<String>, threads: i32) {
         let rate = n_train as f64 / epoch_s;
         let n_pred = 1000;
         let eta = &pool.eta[..n_pred * nt];
-        if label == "fno-bf16" {
+        if bf16.is_some() {
             out.model.set_precision(Precision::Bf16);
             if !operators::native_bf16() {
-                eprintln!("fno-bf16: {}", operators::NO_NATIVE_BF16);
+                eprintln!("{label}: {}", operators::NO_NATIVE_BF16);
             }
         }
         // As `seakeep predict` and the server predict: with the inference form built once.

@@ -41,6 +41,12 @@ pub struct TrainArgs {
     pub training: Option<PathBuf>,
     #[command(flatten)]
     pub adjust: Adjustments,
+    /// Arithmetic of the training steps: f32, or bf16 (fno, deeponet, sa-deeponet, pod-deeponet: mixed
+    /// precision, the weights, optimiser and loss in f32 and each step's matrix products in bfloat16;
+    /// faster on CPUs with AMX or AVX-512 BF16, emulated and far slower without, and a warning says
+    /// so). Validation, test and the checkpoint's predictions are f32.
+    #[arg(long)]
+    pub precision: Option<operators::Precision>,
     /// Seed of the split, the initial weights and the batch order.
     #[arg(long, default_value_t = 0)]
     pub seed: u64,
@@ -133,6 +139,7 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
         batch_size: args.adjust.batch_size,
         learning_rate: args.adjust.lr,
         patience: args.adjust.patience,
+        precision: args.precision,
         seed: args.seed,
         trials: 1,
         name: None,
@@ -142,6 +149,9 @@ pub fn run(args: TrainArgs) -> anyhow::Result<()> {
             NormalizerArg::Refit => NormalizerMode::Refit,
         }),
     };
+    if args.precision == Some(operators::Precision::Bf16) && !operators::native_bf16() {
+        eprintln!("warning: --precision bf16: {}", operators::NO_NATIVE_BF16);
+    }
     let threads = seakeep::config::or_cores(args.threads);
     let shape = DatasetShape {
         nt: ds.nt(),

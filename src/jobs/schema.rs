@@ -44,6 +44,15 @@ pub fn trials() -> utoipa::openapi::Object {
         .build()
 }
 
+/// A training's arithmetic (`operators::Precision`): f32 or bf16.
+pub fn precision() -> utoipa::openapi::Object {
+    ObjectBuilder::new()
+        .schema_type(Type::String)
+        .enum_values(Some(["f32", "bf16"]))
+        .default(Some("f32".into()))
+        .build()
+}
+
 /// One of the ten model kinds (`operators::KINDS`).
 pub fn kind() -> ObjectBuilder {
     ObjectBuilder::new()

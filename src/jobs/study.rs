@@ -157,6 +157,7 @@ impl StudyRequest {
                         batch_size: self.batch_size,
                         learning_rate: self.learning_rate,
                         patience: self.patience,
+                        precision: None,
                         seed: self.seed + trial as u64,
                         trials: 1,
                         name: self

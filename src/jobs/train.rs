@@ -19,7 +19,7 @@ use super::schema;
 use super::worker::{JobContext, JobOutcome};
 use crate::dataset::{Dataset, Response};
 use crate::operators::{
-    self, Budget, EpochProgress, LrSchedule, ModelSpec, OperatorError, TrainOptions,
+    self, Budget, EpochProgress, LrSchedule, ModelSpec, OperatorError, Precision, TrainOptions,
 };
 use crate::store::artifacts::{ArtifactError, Artifacts};
 use crate::store::models::{ModelRow, NewModel};
@@ -88,6 +88,14 @@ pub struct TrainRequest {
     #[serde(default)]
     #[schema(schema_with = schema::patience)]
     pub patience: Option<usize>,
+    /// Arithmetic of the training steps: f32, or bf16 for fno, deeponet, sa-deeponet and pod-deeponet
+    /// (`operators::BF16_TRAINING_KINDS`): mixed precision as PyTorch's autocast, the weights, optimiser
+    /// and loss in f32 and each step's matrix products in bfloat16, faster on a CPU with AVX-512 BF16
+    /// or AMX (README, Benchmarks). Validation, test metrics and the model's predictions are f32. 422
+    /// for another kind. Overrides training.precision
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    #[schema(schema_with = schema::precision)]
+    pub precision: Option<Precision>,
     /// Trial k trains with seed `seed + k`
     #[serde(default)]
     #[schema(schema_with = schema::seed)]
@@ -413,6 +421,10 @@ impl TrainRequest {
         if self.patience.is_some() {
             options.patience = self.patience;
         }
+        if let Some(p) = self.precision {
+            options.precision = p;
+        }
+        operators::check_training_precision(spec.kind(), options.precision)?;
         options.seed = self.seed;
         options.threads = threads;
         if let ModelSpec::Linear(linear) = &spec {

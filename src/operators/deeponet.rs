@@ -48,10 +48,20 @@ impl Mlp {
 
     /// `[..., in]` -> `[..., out]`.
     pub fn forward(&self, x: &Tensor) -> Tensor {
+        self.forward_in(x, Kind::Float)
+    }
+
+    /// `forward` with the products and activations in `kind` (Float: `forward` itself, no copy; or
+    /// BFloat16 for a mixed-precision training step: the f32 weights are cast, so their gradients
+    /// come back in f32), the result in `kind`.
+    pub fn forward_in(&self, x: &Tensor, kind: Kind) -> Tensor {
         let n = self.layers.len();
-        let mut h = x.shallow_clone();
+        let mut h = x.to_kind(kind);
         for (i, layer) in self.layers.iter().enumerate() {
-            h = h.apply(layer);
+            h = h.linear(
+                &layer.ws.to_kind(kind),
+                layer.bs.as_ref().map(|b| b.to_kind(kind)),
+            );
             if i + 1 < n || self.last_activation {
                 h = activate(&h, self.activation);
             }
@@ -96,6 +106,11 @@ impl GridTrunk {
     /// `[points, q]`, through the network (what training differentiates).
     pub fn output(&self) -> Tensor {
         self.net.forward(&self.grid)
+    }
+
+    /// `output` with the network's products in `kind` (`Mlp::forward_in`).
+    pub fn output_in(&self, kind: Kind) -> Tensor {
+        self.net.forward_in(&self.grid, kind)
     }
 
     /// `output` as `prepare` kept it; evaluated afresh before `prepare` has run.
@@ -171,9 +186,14 @@ impl Branches {
     }
 
     pub fn forward(&self, eta: &Tensor, ic: Option<&Tensor>) -> Tensor {
-        let b = self.eta.forward(eta);
+        self.forward_in(eta, ic, Kind::Float)
+    }
+
+    /// `forward` with the products in `kind` (`Mlp::forward_in`), the result in `kind`.
+    pub fn forward_in(&self, eta: &Tensor, ic: Option<&Tensor>, kind: Kind) -> Tensor {
+        let b = self.eta.forward_in(eta, kind);
         match (&self.ic, ic) {
-            (Some(net), Some(ic)) => b * net.forward(ic),
+            (Some(net), Some(ic)) => b * net.forward_in(ic, kind),
             _ => b,
         }
     }
@@ -196,6 +216,8 @@ pub struct DeepOnet {
     branches: Branches,
     trunk: GridTrunk,
     bias: Tensor,
+    /// The training steps' arithmetic (`set_training_precision`).
+    train_kind: Kind,
 }
 
 impl DeepOnet {
@@ -211,23 +233,32 @@ impl DeepOnet {
             branches,
             trunk: GridTrunk::new(trunk, grid),
             bias,
+            train_kind: Kind::Float,
         })
     }
 
-    /// The branch of every record against the trunk's output on the grid, `trunk_out` `[nt, q]`.
-    fn merge(&self, inputs: &Inputs, trunk_out: &Tensor) -> Tensor {
-        let b = self.branches.forward(inputs.eta, inputs.ic);
-        b.matmul(&trunk_out.tr()) + &self.bias
+    /// The branch of every record against the trunk's output on the grid, `trunk_out` `[nt, q]` (in
+    /// `kind`), the products in `kind`, the result f32.
+    fn merge(&self, inputs: &Inputs, trunk_out: &Tensor, kind: Kind) -> Tensor {
+        let b = self.branches.forward_in(inputs.eta, inputs.ic, kind);
+        b.matmul(&trunk_out.tr()).to_kind(Kind::Float) + &self.bias
     }
 }
 
 impl NeuralOperator for DeepOnet {
-    fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
-        self.merge(inputs, &self.trunk.output())
+    /// A training step in the training precision (branch, trunk and merge), every other pass in f32.
+    fn forward(&self, inputs: &Inputs, train: bool) -> Tensor {
+        let kind = if train { self.train_kind } else { Kind::Float };
+        self.merge(inputs, &self.trunk.output_in(kind), kind)
+    }
+
+    fn set_training_precision(&mut self, precision: Precision) -> Result<()> {
+        self.train_kind = precision.kind();
+        Ok(())
     }
 
     fn forward_inference(&self, inputs: &Inputs, _precision: Precision) -> Tensor {
-        self.merge(inputs, &self.trunk.served_output())
+        self.merge(inputs, &self.trunk.served_output(), Kind::Float)
     }
 
     /// The trunk on the grid: the same for every record, and at the surge preset's widths (750, four
@@ -244,6 +275,8 @@ pub struct PodDeepOnet {
     branches: Branches,
     modes: Tensor,
     mean: Tensor,
+    /// The training steps' arithmetic (`set_training_precision`).
+    train_kind: Kind,
 }
 
 impl PodDeepOnet {
@@ -270,16 +303,26 @@ impl PodDeepOnet {
             branches,
             modes,
             mean,
+            train_kind: Kind::Float,
         })
     }
 }
 
 impl NeuralOperator for PodDeepOnet {
-    fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
+    /// A training step's branch in the training precision; the product with the fitted POD modes
+    /// (few, and not trained) stays f32, so they are not rounded.
+    fn forward(&self, inputs: &Inputs, train: bool) -> Tensor {
+        let kind = if train { self.train_kind } else { Kind::Float };
         self.branches
-            .forward(inputs.eta, inputs.ic)
+            .forward_in(inputs.eta, inputs.ic, kind)
+            .to_kind(Kind::Float)
             .matmul(&self.modes)
             + &self.mean
+    }
+
+    fn set_training_precision(&mut self, precision: Precision) -> Result<()> {
+        self.train_kind = precision.kind();
+        Ok(())
     }
 
     fn fit_training_data(&mut self, _eta: &Tensor, target: &Tensor) -> Result<()> {

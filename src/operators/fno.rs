@@ -20,6 +20,8 @@ pub struct Fno {
     pad: i64,
     /// Record length of the spec (the prepared DFT bases are for `nt + 2 pad`).
     nt: i64,
+    /// The training steps' arithmetic (`set_training_precision`): Float, or BFloat16.
+    train_kind: Kind,
 }
 
 /// Input channels of the grid-based kinds: record + time grid (+ 6 ICs).
@@ -110,6 +112,7 @@ impl Fno {
             activation: spec.activation,
             pad,
             nt: spec.io.nt as i64,
+            train_kind: Kind::Float,
         })
     }
 }
@@ -151,8 +154,17 @@ impl Fno {
 }
 
 impl NeuralOperator for Fno {
-    fn forward(&self, inputs: &Inputs, _train: bool) -> Tensor {
-        self.run(inputs, Kind::Float, false)
+    /// A training step's pass in the training precision (autograd runs the backward products in the
+    /// same arithmetic, and the casts of the f32 weights carry their gradients back in f32); every
+    /// other pass in f32.
+    fn forward(&self, inputs: &Inputs, train: bool) -> Tensor {
+        let kind = if train { self.train_kind } else { Kind::Float };
+        self.run(inputs, kind, false)
+    }
+
+    fn set_training_precision(&mut self, precision: Precision) -> Result<()> {
+        self.train_kind = precision.kind();
+        Ok(())
     }
 
     fn forward_inference(&self, inputs: &Inputs, precision: Precision) -> Tensor {

@@ -95,9 +95,11 @@ impl Inputs<'_> {
     }
 }
 
-/// Arithmetic of predictions. `Bf16` runs the FNO's matrix products in bfloat16 (oneDNN uses AMX or
-/// AVX-512 BF16 where the CPU has them) with f32 accumulation; its effect on accuracy is checked in
-/// tests/ops_fast_paths.rs. Training is always f32; other kinds predict in f32 whatever is asked.
+/// Arithmetic of predictions (`TrainedModel::set_precision`) and of training steps
+/// (`TrainOptions::precision`). `Bf16` runs the FNO's matrix products in bfloat16 (oneDNN uses AMX or
+/// AVX-512 BF16 where the CPU has them) with f32 accumulation; its effect on predictions is checked in
+/// tests/ops_fast_paths.rs. Other kinds predict in f32 whatever is asked, and train in f32 only
+/// (`BF16_TRAINING_KINDS`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Serialize, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]
 pub enum Precision {
@@ -113,6 +115,26 @@ impl Precision {
             Precision::Bf16 => tch::Kind::BFloat16,
         }
     }
+}
+
+/// The kinds that train in bfloat16 (`TrainOptions::precision`): mixed precision as PyTorch's
+/// autocast does it, the weights, the optimiser and the loss in f32, each training step's matrix
+/// products (forward and backward) in bf16 with f32 accumulation. Validation, test and the trained
+/// model's predictions stay f32 (or the prediction precision).
+pub const BF16_TRAINING_KINDS: &[&str] = &["fno", "deeponet", "sa-deeponet", "pod-deeponet"];
+
+/// Refuses a training precision `kind` has no path for, naming the kinds that have one.
+pub fn check_training_precision(
+    kind: &str,
+    precision: Precision,
+) -> std::result::Result<(), String> {
+    if precision == Precision::F32 || BF16_TRAINING_KINDS.contains(&kind) {
+        return Ok(());
+    }
+    Err(format!(
+        "precision {precision}: {kind} trains in f32 only; bf16 training is for {}",
+        BF16_TRAINING_KINDS.join(", ")
+    ))
 }
 
 /// Why bf16 is slow on this CPU, for a warning where it is asked for (see `native_bf16`).
@@ -131,6 +153,15 @@ pub fn native_bf16() -> bool {
                 .any(|f| f == "amx_bf16" || f == "avx512_bf16")
         }),
         Err(_) => true,
+    }
+}
+
+impl std::fmt::Display for Precision {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.write_str(match self {
+            Precision::F32 => "f32",
+            Precision::Bf16 => "bf16",
+        })
     }
 }
 
@@ -165,6 +196,19 @@ pub trait NeuralOperator: Send {
         self.sample_error(inputs, target, train)
             .0
             .mean_dim(0, false, tch::Kind::Float)
+    }
+
+    /// The arithmetic of the training steps' forward and backward passes (`forward` with `train`);
+    /// `forward` without `train` (validation, test) stays f32. Kinds without a reduced-precision
+    /// training path (all but `BF16_TRAINING_KINDS`) keep this default, which refuses all but f32.
+    fn set_training_precision(&mut self, precision: Precision) -> Result<()> {
+        match precision {
+            Precision::F32 => Ok(()),
+            Precision::Bf16 => Err(OperatorError::InvalidOptions(format!(
+                "precision bf16: this kind trains in f32 only; bf16 training is for {}",
+                BF16_TRAINING_KINDS.join(", ")
+            ))),
+        }
     }
 
     /// `forward` for predictions (called under no-grad) in the given arithmetic; kinds without a

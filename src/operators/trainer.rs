@@ -18,6 +18,7 @@ use super::normalizer::Normalizer;
 use super::resume::ResumeConfig;
 use super::spec::ModelSpec;
 use super::split::{check_dataset, dataset_fingerprint, split_indices};
+use super::Precision;
 use super::{Inputs, OperatorError, Result};
 use crate::dataset::{Dataset, Response};
 
@@ -124,6 +125,15 @@ pub struct TrainOptions {
     /// Training objective (default MSE; presets choose, see docs/operators.md).
     #[serde(default)]
     pub loss: Loss,
+    /// Arithmetic of the training steps: f32 (the default), or bf16 for the kinds in
+    /// `BF16_TRAINING_KINDS` (mixed precision: f32 weights, optimiser and loss; bf16 products). Omitted
+    /// from the JSON when f32, so runs recorded before it read and compare as before.
+    #[serde(default, skip_serializing_if = "is_f32")]
+    pub precision: Precision,
+}
+
+fn is_f32(p: &Precision) -> bool {
+    *p == Precision::F32
 }
 
 fn default_fractions() -> (f64, f64) {
@@ -145,6 +155,7 @@ impl Default for TrainOptions {
             max_seconds: None,
             max_cpu_seconds: None,
             loss: Loss::Mse,
+            precision: Precision::F32,
         }
     }
 }
@@ -354,6 +365,7 @@ impl<'a> Training<'a> {
         tch::manual_seed(options.seed as i64);
         let fingerprint = dataset_fingerprint(dataset);
         let mut model = init_model(dataset, responses, spec, &data, &fingerprint, warm)?;
+        model.net_mut().set_training_precision(options.precision)?;
         let k = model.net().prefix_len() as i64;
         if let ModelSpec::Linear(linear) = spec {
             drop(init_guard);
@@ -513,6 +525,8 @@ fn check_request(
             "batch_size must be at least 1".into(),
         ));
     }
+    super::check_training_precision(spec.kind(), options.precision)
+        .map_err(OperatorError::InvalidOptions)?;
     if let Some(w) = warm {
         if w.from.spec() != spec || w.from.responses() != responses {
             return Err(OperatorError::InvalidOptions(format!(

@@ -71,6 +71,10 @@ pub struct AccuracyArgs {
     pub seed: u64,
     #[arg(long, default_value_t = 2)]
     pub threads: usize,
+    /// Arithmetic of the training steps of the kinds with a bf16 path (`operators::BF16_TRAINING_KINDS`);
+    /// the others train in f32 whatever this says.
+    #[arg(long, default_value = "f32")]
+    pub precision: operators::Precision,
     /// Also train one multi-response network per kind that takes the form (all responses, one budget).
     #[arg(long)]
     pub multi: bool,
@@ -418,6 +422,9 @@ fn train_cell(
     };
     o.seed = seed;
     o.threads = Some(args.threads);
+    if operators::check_training_precision(kind, args.precision).is_ok() {
+        o.precision = args.precision;
+    }
     match args.clock {
         Clock::Wall => o.max_seconds = Some(args.budget_s),
         Clock::Cpu => o.max_cpu_seconds = Some(args.budget_s * args.threads as f64),
@@ -734,7 +741,7 @@ fn header(args: &AccuracyArgs, meta: &Meta) -> String {
         s,
         "`{}` ({}, revision {}), {:.0} s in all{}. Budget per training: {budget}, counted in {clock}; \
          {} trial(s) per cell (fewer where the \"reach\" columns count fewer; mean ± standard deviation \
-         where a cell has more than one); {} libtorch thread{}. {}.\n",
+         where a cell has more than one); {} libtorch thread{}{}. {}.\n",
         meta.command,
         seakeep::build_info::VERSION,
         meta.revision,
@@ -749,6 +756,13 @@ fn header(args: &AccuracyArgs, meta: &Meta) -> String {
         args.trials,
         args.threads,
         if args.threads == 1 { "" } else { "s" },
+        match args.precision {
+            operators::Precision::F32 => String::new(),
+            p => format!(
+                "; {} trained in {p} mixed precision (`--precision`), the other kinds in f32",
+                operators::BF16_TRAINING_KINDS.join(", ")
+            ),
+        },
         if args.report_only {
             format!(
                 "Written from the saved run (`--report-only`), load average then: {}",

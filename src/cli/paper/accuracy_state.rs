@@ -20,6 +20,7 @@ use seakeep::bench::accuracy::Row;
 use seakeep::bench::TrialResult;
 use seakeep::dataset::atomic::write_atomic;
 use seakeep::dataset::Response;
+use seakeep::operators::Precision;
 use seakeep::sea::ceiling::Ceiling;
 
 use super::accuracy::{AccuracyArgs, Clock, Curve};
@@ -37,6 +38,13 @@ pub(super) struct Settings {
     pub threads: usize,
     pub seed: u64,
     pub ceiling_records: usize,
+    /// `--precision`; absent (f32) in runs saved before it.
+    #[serde(default, skip_serializing_if = "is_f32")]
+    pub precision: Precision,
+}
+
+fn is_f32(p: &Precision) -> bool {
+    *p == Precision::F32
 }
 
 impl Settings {
@@ -52,6 +60,7 @@ impl Settings {
             threads: args.threads,
             seed: args.seed,
             ceiling_records: args.ceiling_records,
+            precision: args.precision,
         }
     }
 

@@ -254,6 +254,7 @@ pub fn accuracy_report() -> String {
         trials: 2,
         seed: 0,
         threads: 2,
+        precision: Default::default(),
         multi: true,
         peers: true,
         peer_python: "python".into(),
