@@ -79,6 +79,19 @@ fn dft_pays(modes: i64, n: i64) -> bool {
     modes * 12 <= n
 }
 
+/// Whether a prediction pass of `records` records in `kind` takes rfft/irfft although the modes are few
+/// enough for the DFT (`dft_pays`): in f32, passes of up to 8 records. The DFT's products cost the same
+/// per record at any pass size, rfft/irfft's fixed cost per call is spread over the records, and a
+/// small pass's `[batch, channels, time]` copy stays in cache. Measured on an AMD EPYC Zen 5 (libtorch
+/// 2.13, 1 thread, 32 channels, n = 1000, 50 modes, `examples/spectral_paths`), forward in ms, DFT
+/// against rfft: 1 record 0.204 / 0.130, 2 records 0.365 / 0.251, 4 records 0.671 / 0.479, 8 records
+/// 1.377 / 1.123, 16 records 2.88-2.92 / 3.14-3.47, 20 records 3.57 / 3.95. In bf16 the DFT's products
+/// are the faster (1 record 0.104 ms), and training (20 records a batch, forward and backward: 9.8
+/// against 12.0 ms) keeps the DFT.
+fn rfft_pays_for(records: i64, kind: Kind) -> bool {
+    kind == Kind::Float && records <= 8
+}
+
 impl SpectralConv1d {
     /// Init as the original FNO: both parts U[0, 1) / (in * out).
     pub fn new(
@@ -195,6 +208,7 @@ impl SpectralConv1d {
             return self.forward_time_major(h, kind);
         };
         match &p.dft {
+            Some(_) if rfft_pays_for(h.size()[1], kind) => self.rfft_time_major(h, &p.block, kind),
             Some((len, forward, inverse)) if *len == n => {
                 self.dft_time_major(h, forward, &p.block, inverse)
             }
@@ -215,7 +229,12 @@ impl SpectralConv1d {
                 dft: Some((len, forward, inverse)),
                 block,
                 ..
-            }) if *len == n && kind == Kind::Float && acc.kind() == kind && acc.is_contiguous() => {
+            }) if *len == n
+                && kind == Kind::Float
+                && acc.kind() == kind
+                && acc.is_contiguous()
+                && !rfft_pays_for(h.size()[1], kind) =>
+            {
                 let (b, o) = (acc.size()[1], acc.size()[2]);
                 let y = self.dft_modes_time_major(h, forward, block);
                 let mut acc2 = acc.view([n, b * o]);
