@@ -201,14 +201,20 @@ impl SpectralConv1d {
 
     /// `forward_time_major` for predictions (under no-grad): with the prepared form of
     /// `prepare_inference` (same arithmetic, same length) nothing is rebuilt from the weights; without it,
-    /// or for another length or arithmetic, it is `forward_time_major`.
+    /// or for another length or arithmetic, it is `forward_time_major`. Either way an f32 pass of up to
+    /// 8 records takes rfft/irfft (`rfft_pays_for`).
     pub fn forward_inference_time_major(&self, h: &Tensor, kind: Kind) -> Tensor {
         let n = h.size()[0];
+        let small = dft_pays(self.modes, n) && rfft_pays_for(h.size()[1], kind);
         let Some(p) = self.prepared.as_ref().filter(|p| p.kind == kind) else {
-            return self.forward_time_major(h, kind);
+            // The same algorithm as the prepared form, so that both give the same numbers.
+            return match small {
+                true => self.rfft_time_major(h, &self.block(), kind),
+                false => self.forward_time_major(h, kind),
+            };
         };
         match &p.dft {
-            Some(_) if rfft_pays_for(h.size()[1], kind) => self.rfft_time_major(h, &p.block, kind),
+            Some(_) if small => self.rfft_time_major(h, &p.block, kind),
             Some((len, forward, inverse)) if *len == n => {
                 self.dft_time_major(h, forward, &p.block, inverse)
             }
