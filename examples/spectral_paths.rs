@@ -1,7 +1,11 @@
 //! The ways to compute one FNO spectral layer in the time-major layout, side by side in one process, so
-//! that `spectral_conv::dft_pays` can be set from measurements of the CPU at hand: the truncated DFT as
+//! that `spectral_conv::dft_pays` and `rfft_pays_for` can be set from measurements of the CPU at hand: the truncated DFT as
 //! matrix products, rfft/irfft along time on the time-major activation, and the reference layout's
 //! rfft on `[batch, channels, time]`; forward only (prediction) and forward + backward (training).
+//! The paths are written out here rather than called through `SpectralConv1d`, whose public entry
+//! points pick the path themselves (`dft_pays`, `rfft_pays_for`) and whose unprepared form rebuilds
+//! the weight block on every call: each closure is one algorithm with its operands precomputed, as the
+//! prepared inference form has them, and the printed relative differences check they agree.
 //! `cargo run --release --example spectral_paths -- [threads]` (env N: points, 1000; B: records, 16;
 //! C: channels, 32; MODES: "12,25,50,100,200"; REPS: calls per median, 30).
 use std::time::Instant;

@@ -18,6 +18,18 @@ use tch::{nn, Device, Kind, Tensor};
 
 const CPU: (Kind, Device) = (Kind::Float, Device::Cpu);
 
+/// `n` driven-oscillator records of `nt` points (0.2 s steps, 0.6 rad/s), drawn from `seed`.
+fn oscillator(n: usize, nt: usize, seed: u64) -> seakeep::dataset::Dataset {
+    driven_oscillator(&OscillatorConfig {
+        records: n,
+        nt,
+        dt_s: 0.2,
+        omega_rad_s: 0.6,
+        seed,
+        ..Default::default()
+    })
+}
+
 fn rel(a: &Tensor, b: &Tensor) -> f64 {
     (a - b).norm().double_value(&[]) / b.norm().double_value(&[])
 }
@@ -152,16 +164,7 @@ fn bf16_predictions_of_a_trained_paper_fno_keep_its_accuracy() {
     tch::set_num_threads(1);
     tch::manual_seed(11);
     let nt = 1000;
-    let records = |n, seed| {
-        driven_oscillator(&OscillatorConfig {
-            records: n,
-            nt,
-            dt_s: 0.2,
-            omega_rad_s: 0.6,
-            seed,
-            ..Default::default()
-        })
-    };
+    let records = |n, seed| oscillator(n, nt, seed);
     let p = preset("fno", "paper", Response::Heave, nt, false).unwrap();
     let mut o = p.options.clone();
     o.budget = Budget::Epochs(15);
@@ -228,16 +231,7 @@ fn bf16_predictions_of_a_trained_paper_fno_keep_its_accuracy() {
 fn bf16_training_learns_as_f32_training_does() {
     tch::set_num_threads(1);
     let nt = 200;
-    let records = |n, seed| {
-        driven_oscillator(&OscillatorConfig {
-            records: n,
-            nt,
-            dt_s: 0.2,
-            omega_rad_s: 0.6,
-            seed,
-            ..Default::default()
-        })
-    };
+    let records = |n, seed| oscillator(n, nt, seed);
     let ds = records(240, 31);
     let test = records(60, 32);
     let truth = Tensor::from_slice(&test.responses[&Response::Heave]).view([60, nt as i64]);
